@@ -1,0 +1,1 @@
+"""The closed-loop demo and the ``mrfetch`` command line."""

@@ -1,0 +1,20 @@
+"""Robot-side assets: the table, Lego-like blocks and the block catalogue.
+
+The catalogue (:mod:`robot_assets.catalog`) is the single source of truth for the
+colours, shapes and sizes that the participant simulator may place and that the
+planner and the renderer can build.  Asset files are located relative to this
+package, never relative to the working directory.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+ASSET_DIR = Path(__file__).resolve().parent
+
+
+def asset_path(name: str) -> Path:
+    """Absolute path of an asset file shipped in this package."""
+    path = ASSET_DIR / name
+    if not path.exists():
+        raise FileNotFoundError(f"robot_assets: no asset named {name!r} in {ASSET_DIR}")
+    return path
