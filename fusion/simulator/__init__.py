@@ -1,0 +1,1 @@
+"""Simulator of participants making multimodal fetching requests."""
