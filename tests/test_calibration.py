@@ -319,3 +319,52 @@ def test_predict_before_fit_and_bad_arguments(rng):
 def test_config_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
         CalibrationConfig(**kwargs)
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def _with_flags(table: Table) -> Table:
+    """A calibration table with the bool sensor columns the format requires."""
+    n = len(table)
+    cols = dict(table.columns)
+    for name in ("head_fixation", "left_pointing", "right_pointing"):
+        cols[name] = np.ones(n, dtype=np.int8)
+    return Table(cols)
+
+
+def test_calibrate_command(tmp_path, rng, capsys):
+    import json
+
+    from demo.cli import main
+    from fusion.data.io import write_dataset
+    from fusion.data.synthetic import random_dataset
+
+    dataset = random_dataset(rng, participants=2)
+    a = _with_flags(make_calibration(rng, pid="p00", rate_hz=10.0, **DISTORTED))
+    b = _with_flags(make_calibration(rng, pid="p01", rate_hz=10.0, **DISTORTED))
+    b = b.take(b["modality"] != "right")
+    dataset.calibration = Table({k: np.concatenate([a[k], b[k]]) for k in a.columns})
+    folder = write_dataset(dataset, tmp_path / "ds")
+    out = tmp_path / "cal.json"
+    assert main(["calibrate", str(folder), "--inputs", "rich", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "p01/right" in printed and "mean +- sd" in printed
+    doc = json.loads(out.read_text())
+    assert doc["config"]["inputs"] == "rich"
+    assert doc["fallbacks"] == [{"participant_id": "p01", "modality": "right", "n_points": 0}]
+    config = CalibrationConfig(inputs="rich")
+    ref = {pid: loo_report(t, config) for pid, t in (("p00", a), ("p01", b))}
+    for pid in ("p00", "p01"):
+        for m in MODALITIES:
+            got = doc["participants"][pid][m]["error_cm"]
+            want = ref[pid][m]["error_cm"]
+            assert (got is None and math.isnan(want)) or got == pytest.approx(want, abs=1e-6)  # CSV rounding
+    head = [ref[p]["head"]["error_cm"] for p in ("p00", "p01")]
+    assert doc["summary"]["head"]["error_cm"]["mean"] == pytest.approx(np.mean(head), abs=1e-6)
+    assert doc["summary"]["head"]["error_cm"]["sd"] == pytest.approx(np.std(head, ddof=1), abs=1e-6)
+
+    dataset.calibration = None
+    folder = write_dataset(dataset, tmp_path / "none")
+    assert main(["calibrate", str(folder)]) == 0
+    assert "no calibration.csv" in capsys.readouterr().out
