@@ -22,6 +22,21 @@ REQUIRED_COLUMNS = ("object_id", "x", "y", "z", "colour", "shape", "size")
 TIME_STEP = 1.0 / 240.0  # physics step (s), PyBullet's default
 
 
+def _row_pose(row: Mapping) -> tuple[tuple[float, float, float], tuple]:
+    yaw = row.get("yaw")
+    yaw = float(yaw) if yaw not in ("", None) else 0.0
+    if not math.isfinite(yaw):
+        yaw = 0.0
+    pos = (float(row["x"]), float(row["y"]), float(row["z"]))
+    return pos, p.getQuaternionFromEuler((0.0, 0.0, yaw))
+
+
+def _reset_joints(client: int, body: int, joints: Sequence[int], values: Sequence[float]) -> None:
+    # One call for all joints: several times faster than resetJointState per joint.
+    p.resetJointStatesMultiDof(body, list(joints), [[float(v)] for v in values],
+                               targetVelocities=[[0.0]] * len(joints), physicsClientId=client)
+
+
 class World:
     """The table, the blocks of one participant's scene and a Panda on the robot's side.
 
@@ -34,7 +49,9 @@ class World:
 
     Attributes
     ----------
-    client : the PyBullet physics client id owned by this world.
+    client : the PyBullet physics client id owned by this world (dynamics,
+        rendering); ``checker_client`` a kinematic copy used for collision
+        queries and forward kinematics, with the same body ids.
     robot, table : body ids.
     arm_joints : the 7 arm joint indices; ``finger_joints`` the 2 finger joints.
     grasp_link : link index of the grasp point between the finger pads.
@@ -62,6 +79,10 @@ class World:
             raise ValueError("World: duplicate object_id in objects")
 
         self.client = p.connect(p.DIRECT)
+        # A second, purely kinematic copy of the scene for collision queries and
+        # forward kinematics: its blocks are static (no resting contacts to
+        # recompute on every query) and planning never disturbs the physics.
+        self.checker_client = p.connect(p.DIRECT)
         self._connected = True
         try:
             self._build(rows, robot_base_xy, gravity)
@@ -70,21 +91,43 @@ class World:
             raise
 
     # -- construction -------------------------------------------------------
-    def _build(self, rows, robot_base_xy, gravity):
-        c = self.client
-        p.setGravity(0.0, 0.0, -gravity, physicsClientId=c)
-        p.setTimeStep(TIME_STEP, physicsClientId=c)
-        self.table = p.loadURDF(str(asset_path("table.urdf")), useFixedBase=True, physicsClientId=c)
-
-        self.robot_base_xy = (float(robot_base_xy[0]), float(robot_base_xy[1]))
-        self.robot = p.loadURDF(
+    def _load(self, c: int, rows, robot_base_xy, static_blocks: bool) -> tuple[int, int, dict[str, int]]:
+        table = p.loadURDF(str(asset_path("table.urdf")), useFixedBase=True, physicsClientId=c)
+        robot = p.loadURDF(
             str(pybullet_data.getDataPath() + "/" + panda.URDF),
-            basePosition=(*self.robot_base_xy, 0.0),
+            basePosition=(*robot_base_xy, 0.0),
             baseOrientation=p.getQuaternionFromEuler((0.0, 0.0, math.pi)),
             useFixedBase=True,
             flags=p.URDF_USE_SELF_COLLISION,
             physicsClientId=c,
         )
+        link_index = {"panda_link0": -1}
+        for j in range(p.getNumJoints(robot, physicsClientId=c)):
+            link_index[p.getJointInfo(robot, j, physicsClientId=c)[12].decode()] = j
+        for a, b in panda.ADJACENT_LINKS:
+            p.setCollisionFilterPair(robot, robot, link_index[a], link_index[b], 0, physicsClientId=c)
+        p.setCollisionFilterPair(robot, table, -1, -1, 0, physicsClientId=c)  # the base is bolted on
+        bodies = {}
+        for row in rows:
+            pos, orn = _row_pose(row)
+            body = p.loadURDF(
+                str(asset_path(block_file(row["shape"], row["size"]))), basePosition=pos, baseOrientation=orn,
+                useFixedBase=static_blocks, physicsClientId=c,
+            )
+            p.changeVisualShape(body, -1, rgbaColor=catalog.RGBA[row["colour"]], physicsClientId=c)
+            bodies[str(row["object_id"])] = body
+        return table, robot, bodies
+
+    def _build(self, rows, robot_base_xy, gravity):
+        c = self.client
+        p.setGravity(0.0, 0.0, -gravity, physicsClientId=c)
+        p.setTimeStep(TIME_STEP, physicsClientId=c)
+        self.robot_base_xy = (float(robot_base_xy[0]), float(robot_base_xy[1]))
+        self.table, self.robot, self._bodies = self._load(c, rows, self.robot_base_xy, static_blocks=False)
+        _, robot_cc, self._cc_bodies = self._load(self.checker_client, rows, self.robot_base_xy, static_blocks=True)
+        self.checker_robot = robot_cc
+        assert robot_cc == self.robot and self._cc_bodies == self._bodies  # same load order, same ids
+
         joint_index, link_index = {}, {"panda_link0": -1}
         for j in range(p.getNumJoints(self.robot, physicsClientId=c)):
             info = p.getJointInfo(self.robot, j, physicsClientId=c)
@@ -95,39 +138,19 @@ class World:
         self.grasp_link = link_index[panda.GRASP_LINK_NAME]
         self.link_index = dict(link_index)
         self.hand_links = tuple(link_index[n] for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger"))
-        # All movable joints, in PyBullet's IK order.
-        self.movable_joints = tuple(
-            j
-            for j in range(p.getNumJoints(self.robot, physicsClientId=c))
-            if p.getJointInfo(self.robot, j, physicsClientId=c)[2] != p.JOINT_FIXED
-        )
-        for a, b in panda.ADJACENT_LINKS:
-            p.setCollisionFilterPair(self.robot, self.robot, link_index[a], link_index[b], 0, physicsClientId=c)
-        # The base is bolted to the table.
-        p.setCollisionFilterPair(self.robot, self.table, -1, -1, 0, physicsClientId=c)
 
         self.home = panda.HOME.copy()
         self.q_min, self.q_max = panda.Q_MIN.copy(), panda.Q_MAX.copy()
         self.v_max, self.a_max = panda.V_MAX.copy(), panda.A_MAX.copy()
         self.set_arm(self.home, fingers=panda.FINGER_OPEN)
+        self._cc_arm(self.home, fingers=panda.FINGER_OPEN)
 
         self.objects: dict[str, dict] = {}
-        self._bodies: dict[str, int] = {}
         self._initial_poses: dict[str, tuple] = {}
         for row in rows:
             oid = str(row["object_id"])
-            yaw = float(row.get("yaw") or 0.0)
-            if not math.isfinite(yaw):
-                yaw = 0.0
-            pos = (float(row["x"]), float(row["y"]), float(row["z"]))
-            orn = p.getQuaternionFromEuler((0.0, 0.0, yaw))
-            body = p.loadURDF(
-                str(asset_path(block_file(row["shape"], row["size"]))), basePosition=pos, baseOrientation=orn,
-                physicsClientId=c,
-            )
-            p.changeVisualShape(body, -1, rgbaColor=catalog.RGBA[row["colour"]], physicsClientId=c)
-            self.objects[oid] = {**row, "object_id": oid, "yaw": yaw}
-            self._bodies[oid] = body
+            pos, orn = _row_pose(row)
+            self.objects[oid] = {**row, "object_id": oid, "yaw": float(p.getEulerFromQuaternion(orn)[2])}
             self._initial_poses[oid] = (pos, orn)
         self.obstacles: list[int] = []  # extra static bodies added with add_box
 
@@ -160,94 +183,133 @@ class World:
             body = self._bodies[oid]
             p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
             p.resetBaseVelocity(body, (0, 0, 0), (0, 0, 0), physicsClientId=self.client)
+        self.sync_checker()
 
     def add_box(self, half_extents: Sequence[float], position: Sequence[float], yaw: float = 0.0,
                 rgba: Sequence[float] = (0.5, 0.5, 0.5, 1.0)) -> int:
         """Adds a static box obstacle (for tests and scenes beyond the simulator's)."""
-        c = self.client
-        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(half_extents), physicsClientId=c)
-        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba), physicsClientId=c)
-        body = p.createMultiBody(0.0, col, vis, basePosition=list(position),
-                                 baseOrientation=p.getQuaternionFromEuler((0, 0, yaw)), physicsClientId=c)
-        self.obstacles.append(body)
-        return body
+        ids = []
+        for c in (self.client, self.checker_client):
+            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(half_extents), physicsClientId=c)
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba),
+                                      physicsClientId=c)
+            ids.append(p.createMultiBody(0.0, col, vis, basePosition=list(position),
+                                         baseOrientation=p.getQuaternionFromEuler((0, 0, yaw)), physicsClientId=c))
+        assert ids[0] == ids[1]
+        self.obstacles.append(ids[0])
+        return ids[0]
 
-    # -- the arm -------------------------------------------------------------
+    # -- the arm ----------------------------------------------------------------
     def set_arm(self, q: Sequence[float], fingers: float | None = None) -> None:
-        """Puts the arm at configuration ``q`` (7,) at rest; ``fingers`` sets each finger's opening."""
-        c, r = self.client, self.robot
-        for j, v in zip(self.arm_joints, q):
-            p.resetJointState(r, j, float(v), 0.0, physicsClientId=c)
+        """Puts the physics world's arm at ``q`` (7,) at rest; ``fingers`` sets each finger's opening (m)."""
+        _reset_joints(self.client, self.robot, self.arm_joints, q)
         if fingers is not None:
-            for j in self.finger_joints:
-                p.resetJointState(r, j, float(fingers), 0.0, physicsClientId=c)
+            _reset_joints(self.client, self.robot, self.finger_joints, (fingers, fingers))
+
+    def _cc_arm(self, q: Sequence[float], fingers: float | None = None) -> None:
+        _reset_joints(self.checker_client, self.checker_robot, self.arm_joints, q)
+        if fingers is not None:
+            _reset_joints(self.checker_client, self.checker_robot, self.finger_joints, (fingers, fingers))
 
     def arm_configuration(self) -> np.ndarray:
+        """The physics world's current arm configuration (7,)."""
         states = p.getJointStates(self.robot, self.arm_joints, physicsClientId=self.client)
         return np.array([s[0] for s in states])
 
     def finger_opening(self) -> float:
-        """Mean opening of one finger (m)."""
+        """Mean opening of one finger (m) in the physics world."""
         states = p.getJointStates(self.robot, self.finger_joints, physicsClientId=self.client)
         return float(np.mean([s[0] for s in states]))
 
     def grasp_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """World position (3,) and quaternion (x, y, z, w) of the grasp point for the current state."""
+        """Position (3,) and quaternion (x, y, z, w) of the physics world's grasp point."""
         s = p.getLinkState(self.robot, self.grasp_link, computeForwardKinematics=True, physicsClientId=self.client)
         return np.array(s[4]), np.array(s[5])
 
+    def grasp_pose_at(self, q: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """Forward kinematics of the grasp point at ``q``; the physics world is untouched."""
+        self._cc_arm(q)
+        s = p.getLinkState(self.checker_robot, self.grasp_link, computeForwardKinematics=True,
+                           physicsClientId=self.checker_client)
+        return np.array(s[4]), np.array(s[5])
+
     def ee_position(self, q: Sequence[float] | None = None) -> np.ndarray:
-        """Forward kinematics of the grasp point at ``q`` (default: the current state); state is kept."""
+        """Grasp-point position at ``q`` (default: the physics world's current arm); no state changes."""
         if q is None:
             return self.grasp_pose()[0]
-        return self.ee_positions(np.asarray(q, dtype=float)[None, :])[0]
+        return self.grasp_pose_at(q)[0]
 
     def ee_positions(self, qs: np.ndarray) -> np.ndarray:
-        """Grasp-point positions (K, 3) for configurations (K, 7); the arm's state is restored."""
-        keep = self.arm_configuration()
-        out = np.empty((len(qs), 3))
-        try:
-            for k, q in enumerate(qs):
-                self.set_arm(q)
-                out[k] = self.grasp_pose()[0]
-        finally:
-            self.set_arm(keep)
-        return out
+        """Grasp-point positions (K, 3) for configurations (K, 7)."""
+        return np.array([self.grasp_pose_at(q)[0] for q in np.asarray(qs, dtype=float)]).reshape(-1, 3)
 
     def within_limits(self, q: Sequence[float], tol: float = 1e-9) -> bool:
         q = np.asarray(q, dtype=float)
         return bool(np.all(q >= self.q_min - tol) and np.all(q <= self.q_max + tol))
 
-    # -- collisions ----------------------------------------------------------
-    def collisions(self, q: Sequence[float] | None = None, *, ignore_bodies: Iterable[int] = ()) -> list[tuple]:
-        """Penetrating contacts of the robot at ``q`` (default: current state).
+    # -- collisions -------------------------------------------------------------
+    def sync_checker(self) -> None:
+        """Copies the blocks' current poses from the physics world into the collision checker."""
+        for oid, body in self._bodies.items():
+            pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            p.resetBasePositionAndOrientation(self._cc_bodies[oid], pos, orn, physicsClientId=self.checker_client)
 
-        Each item is ``(other_body, robot_link, other_link, distance)``; self
-        collisions between non-adjacent links have ``other_body == robot``.  The
-        arm is left at ``q``.
+    def collisions(
+        self,
+        q: Sequence[float] | None = None,
+        *,
+        ignore_bodies: Iterable[int] = (),
+        attached: tuple[int, tuple, tuple] | None = None,
+        fingers: float | None = None,
+    ) -> list[tuple]:
+        """Penetrating contacts of the robot at ``q`` (default: the physics world's arm).
+
+        Checked in the world's kinematic copy (the physics world is untouched;
+        call :meth:`sync_checker` after blocks moved).  Each item is
+        ``(other_body, robot_link, other_link, distance)``; self collisions
+        between non-adjacent links have ``other_body == robot``.
+        ``attached = (body, pos, quat)`` carries a block rigidly at that pose in
+        the grasp frame: its contacts with anything but the hand count too,
+        reported as ``(other_body, -2, other_link, distance)``.
         """
-        if q is not None:
-            self.set_arm(q)
-        c = self.client
-        p.performCollisionDetection(physicsClientId=c)
+        c, r = self.checker_client, self.checker_robot
+        self._cc_arm(self.arm_configuration() if q is None else q, fingers=fingers)
         skip = set(ignore_bodies)
-        hits = []
-        for cp in p.getContactPoints(bodyA=self.robot, physicsClientId=c):
-            if cp[8] < 0.0 and cp[2] not in skip:
-                hits.append((cp[2], cp[3], cp[4], cp[8]))
+        if attached is not None:
+            body, rel_pos, rel_orn = attached
+            skip.add(body)
+            s = p.getLinkState(r, self.grasp_link, computeForwardKinematics=True, physicsClientId=c)
+            pos, orn = p.multiplyTransforms(s[4], s[5], rel_pos, rel_orn)
+            p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
+        p.performCollisionDetection(physicsClientId=c)
+        hits = [
+            (cp[2], cp[3], cp[4], cp[8])
+            for cp in p.getContactPoints(bodyA=r, physicsClientId=c)
+            if cp[8] < 0.0 and cp[2] not in skip
+        ]
+        if attached is not None:
+            hand = set(self.hand_links)
+            hits += [
+                (cp[2], -2, cp[4], cp[8])
+                for cp in p.getContactPoints(bodyA=attached[0], physicsClientId=c)
+                if cp[8] < 0.0 and not (cp[2] == r and cp[4] in hand) and cp[2] not in ignore_bodies
+            ]
         return hits
 
-    def in_collision(self, q: Sequence[float] | None = None, *, ignore_bodies: Iterable[int] = ()) -> bool:
-        return bool(self.collisions(q, ignore_bodies=ignore_bodies))
+    def in_collision(self, q: Sequence[float] | None = None, **kwargs) -> bool:
+        """Whether :meth:`collisions` finds any contact (same arguments)."""
+        return bool(self.collisions(q, **kwargs))
 
-    # -- lifetime ------------------------------------------------------------
+    # -- lifetime ---------------------------------------------------------------
     def close(self) -> None:
+        """Disconnects both PyBullet clients; idempotent."""
         if getattr(self, "_connected", False):
             self._connected = False
-            try:
-                p.disconnect(physicsClientId=self.client)
-            except p.error:
-                pass
+            for c in (self.client, self.checker_client):
+                try:
+                    p.disconnect(physicsClientId=c)
+                except p.error:
+                    pass
 
     @property
     def closed(self) -> bool:

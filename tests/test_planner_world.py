@@ -94,6 +94,8 @@ def test_collision_query_sees_table_blocks_and_self(world, rows):
     pos = p.getLinkState(world.robot, world.link_index["panda_hand"], physicsClientId=world.client)[4]
     body = world.body_of(rows[0]["object_id"])
     p.resetBasePositionAndOrientation(body, pos, (0, 0, 0, 1), physicsClientId=world.client)
+    assert not world.in_collision(world.home)  # the checker has not seen the move yet
+    world.sync_checker()
     assert any(h[0] == body for h in world.collisions(world.home))
     world.reset_objects()
     assert not world.in_collision(world.home)
