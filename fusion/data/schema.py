@@ -74,3 +74,11 @@ class DatasetError(ValueError):
         head = self.problems[0] if self.problems else "invalid dataset"
         more = f" (and {len(self.problems) - 1} more problems)" if len(self.problems) > 1 else ""
         super().__init__(head + more)
+
+# Columns whose every value must be present (an empty field is an error); the
+# others may be empty: a sensor NaN is a tracking loss, an empty bool is unknown.
+NON_EMPTY: dict[str, frozenset[str]] = {
+    "objects": frozenset({"participant_id", "object_id", "x", "y", "z", "colour", "shape", "size"}),
+    "datapoints": frozenset({"participant_id", "request_id", "t", "target_id"}),
+    "calibration": frozenset({"participant_id", "modality", "point_id", "point_x", "point_y", "t"}),
+}

@@ -1,0 +1,521 @@
+"""Reader and writer of ``mrfetch-dataset/1`` folders (docs/dataset.md).
+
+Reading parses each CSV with the :mod:`csv` module in chunks and converts whole
+columns with numpy; a per-value scan runs only on a chunk whose fast conversion
+failed, to name the bad value's line.  Every problem is reported as
+``FILE:LINE: COLUMN: message`` and :func:`read_dataset` raises
+:class:`~fusion.data.schema.DatasetError` carrying all of them.
+
+Writing is deterministic: the same Dataset gives the same bytes (columns in
+schema order, floats in shortest round-trip form, gzip with mtime 0 and no
+file name in the header).
+"""
+from __future__ import annotations
+
+import csv
+import gzip
+import io
+import json
+import re
+import zlib
+from dataclasses import dataclass, field
+from itertools import islice
+from pathlib import Path
+
+import numpy as np
+
+from fusion.data import schema
+from fusion.data.dataset import Dataset, Table
+from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA, DatasetError
+
+CHUNK_ROWS = 65536  # rows parsed/formatted at a time: bounds memory, keeps numpy batches large
+MAX_PROBLEMS_PER_FILE = 50
+_KEEP_PROBLEMS = 20000  # problems stored per file before only counting (sorted, then cut to the cap)
+GZIP_LEVEL = 6
+
+# Characters of plain decimal numbers; a column made of only these goes straight to numpy.
+_FLOAT_CHARS = frozenset("0123456789+-.eE")
+_INT_CHARS = frozenset("0123456789+-")
+_FLOAT_RE = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity|nan)",
+                       re.ASCII | re.IGNORECASE)
+_INT_RE = re.compile(r"[+-]?[0-9]+", re.ASCII)
+_INT64_MAX = np.iinfo(np.int64).max
+_INT64_MIN = np.iinfo(np.int64).min
+
+
+# ----------------------------------------------------------------------------- problems
+
+class Problems:
+    """Collects ``FILE:LINE: COLUMN: message`` problems; :meth:`lines` sorts them
+    by file order then line and cuts each file to ``cap`` with a ``... N more`` line."""
+
+    def __init__(self, cap: int = MAX_PROBLEMS_PER_FILE):
+        self.cap = cap
+        self._items: dict[str, list[tuple[int, int, str, str]]] = {}
+        self._counts: dict[str, int] = {}
+        self._seq = 0
+
+    def add(self, file: str, line: int, column: str, message: str) -> None:
+        n = self._counts.get(file, 0)
+        self._counts[file] = n + 1
+        if n < _KEEP_PROBLEMS:
+            self._seq += 1
+            self._items.setdefault(file, []).append((int(line), self._seq, column, message))
+
+    def __bool__(self) -> bool:
+        return bool(self._counts)
+
+    def count(self, file: str | None = None) -> int:
+        return sum(self._counts.values()) if file is None else self._counts.get(file, 0)
+
+    def lines(self) -> list[str]:
+        out = []
+        for file, items in self._items.items():
+            items = sorted(items)
+            for line, _, column, message in items[: self.cap]:
+                out.append(f"{file}:{line}: {column}: {message}")
+            more = self._counts[file] - min(self.cap, len(items))
+            if more > 0:
+                out.append(f"{file}:0: -: ... {more} more problems in this file")
+        return out
+
+
+def _show(value: str, limit: int = 40) -> str:
+    return repr(value if len(value) <= limit else value[:limit] + "...")
+
+
+# ----------------------------------------------------------------------------- reading
+
+@dataclass
+class ParsedTable:
+    """One CSV file after parsing: schema columns (bad values replaced by
+    missing markers), the physical line each row starts on, and per-column masks
+    of values that failed conversion (so cross-checks do not report them twice)."""
+
+    file: str  # name as shown in problems, e.g. "datapoints.csv.gz"
+    name: str  # schema name, e.g. "datapoints"
+    columns: dict[str, np.ndarray]
+    lines: np.ndarray  # (n,) int64 physical start line of each row
+    present: set[str]  # schema columns found in the header
+    bad: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.lines)
+
+    def ok(self, column: str) -> np.ndarray:
+        """Mask of rows whose value in ``column`` converted cleanly."""
+        bad = self.bad.get(column)
+        return np.ones(len(self), bool) if bad is None else ~bad
+
+
+def _locate(folder: Path, name: str, required: bool, problems: Problems) -> Path | None:
+    plain, packed = folder / f"{name}.csv", folder / f"{name}.csv.gz"
+    has_plain, has_packed = plain.exists(), packed.exists()
+    if has_plain and has_packed:
+        problems.add(plain.name, 0, "-", f"both {plain.name} and {packed.name} are present; keep only one")
+        return None
+    if not (has_plain or has_packed):
+        if required:
+            problems.add(plain.name, 0, "-", f"required file missing (expected {plain.name} or {packed.name})")
+        return None
+    return plain if has_plain else packed
+
+
+def _read_text(path: Path, problems: Problems) -> str | None:
+    file = path.name
+    if not path.is_file():
+        problems.add(file, 0, "-", "not a regular file")
+        return None
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        problems.add(file, 0, "-", f"cannot read: {e.strerror or e}")
+        return None
+    if file.endswith(".gz"):
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError, zlib.error) as e:  # BadGzipFile is an OSError
+            problems.add(file, 0, "-", f"not a valid gzip file ({e or type(e).__name__})")
+            return None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        problems.add(file, line, "-", f"not valid UTF-8 (byte offset {e.start}: {e.reason})")
+        return None
+    return text[1:] if text.startswith("\ufeff") else text  # tolerate a UTF-8 byte-order mark
+
+
+def _line_breaks(value: str) -> int:
+    # Physical line breaks inside a (quoted) field, as io's universal newlines count them.
+    return value.count("\n") + value.count("\r") - value.count("\r\n")
+
+
+def parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
+    """Parse one CSV file of the schema ``name``; None if it could not be parsed
+    at all (problems say why)."""
+    text = _read_text(path, problems)
+    if text is None:
+        return None
+    file = path.name
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    try:
+        header = next(reader)
+    except StopIteration:
+        problems.add(file, 1, "-", "empty file (no header row)")
+        return None
+    except csv.Error as e:
+        problems.add(file, max(reader.line_num, 1), "-", f"malformed CSV: {e}")
+        return None
+    if not header:
+        problems.add(file, 1, "-", "empty header row")
+        return None
+    decl = {col: (kind, required) for col, kind, required in COLUMNS[name]}
+    position: dict[str, int] = {}
+    for j, col in enumerate(header):
+        if col in position:
+            if col in decl:
+                problems.add(file, 1, col, f"column appears twice in the header (fields {position[col] + 1} and {j + 1})")
+        else:
+            position[col] = j
+    for col, (kind, required) in decl.items():
+        if required and col not in position:
+            problems.add(file, 1, col, "required column missing from the header")
+    wanted = [(col, position[col], decl[col][0]) for col in decl if col in position]
+    nfields = len(header)
+    non_empty = schema.NON_EMPTY[name]
+
+    chunks: dict[str, list[np.ndarray]] = {col: [] for col, _, _ in wanted}
+    bad_chunks: dict[str, list[np.ndarray]] = {col: [] for col, _, _ in wanted}
+    line_chunks: list[np.ndarray] = []
+    prev_line = reader.line_num
+    while True:
+        try:
+            rows = list(islice(reader, CHUNK_ROWS))
+        except csv.Error as e:
+            problems.add(file, reader.line_num, "-", f"malformed CSV: {e}")
+            break
+        if not rows:
+            break
+        cur_line = reader.line_num
+        if cur_line - prev_line == len(rows):
+            starts = np.arange(prev_line + 1, cur_line + 1, dtype=np.int64)
+        else:  # some quoted field spans lines: count its line breaks
+            span = np.fromiter((1 + sum(map(_line_breaks, r)) for r in rows), np.int64, len(rows))
+            starts = prev_line + 1 + np.concatenate(([0], np.cumsum(span)[:-1]))
+        prev_line = cur_line
+        lens = np.fromiter(map(len, rows), np.int64, len(rows))
+        ragged = lens != nfields
+        if ragged.any():
+            for i in np.flatnonzero(ragged).tolist():
+                if lens[i] == 0:
+                    problems.add(file, starts[i], "-", "blank line (every row needs all fields)")
+                else:
+                    problems.add(file, starts[i], "-",
+                                 f"row has {lens[i]} fields, the header has {nfields}")
+            keep = np.flatnonzero(~ragged).tolist()
+            rows = [rows[i] for i in keep]
+            starts = starts[~ragged]
+            if not rows:
+                continue
+        fields = list(zip(*rows))
+        line_chunks.append(starts)
+        for col, j, kind in wanted:
+            arr, bad = _convert(fields[j], kind, col in non_empty, starts, file, col, problems)
+            chunks[col].append(arr)
+            bad_chunks[col].append(bad)
+
+    lines = np.concatenate(line_chunks) if line_chunks else np.zeros(0, np.int64)
+    n = len(lines)
+    columns: dict[str, np.ndarray] = {}
+    bad: dict[str, np.ndarray] = {}
+    for col, (kind, _) in decl.items():
+        if col in chunks and chunks[col]:
+            columns[col] = np.concatenate(chunks[col])
+            b = np.concatenate(bad_chunks[col])
+            if b.any():
+                bad[col] = b
+        else:
+            columns[col] = _missing_column(kind, n)
+    return ParsedTable(file, name, columns, lines, set(position) & set(decl), bad)
+
+
+def _missing_column(kind: str, n: int) -> np.ndarray:
+    if kind == "float":
+        return np.full(n, np.nan)
+    if kind == "int":
+        return np.zeros(n, np.int64)
+    if kind == "bool":
+        return np.full(n, MISSING_BOOL, np.int8)
+    return np.full(n, "", dtype=object)
+
+
+def _convert(values: tuple, kind: str, non_empty: bool, lines: np.ndarray, file: str, col: str,
+             problems: Problems) -> tuple[np.ndarray, np.ndarray]:
+    """Column strings -> numpy array of the kind, plus a mask of bad values."""
+    n = len(values)
+    bad = np.zeros(n, bool)
+    if kind == "str":
+        arr = np.array(values, dtype=object) if n else np.zeros(0, object)
+        if non_empty and "" in values:
+            for i in np.flatnonzero(arr == "").tolist():
+                problems.add(file, lines[i], col, "required value is empty")
+                bad[i] = True
+        return arr, bad
+    if kind == "bool":
+        arr = np.full(n, MISSING_BOOL, np.int8)
+        u = np.array(values, dtype=object)
+        arr[u == "0"] = 0
+        arr[u == "1"] = 1
+        if not set(values) <= {"0", "1", ""}:
+            for i in np.flatnonzero((u != "0") & (u != "1") & (u != "")).tolist():
+                problems.add(file, lines[i], col, f"expected a boolean 0 or 1, found {_show(values[i])}")
+                bad[i] = True
+        if non_empty and "" in values:
+            for i in np.flatnonzero(u == "").tolist():
+                problems.add(file, lines[i], col, "required value is empty")
+                bad[i] = True
+        return arr, bad
+    if kind == "float":
+        arr = None
+        if set("".join(values)) <= _FLOAT_CHARS:
+            try:
+                if "" in values:
+                    u = np.array(values, dtype=object)
+                    empty = u == ""
+                    arr = np.full(n, np.nan)
+                    arr[~empty] = np.array(u[~empty].tolist(), dtype=np.float64)
+                else:
+                    arr = np.array(values, dtype=np.float64)
+            except ValueError:
+                arr = None
+        if arr is None:  # slow path: find the bad values
+            arr = np.full(n, np.nan)
+            for i, v in enumerate(values):
+                if v == "":
+                    continue
+                if _FLOAT_RE.fullmatch(v):
+                    arr[i] = float(v)
+                else:
+                    problems.add(file, lines[i], col, f"expected a number, found {_show(v)}")
+                    bad[i] = True
+        if non_empty and "" in values:
+            for i in [i for i, v in enumerate(values) if v == ""]:
+                problems.add(file, lines[i], col, "required value is empty")
+                bad[i] = True
+        return arr, bad
+    if kind == "int":
+        arr = None
+        if "" not in values and set("".join(values)) <= _INT_CHARS:
+            try:
+                arr = np.fromiter(map(int, values), np.int64, n)
+            except (ValueError, OverflowError):
+                arr = None
+        if arr is None:
+            arr = np.zeros(n, np.int64)
+            for i, v in enumerate(values):
+                if v == "":
+                    problems.add(file, lines[i], col, "required value is empty")
+                elif not _INT_RE.fullmatch(v):
+                    problems.add(file, lines[i], col, f"expected an integer, found {_show(v)}")
+                elif not _INT64_MIN <= int(v) <= _INT64_MAX:
+                    problems.add(file, lines[i], col, f"integer out of range: {_show(v)}")
+                else:
+                    arr[i] = int(v)
+                    continue
+                bad[i] = True
+        return arr, bad
+    raise ValueError(f"unknown column kind {kind!r}")  # pragma: no cover - schema is data
+
+
+def read_meta(folder: Path, problems: Problems) -> dict | None:
+    path = folder / "meta.json"
+    file = path.name
+    if not path.exists():
+        problems.add(file, 0, "-", "required file missing")
+        return None
+    if not path.is_file():
+        problems.add(file, 0, "-", "not a regular file")
+        return None
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        problems.add(file, 0, "-", f"cannot read: {e.strerror or e}")
+        return None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        problems.add(file, data.count(b"\n", 0, e.start) + 1, "-", f"not valid UTF-8 ({e.reason})")
+        return None
+    try:
+        meta = json.loads(text.lstrip("\ufeff"))
+    except json.JSONDecodeError as e:
+        problems.add(file, e.lineno, "-", f"not valid JSON: {e.msg} (column {e.colno})")
+        return None
+    except RecursionError:
+        problems.add(file, 1, "-", "not valid JSON: nested too deeply")
+        return None
+    if not isinstance(meta, dict):
+        problems.add(file, 1, "-", f"must hold a JSON object, found {type(meta).__name__}")
+        return None
+
+    def key_line(key: str) -> int:
+        at = text.find(f'"{key}"')
+        return text.count("\n", 0, at) + 1 if at >= 0 else 1
+
+    ok = True
+    if "schema" not in meta:
+        problems.add(file, 1, "schema", f"required key missing (expected {SCHEMA!r})")
+        ok = False
+    elif meta["schema"] != SCHEMA:
+        problems.add(file, key_line("schema"), "schema",
+                     f"unknown schema {meta['schema']!r}; this reader reads {SCHEMA!r} only")
+        ok = False
+    if "sampling" in meta:
+        s = meta["sampling"]
+        good = s == "event" or (isinstance(s, (int, float)) and not isinstance(s, bool)
+                                and np.isfinite(s) and s > 0)
+        if not good:
+            problems.add(file, key_line("sampling"), "sampling",
+                         f"must be \"event\" or a positive number of Hz, found {json.dumps(s)[:40]}")
+            ok = False
+    return meta if ok else None
+
+
+def inspect_dataset(folder) -> tuple[Dataset | None, list[str]]:
+    """Read and check a dataset folder: ``(dataset, [])`` when it is valid,
+    ``(None, problems)`` otherwise.  Never raises for bad input."""
+    from fusion.data.validate import check_tables  # validate needs ParsedTable from here
+
+    folder = Path(folder)
+    problems = Problems()
+    if not folder.is_dir():
+        problems.add(str(folder), 0, "-", "not a dataset folder (no such directory)")
+        return None, problems.lines()
+    meta = read_meta(folder, problems)
+    parsed: dict[str, ParsedTable | None] = {}
+    for name in schema.FILES:
+        path = _locate(folder, name, name in schema.REQUIRED_FILES, problems)
+        parsed[name] = parse_csv(path, name, problems) if path is not None else None
+    check_tables(parsed, problems)
+    if problems or meta is None or parsed["objects"] is None or parsed["datapoints"] is None:
+        if not problems:  # pragma: no cover - every None above comes with a problem
+            problems.add(str(folder), 0, "-", "invalid dataset")
+        return None, problems.lines()
+    cal = parsed["calibration"]
+    dataset = Dataset(
+        meta=meta,
+        objects=Table(parsed["objects"].columns),
+        datapoints=Table(parsed["datapoints"].columns),
+        calibration=Table(cal.columns) if cal is not None else None,
+        source=str(folder),
+    )
+    return dataset, []
+
+
+def read_dataset(folder) -> Dataset:
+    """Read a ``mrfetch-dataset/1`` folder.  Raises DatasetError listing every
+    problem (``FILE:LINE: COLUMN: message``) if it does not follow the format."""
+    dataset, problems = inspect_dataset(folder)
+    if dataset is None:
+        raise DatasetError(problems)
+    return dataset
+
+
+# ----------------------------------------------------------------------------- writing
+
+def _quote(value: str) -> str:
+    if any(c in value for c in ',"\r\n'):
+        return '"' + value.replace('"', '""') + '"'
+    return value
+
+
+def _format_column(values: np.ndarray, kind: str) -> list[str]:
+    if kind == "float":
+        a = np.asarray(values, dtype=np.float64)
+        out = list(map(float.__repr__, a.tolist()))
+        for i in np.flatnonzero(np.isnan(a)).tolist():
+            out[i] = ""
+        return out
+    if kind == "bool":
+        a = np.asarray(values).astype(np.int64)
+        if a.size and (a.min() < MISSING_BOOL or a.max() > 1):
+            raise ValueError("boolean column holds a value other than 0, 1 or MISSING_BOOL")
+        return np.array(["", "0", "1"], dtype=object)[a + 1].tolist()
+    if kind == "int":
+        return list(map(str, np.asarray(values, dtype=np.int64).tolist()))
+    # str (and extra columns of any dtype): quote where RFC 4180 needs it
+    vals = [v if isinstance(v, str) else ("" if v is None else str(v)) for v in np.asarray(values, dtype=object).tolist()]
+    cache = {v: _quote(v) for v in set(vals)}
+    return list(map(cache.__getitem__, vals))
+
+
+def _extra_kind(values: np.ndarray) -> str:
+    k = np.asarray(values).dtype.kind
+    return {"f": "float", "i": "int", "u": "int", "b": "int"}.get(k, "str")
+
+
+def _csv_bytes_chunks(table: Table, name: str):
+    decl = COLUMNS[name]
+    for col, _, required in decl:
+        if required and col not in table:
+            raise ValueError(f"cannot write {name}.csv: required column {col!r} missing from the table")
+    cols = [(col, kind) for col, kind, _ in decl if col in table]
+    known = {c for c, _ in cols}
+    cols += [(col, _extra_kind(table[col])) for col in table.columns if col not in known]
+    yield (",".join(_quote(c) for c, _ in cols) + "\n").encode("utf-8")
+    n = len(table)
+    for a in range(0, n, CHUNK_ROWS):
+        b = min(n, a + CHUNK_ROWS)
+        strs = [_format_column(table[col][a:b], kind) for col, kind in cols]
+        yield ("\n".join(map(",".join, zip(*strs))) + "\n").encode("utf-8")
+
+
+def _write_csv(table: Table, name: str, path: Path) -> None:
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "wb") as raw:
+        if path.name.endswith(".gz"):
+            with gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=GZIP_LEVEL) as gz:
+                for chunk in _csv_bytes_chunks(table, name):
+                    gz.write(chunk)
+        else:
+            for chunk in _csv_bytes_chunks(table, name):
+                raw.write(chunk)
+    tmp.replace(path)
+
+
+def write_dataset(dataset: Dataset, folder, *, compress: bool | set[str] = False) -> Path:
+    """Write ``dataset`` as a ``mrfetch-dataset/1`` folder (created if needed)
+    and return its path.  ``compress``: True gzips every CSV, or a set of file
+    names (``{"datapoints"}``) to gzip only those.  A stale sibling (``NAME.csv``
+    when writing ``NAME.csv.gz`` and vice versa, or a calibration file when the
+    dataset has none) is removed so the folder holds exactly this dataset.
+    The content is not validated: use :func:`read_dataset` to check it."""
+    folder = Path(folder)
+    if compress is True:
+        packed = set(schema.FILES)
+    elif compress is False:
+        packed = set()
+    else:
+        packed = set(compress)
+        unknown = packed - set(schema.FILES)
+        if unknown:
+            raise ValueError(f"compress names unknown files {sorted(unknown)}; choose from {schema.FILES}")
+    meta = dict(dataset.meta)
+    if meta.get("schema", SCHEMA) != SCHEMA:
+        raise ValueError(f"dataset meta names schema {meta['schema']!r}; this writer writes {SCHEMA!r}")
+    meta = {"schema": SCHEMA, **meta}
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "meta.json").write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
+    tables = {"objects": dataset.objects, "datapoints": dataset.datapoints, "calibration": dataset.calibration}
+    for name, table in tables.items():
+        plain, gz = folder / f"{name}.csv", folder / f"{name}.csv.gz"
+        target, stale = (gz, plain) if name in packed else (plain, gz)
+        if stale.exists():
+            stale.unlink()
+        if table is None:
+            if target.exists():
+                target.unlink()
+            continue
+        _write_csv(table, name, target)
+    return folder
