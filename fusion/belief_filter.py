@@ -1,0 +1,142 @@
+"""Live filter: one datapoint row at a time, for sensors streaming in.
+
+``BeliefFilter.step(row)`` performs exactly the batched replay's step (same pure
+functions, same evidence weighting), so a recording replayed row by row here and
+in :func:`fusion.replay.replay` gives the same beliefs (tested to 1e-9).
+"""
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping
+
+import numpy as np
+
+from fusion import bayes
+from fusion.calibration import Calibration
+from fusion.config import FilterConfig
+from fusion.model import BFModel
+from fusion.replay import step as filter_step
+from fusion.spatial import MODALITIES, spatial_loglik
+from fusion.speech import ATTRIBUTE_KINDS, KeywordClassifier
+
+_INPUTS = {
+    "head": ("head_x", "head_y", "head_z", "head_roll", "head_pitch", "head_yaw", "head_fixation"),
+    "left": ("left_tip_x", "left_tip_y", "left_tip_z", "left_dir_x", "left_dir_y", "left_dir_z"),
+    "right": ("right_tip_x", "right_tip_y", "right_tip_z", "right_dir_x", "right_dir_y", "right_dir_z"),
+}
+
+
+def _num(v) -> float:
+    if v is None or v == "":
+        return np.nan
+    return float(v)
+
+
+class BeliefFilter:
+    """Belief over one scene's objects, updated row by row.
+
+    Parameters: ``objects`` (objects.csv rows of the scene, dicts), a fitted
+    ``model`` (BFModel, or a TP model exposing ``live_scorer``), the person's
+    fitted ``calibration``, and the ``config``.  ``temporal`` is an optional
+    live temporal-prior scorer with ``observe(t, row, points) -> (N,) log-lik``.
+    """
+
+    def __init__(self, objects, model: BFModel, calibration: Calibration, config: FilterConfig | None = None,
+                 temporal=None):
+        self.objects = list(objects)
+        self.model = model
+        self.calibration = calibration
+        self.config = config or model.config
+        self.temporal = temporal
+
+    def reset(self) -> "BeliefFilter":
+        """Start a new request (all objects candidates again)."""
+        objs = self.objects
+        if not objs:
+            raise ValueError("BeliefFilter needs at least one object")
+        self.object_ids_ = [o["object_id"] for o in objs]
+        self.xy_ = np.array([[float(o["x"]), float(o["y"])] for o in objs])
+        self.attributes_ = {k: np.array([o[k] for o in objs], dtype=object) for k in ATTRIBUTE_KINDS}
+        self.classifier_ = KeywordClassifier.for_scene(*(self.attributes_[k] for k in ATTRIBUTE_KINDS))
+        self.tables_ = {k: self.model.unigram_.table(k, self.attributes_[k]) for k in ATTRIBUTE_KINDS}
+        n = len(objs)
+        self.active_ = np.ones(n, bool)
+        self.log_belief_ = bayes.uniform(self.active_)
+        self.rate_ = bayes.switch_rate(self.config.stay_prob, n, self.config.stay_period_s)
+        self._t = None
+        self._held = np.zeros(n)
+        self._scored: Counter = Counter()
+        self._text = None
+        if self.temporal is not None:
+            self.temporal.reset()
+        return self
+
+    @property
+    def belief(self) -> np.ndarray:
+        return np.exp(self.log_belief_)
+
+    def _points(self, row: Mapping) -> dict[str, np.ndarray]:
+        cols = {c: np.array([_num(row.get(c))]) for m in MODALITIES for c in _INPUTS[m]}
+        pts = {"head": self.calibration.predict("head", cols)[0]}
+        for hand in ("left", "right"):
+            p = self.calibration.predict(hand, cols)[0]
+            if _num(row.get(f"{hand}_pointing")) != 1.0:
+                p = np.array([np.nan, np.nan])
+            pts[hand] = p
+        return pts
+
+    def step(self, row: Mapping) -> np.ndarray:
+        """Fuse one datapoint row (a mapping of datapoints.csv columns; empty or
+        missing fields are unobserved) and return the belief (N,)."""
+        if not hasattr(self, "log_belief_"):
+            self.reset()
+        t = float(row["t"])
+        dt = 0.0 if self._t is None else t - self._t
+        if dt < 0:
+            raise ValueError(f"BeliefFilter.step: t={t} is before the previous row's t={self._t}")
+        cont = self._held * (dt / self.config.evidence_time_s)
+        pts = self._points(row)
+        head = pts["head"]
+        if self.model.config.head_fixations_only and _num(row.get("head_fixation")) != 1.0:
+            head = np.array([np.nan, np.nan])
+        ll = spatial_loglik(head[None], self.xy_, self.model.precision_["head"])[0]
+        for hand in ("left", "right"):
+            ll = ll + spatial_loglik(pts[hand][None], self.xy_, self.model.precision_[hand])[0]
+        disc = self._speech(str(row.get("speech_text") or ""))
+        if self.temporal is not None:
+            disc = disc + self.temporal.observe(t, row, pts)
+        self.log_belief_ = filter_step(self.log_belief_, dt, cont, disc, self.rate_, self.active_)
+        self._held = ll
+        self._t = t
+        return self.belief
+
+    def _speech(self, text: str) -> np.ndarray:
+        disc = np.zeros(len(self.object_ids_))
+        if text == self._text:
+            return disc
+        self._text = text
+        now = self.classifier_.attribute_tokens(text)
+        w = self.config.speech_weight
+        for sign, tokens in ((1.0, now - self._scored), (-1.0, self._scored - now)):
+            for (kind, word), count in tokens.items():
+                lp = self.tables_[kind].get(word)
+                if lp is None:
+                    lp = self.model.unigram_.log_prob(kind, word, self.attributes_[kind])
+                disc += sign * count * w * lp
+        self._scored = now
+        disc[np.isnan(disc)] = -np.inf
+        return disc
+
+    def exclude(self, object_id: str) -> np.ndarray:
+        """Remove a wrongly guessed object: its belief stays 0 from now on."""
+        i = self.object_ids_.index(object_id)
+        self.active_[i] = False
+        self.log_belief_ = bayes.exclude(self.log_belief_, i)
+        return self.belief
+
+    def decision(self, threshold: float | None = None) -> tuple[str, float] | None:
+        """(object_id, belief) if an object's belief has reached the threshold."""
+        th = self.config.threshold if threshold is None else threshold
+        b = self.belief
+        i = int(np.argmax(b))
+        return (self.object_ids_[i], float(b[i])) if b[i] >= th else None

@@ -1,0 +1,86 @@
+"""Hyperparameters of the fusion filter, as one frozen dataclass with documented defaults."""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+MODELS = ("bf", "bf+tp", "bf+tp+oa")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Parameters of the Bayes filter and its decisions.
+
+    stay_prob:
+        c of the paper: probability that the intended object stays the same over
+        ``stay_period_s`` seconds, otherwise uniform over the other objects.  The
+        transition is a continuous-time Markov chain so that any row spacing gives
+        the same result (docs/model.md).
+    stay_period_s:
+        The time unit of ``stay_prob`` (1 s).
+    evidence_time_s:
+        Continuous evidence (head, hands) is a log-likelihood per ``evidence_time_s``
+        of observation: a row holding for dt seconds contributes dt / evidence_time_s
+        times its log-likelihood, so 60 Hz and event-sampled rows weigh alike.
+    threshold:
+        Voluntary decision when an object's belief reaches it (0.85, as the paper).
+    unigram_smoothing:
+        Additive (Laplace) smoothing of the unigram speech model.
+    speech_weight:
+        Exponent on the unigram likelihood of each attribute word (1 = plain Bayes).
+    head_fixations_only:
+        Use head rows only while the tracker reports a fixation (default: every
+        observed head row, as the paper's p(h_t | x_t) at every step).
+    min_sigma_m:
+        Floor of the learned spatial standard deviations (metres).
+    tp_window_s:
+        A speech event is scored against the fixations and pointing whose onsets
+        fall within ``tp_window_s`` before it and ``tp_after_s`` after it; the score
+        is applied once the window has closed (causal, usable live).
+    tp_after_s:
+        See ``tp_window_s``.
+    tp_weight:
+        Exponent on the temporal-prior likelihood ratio (1 = plain Bayes).
+    relevance:
+        Relevance factor r of the MAP adaptation (Reynolds et al. 2000).
+    adapt:
+        GMM parameters adapted online: any of "means", "weights", "covariances".
+    """
+
+    stay_prob: float = 0.98
+    stay_period_s: float = 1.0
+    evidence_time_s: float = 1.0
+    threshold: float = 0.85
+    unigram_smoothing: float = 1.0
+    speech_weight: float = 1.0
+    head_fixations_only: bool = False
+    min_sigma_m: float = 0.01
+    tp_window_s: float = 3.0
+    tp_after_s: float = 1.0
+    tp_weight: float = 1.0
+    relevance: float = 16.0
+    adapt: tuple[str, ...] = ("means",)
+
+    def __post_init__(self):
+        positive = ("stay_period_s", "evidence_time_s", "min_sigma_m", "tp_window_s", "relevance")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"FilterConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("unigram_smoothing", "speech_weight", "tp_after_s", "tp_weight"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"FilterConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if not 0.0 < self.stay_prob <= 1.0:
+            raise ValueError(f"FilterConfig.stay_prob must be in (0, 1], got {self.stay_prob!r}")
+        if not 0.0 < self.threshold <= 1.0:
+            raise ValueError(f"FilterConfig.threshold must be in (0, 1], got {self.threshold!r}")
+        bad = set(self.adapt) - {"means", "weights", "covariances"}
+        if bad or "means" not in self.adapt:
+            raise ValueError(
+                f"FilterConfig.adapt must include 'means' and only 'means', 'weights', 'covariances'; got {self.adapt!r}"
+            )
+
+    def replace(self, **changes) -> "FilterConfig":
+        known = {f.name for f in fields(self)}
+        unknown = set(changes) - known
+        if unknown:
+            raise ValueError(f"unknown FilterConfig field(s): {', '.join(sorted(unknown))}")
+        return FilterConfig(**{**{f.name: getattr(self, f.name) for f in fields(self)}, **changes})

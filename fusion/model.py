@@ -1,0 +1,128 @@
+"""The BF model: what is learned from training participants, and the evidence it
+feeds the filter.
+
+Learned (scikit-learn conventions, attributes end in ``_``):
+  precision_  modality -> diagonal precision (2,) of the spatial likelihood
+  unigram_    the speech unigram model
+The temporal prior adds its own evidence on top (fusion.temporal.prior).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fusion import bayes
+from fusion.config import FilterConfig
+from fusion.prepare import ParticipantRequests
+from fusion.replay import ReplayBatch
+from fusion.spatial import MODALITIES, fit_precision, spatial_loglik
+from fusion.speech import UnigramModel
+
+
+class BFModel:
+    """The control condition of the paper: Bayes filter with spatial and speech evidence."""
+
+    def __init__(self, config: FilterConfig = FilterConfig()):
+        self.config = config
+
+    def fit(self, train: list[ParticipantRequests]) -> "BFModel":
+        if not train:
+            raise ValueError("BFModel.fit needs at least one training participant")
+        cfg = self.config
+        self.precision_ = {}
+        for m in MODALITIES:
+            res = []
+            for p in train:
+                tgt_xy = p.objects_xy[np.repeat(p.target, np.diff(p.offsets))]
+                pts = p.points[m]
+                if m == "head" and cfg.head_fixations_only:
+                    pts = np.where(p.fixation[:, None], pts, np.nan)
+                res.append(pts - tgt_xy)
+            self.precision_[m] = fit_precision(np.concatenate(res), cfg.min_sigma_m)
+        pairs = [(p.final_tokens[r], p.target_attributes(r)) for p in train for r in range(len(p.target))]
+        self.unigram_ = UnigramModel(cfg.unigram_smoothing).fit(pairs)
+        self.train_participants_ = [p.participant_id for p in train]
+        return self
+
+    # -- evidence -----------------------------------------------------------------
+    def continuous_loglik(self, part: ParticipantRequests) -> np.ndarray:
+        """(n, N) log-likelihood per row of head and hands (not yet time-weighted)."""
+        cfg = self.config
+        ll = np.zeros((len(part.t), part.n_objects))
+        for m in MODALITIES:
+            pts = part.points[m]
+            if m == "head" and cfg.head_fixations_only:
+                pts = np.where(part.fixation[:, None], pts, np.nan)
+            ll += spatial_loglik(pts, part.objects_xy, self.precision_[m])
+        return ll
+
+    def held_evidence(self, part: ParticipantRequests) -> np.ndarray:
+        """cont[k]: row k-1's continuous log-likelihood weighted by the time it held
+        (t[k] - t[k-1]) / evidence_time_s; 0 at a request's first row."""
+        ll = self.continuous_loglik(part)
+        cont = np.zeros_like(ll)
+        w = part.dt / self.config.evidence_time_s
+        cont[1:] = ll[:-1] * w[1:, None]  # dt is 0 at request starts, so nothing leaks across
+        return cont
+
+    def speech_evidence(self, part: ParticipantRequests) -> np.ndarray:
+        """disc[k]: sum of log p(w | x) over attribute words new at row k, minus
+        those retracted by a revised hypothesis."""
+        n, N = len(part.t), part.n_objects
+        disc = np.zeros((n, N))
+        tables = {k: self.unigram_.table(k, part.attributes[k]) for k in part.attributes}
+        w = self.config.speech_weight
+        for k in range(n):
+            for sign, tokens in ((1.0, part.added[k]), (-1.0, part.removed[k])):
+                for (kind, word), count in tokens.items():
+                    lp = tables[kind].get(word)
+                    if lp is None:
+                        lp = self.unigram_.log_prob(kind, word, part.attributes[kind])
+                    disc[k] += sign * count * w * lp
+        # A retraction of a word that had probability 0 would be -(-inf): treat the
+        # pair as never having happened (the object stays excluded by the add).
+        disc[np.isnan(disc)] = -np.inf
+        return disc
+
+    def batch(self, parts: list[ParticipantRequests], extra_disc: list[np.ndarray] | None = None) -> ReplayBatch:
+        """A ReplayBatch of all requests of ``parts`` (objects padded to the largest scene)."""
+        return build_batch(parts, [self.held_evidence(p) for p in parts],
+                           [self.speech_evidence(p) + (0 if extra_disc is None else extra_disc[i])
+                            for i, p in enumerate(parts)], self.config)
+
+
+def build_batch(parts, conts, discs, config: FilterConfig) -> ReplayBatch:
+    N = max(p.n_objects for p in parts)
+    R = sum(len(p.target) for p in parts)
+    n = sum(len(p.t) for p in parts)
+    cont = np.zeros((n, N))
+    disc = np.zeros((n, N))
+    active = np.zeros((R, N), bool)
+    object_ids = np.full((R, N), "", dtype=object)
+    t = np.empty(n)
+    dt = np.empty(n)
+    offsets = np.zeros(R + 1, np.int64)
+    target = np.empty(R, np.int64)
+    onset = np.empty(R)
+    rate = np.empty(R)
+    pid = np.empty(R, dtype=object)
+    rid = np.empty(R, np.int64)
+    row = 0
+    r0 = 0
+    for p, c, d in zip(parts, conts, discs):
+        m, k = len(p.t), p.n_objects
+        cont[row : row + m, :k] = c
+        disc[row : row + m, :k] = d
+        t[row : row + m] = p.t
+        dt[row : row + m] = p.dt
+        nr = len(p.target)
+        offsets[r0 + 1 : r0 + nr + 1] = row + p.offsets[1:]
+        active[r0 : r0 + nr, :k] = True
+        object_ids[r0 : r0 + nr, :k] = p.object_ids
+        target[r0 : r0 + nr] = p.target
+        onset[r0 : r0 + nr] = p.onset
+        rate[r0 : r0 + nr] = bayes.switch_rate(config.stay_prob, k, config.stay_period_s)
+        pid[r0 : r0 + nr] = p.participant_id
+        rid[r0 : r0 + nr] = p.request_ids
+        row += m
+        r0 += nr
+    return ReplayBatch(pid, rid, offsets, t, dt, cont, disc, active, target, onset, rate, object_ids)

@@ -1,0 +1,212 @@
+"""Batched replay: many requests through the filter at once, with decisions.
+
+Requests are stacked along a batch axis (R, N) and advanced one row per step; a
+request that has ended or been resolved simply stops changing.  Per step k the
+filter does, for every live request (Strang splitting of the continuous-time
+filter, docs/model.md):
+
+    predict(dt/2); update(held continuous evidence); predict(dt/2);
+    update(discrete evidence of row k); decide.
+
+Decisions (the paper's protocol): voluntary when max belief >= threshold, forced
+at the last row of a request.  A wrong guess excludes that object (its belief
+stays 0), the belief is renormalised and replay goes on from the next row.  The
+first attempt of this multiple-attempt replay is exactly the first-attempt
+protocol, so one replay serves both.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from fusion import bayes
+
+
+@dataclass
+class ReplayBatch:
+    """Everything the filter needs for a set of requests, rows concatenated.
+
+    offsets (R+1,) delimit request rows; dt[k] = t[k] - t[k-1] within a request (0
+    at a request's first row); cont[k] is the continuous evidence held over the
+    interval that ends at row k (already weighted by its duration); disc[k] the
+    discrete evidence (speech words, temporal priors) arriving at row k; active
+    (R, N) marks real objects (padding is False); target (R,) the slot of the
+    target; onset (R,) the speech onset time; rate the chain's switch rate per
+    request (1/s).
+    """
+
+    participant_id: np.ndarray
+    request_id: np.ndarray
+    offsets: np.ndarray
+    t: np.ndarray
+    dt: np.ndarray
+    cont: np.ndarray
+    disc: np.ndarray
+    active: np.ndarray
+    target: np.ndarray
+    onset: np.ndarray
+    rate: np.ndarray
+    object_ids: np.ndarray  # (R, N) str, '' for padding
+
+    def __len__(self) -> int:
+        return len(self.target)
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+    def with_disc(self, extra: np.ndarray) -> "ReplayBatch":
+        """A copy whose discrete evidence has ``extra`` added (same shape)."""
+        out = ReplayBatch(**{k: getattr(self, k) for k in self.__dataclass_fields__})
+        out.disc = self.disc + extra
+        return out
+
+
+@dataclass
+class Attempts:
+    """Every guess made, in order: request index, time, object slot, belief,
+    voluntary or forced, right or wrong."""
+
+    request: list = field(default_factory=list)
+    t: list = field(default_factory=list)
+    slot: list = field(default_factory=list)
+    belief: list = field(default_factory=list)
+    voluntary: list = field(default_factory=list)
+    correct: list = field(default_factory=list)
+
+    def add(self, r, t, slot, belief, voluntary, correct):
+        self.request.append(int(r))
+        self.t.append(float(t))
+        self.slot.append(int(slot))
+        self.belief.append(float(belief))
+        self.voluntary.append(bool(voluntary))
+        self.correct.append(bool(correct))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            "request": np.asarray(self.request, dtype=np.int64),
+            "t": np.asarray(self.t, dtype=float),
+            "slot": np.asarray(self.slot, dtype=np.int64),
+            "belief": np.asarray(self.belief, dtype=float),
+            "voluntary": np.asarray(self.voluntary, dtype=bool),
+            "correct": np.asarray(self.correct, dtype=bool),
+        }
+
+
+@dataclass
+class ReplayResult:
+    """Per-request outcomes of both protocols plus the attempt log."""
+
+    attempts: dict[str, np.ndarray]
+    first_correct: np.ndarray
+    first_time: np.ndarray  # s from speech onset (>= 0)
+    first_voluntary: np.ndarray
+    multi_correct: np.ndarray
+    multi_time: np.ndarray
+    n_attempts: np.ndarray
+    final_belief: np.ndarray  # (R, N) probabilities at the end of each request
+
+
+def step(log_b, dt, cont, disc, rate, active):
+    """One filter step for a batch (the pure-function composition used everywhere)."""
+    half = 0.5 * dt
+    log_b = bayes.predict(log_b, half, rate, active)
+    log_b = bayes.update(log_b, cont)
+    log_b = bayes.predict(log_b, half, rate, active)
+    return bayes.update(log_b, disc)
+
+
+def replay(
+    batch: ReplayBatch,
+    threshold: float = 0.85,
+    busy_time: Callable[[int, int], float] | None = None,
+    record_beliefs: bool = False,
+) -> ReplayResult | tuple[ReplayResult, np.ndarray]:
+    """Replay every request of ``batch`` with the multiple-attempt protocol.
+
+    ``busy_time(r, slot)``, if given, is how long the robot is busy after a wrong
+    guess of request r (planning plus showing the preview): no new voluntary
+    decision is taken before it has passed, though evidence keeps being fused.
+    With ``record_beliefs`` the (n_rows, N) beliefs after each row are returned too.
+    """
+    R, N = batch.active.shape
+    lengths = batch.lengths
+    starts = batch.offsets[:-1]
+    active = batch.active.copy()
+    log_b = bayes.uniform(active)
+    rate = np.asarray(batch.rate, dtype=float)
+    done = lengths == 0
+    blocked_until = np.full(R, -np.inf)
+    attempts = Attempts()
+    beliefs = np.zeros((len(batch.t), N)) if record_beliefs else None
+    max_len = int(lengths.max()) if R else 0
+    rows_r = np.arange(R)
+    for k in range(max_len):
+        live = (~done) & (k < lengths)
+        if not live.any():
+            break
+        idx = np.flatnonzero(live)
+        rows = starts[idx] + k
+        lb = step(log_b[idx], batch.dt[rows], batch.cont[rows], batch.disc[rows], rate[idx], active[idx])
+        log_b[idx] = lb
+        prob = np.exp(lb)
+        if record_beliefs:
+            beliefs[rows] = prob
+        best = np.argmax(prob, axis=1)
+        pbest = prob[np.arange(len(idx)), best]
+        t_now = batch.t[rows]
+        is_last = k == lengths[idx] - 1
+        vol = (pbest >= threshold) & (t_now >= blocked_until[idx])
+        for j in np.flatnonzero(vol | is_last):
+            r = idx[j]
+            if vol[j]:
+                slot = int(best[j])
+                ok = slot == batch.target[r]
+                attempts.add(r, t_now[j], slot, pbest[j], True, ok)
+                if ok:
+                    done[r] = True
+                    continue
+                log_b[r] = bayes.exclude(log_b[r], slot)
+                active[r, slot] = False
+                if busy_time is not None:
+                    blocked_until[r] = t_now[j] + float(busy_time(r, slot))
+            if is_last[j] and not done[r]:
+                p = np.exp(log_b[r])
+                if not active[r].any():
+                    done[r] = True
+                    continue
+                p = np.where(active[r], p, -1.0)
+                slot = int(np.argmax(p))
+                attempts.add(r, t_now[j], slot, p[slot], False, slot == batch.target[r])
+                done[r] = True
+    arr = attempts.arrays()
+    result = _summarise(arr, batch, R, np.exp(log_b))
+    del rows_r
+    return (result, beliefs) if record_beliefs else result
+
+
+def _summarise(arr, batch: ReplayBatch, R: int, final_belief) -> ReplayResult:
+    first_correct = np.zeros(R, bool)
+    first_time = np.full(R, np.nan)
+    first_vol = np.zeros(R, bool)
+    multi_correct = np.zeros(R, bool)
+    multi_time = np.full(R, np.nan)
+    n_attempts = np.zeros(R, np.int64)
+    order = np.argsort(arr["request"], kind="stable")
+    req = arr["request"][order]
+    if len(req):
+        bounds = np.flatnonzero(np.r_[True, req[1:] != req[:-1], True])
+        for a, b in zip(bounds[:-1], bounds[1:]):
+            rows = order[a:b]
+            r = req[a]
+            n_attempts[r] = b - a
+            first = rows[0]
+            first_correct[r] = arr["correct"][first]
+            first_vol[r] = arr["voluntary"][first]
+            first_time[r] = max(0.0, arr["t"][first] - batch.onset[r])
+            last = rows[-1]
+            multi_correct[r] = arr["correct"][rows].any()
+            multi_time[r] = max(0.0, arr["t"][last] - batch.onset[r])
+    return ReplayResult(arr, first_correct, first_time, first_vol, multi_correct, multi_time, n_attempts, final_belief)

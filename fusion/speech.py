@@ -1,0 +1,161 @@
+"""Speech: keyword classification, incremental hypotheses, the unigram model.
+
+Words are classified as *attribute* (a colour, shape or size value of the scene,
+or a synonym of one), *deictic* ("this", "that", "here", "there", ...) or *other*.
+Only attribute words carry identity evidence: the unigram model scores each of
+them by p(w | x), where x enters through its value of that word's attribute kind
+(docs/model.md).  Deictic words and speech onset matter to the temporal prior.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+ATTRIBUTE_KINDS = ("colour", "shape", "size")
+CLASSES = ("attribute", "deictic", "other")
+
+
+def _vocabulary():
+    # Imported lazily: the canonical tables live in fusion.vocabulary, shared with
+    # the simulator.
+    from fusion import vocabulary
+
+    return vocabulary
+
+
+@dataclass(frozen=True)
+class Keyword:
+    """A recognised keyword: its class, canonical form and, for attributes, kind."""
+
+    word: str
+    cls: str
+    canonical: str = ""
+    kind: str = ""
+
+
+class KeywordClassifier:
+    """Dictionary-based classifier for one scene.
+
+    The attribute vocabulary is the scene's colour, shape and size values plus
+    the synonym table of :mod:`fusion.vocabulary` (only synonyms whose canonical
+    value occurs in the scene count).
+    """
+
+    def __init__(self, objects_attributes: dict[str, list[str]]):
+        self.objects_attributes = objects_attributes
+
+    @classmethod
+    def for_scene(cls, colour, shape, size) -> "KeywordClassifier":
+        return cls({"colour": list(colour), "shape": list(shape), "size": list(size)})
+
+    def _lookup(self) -> dict[str, tuple[str, str]]:
+        cached = getattr(self, "_table", None)
+        if cached is not None:
+            return cached
+        voc = _vocabulary()
+        table: dict[str, tuple[str, str]] = {}
+        for kind in ATTRIBUTE_KINDS:
+            for value in set(self.objects_attributes.get(kind, ())):
+                table[value] = (value, kind)
+        for word, value in voc.SYNONYMS.items():
+            for kind in ATTRIBUTE_KINDS:
+                if value in set(self.objects_attributes.get(kind, ())):
+                    table.setdefault(word, (value, kind))
+        self._table = table
+        self._deictic = frozenset(voc.DEICTIC_WORDS)
+        return table
+
+    def classify(self, word: str) -> Keyword:
+        table = self._lookup()
+        if word in table:
+            value, kind = table[word]
+            return Keyword(word, "attribute", value, kind)
+        if word in self._deictic:
+            return Keyword(word, "deictic", word)
+        return Keyword(word, "other")
+
+    def attribute_tokens(self, text: str) -> Counter:
+        """Multiset of (kind, canonical value) attribute tokens in a hypothesis."""
+        table = self._lookup()
+        return Counter(table[w][::-1] for w in text.split() if w in table)
+
+    def deictic_count(self, text: str) -> int:
+        self._lookup()
+        return sum(1 for w in text.split() if w in self._deictic)
+
+
+def hypothesis_changes(texts, classifier: KeywordClassifier):
+    """Per row of a request, the attribute tokens added and removed relative to
+    everything already scored.
+
+    Each word is scored once although hypotheses repeat it; a revision that drops
+    or replaces an earlier word retracts that word's evidence ("score what
+    changed").  Returns two lists of Counters (added, removed), one per row.
+    """
+    scored: Counter = Counter()
+    added, removed = [], []
+    previous = None
+    for text in texts:
+        if text == previous:
+            added.append(Counter())
+            removed.append(Counter())
+            continue
+        previous = text
+        now = classifier.attribute_tokens(text)
+        added.append(now - scored)
+        removed.append(scored - now)
+        scored = now
+    return added, removed
+
+
+class UnigramModel:
+    """p(w | x) for attribute words, learned from training requests.
+
+    For an attribute word of kind k (canonical value w) and an object whose value
+    of kind k is v:  p(w | x) = (n_k(w, v) + alpha) / (N_k(v) + alpha |V_k|),
+    where n_k(w, v) counts the kind-k words w recognised in training requests whose
+    target has value v, N_k(v) their total, and V_k the kind-k vocabulary.
+    """
+
+    def __init__(self, smoothing: float = 1.0):
+        self.smoothing = smoothing
+
+    def fit(self, requests) -> "UnigramModel":
+        """``requests``: iterable of (final attribute-token Counter, target attribute
+        dict {kind: value}) pairs from the training participants."""
+        if self.smoothing < 0:
+            raise ValueError(f"smoothing must be >= 0, got {self.smoothing}")
+        counts: dict[str, Counter] = {k: Counter() for k in ATTRIBUTE_KINDS}
+        vocab: dict[str, set] = {k: set() for k in ATTRIBUTE_KINDS}
+        n_requests = 0
+        for tokens, target in requests:
+            n_requests += 1
+            for kind in ATTRIBUTE_KINDS:
+                vocab[kind].add(target[kind])
+            for (kind, word), n in tokens.items():
+                counts[kind][(word, target[kind])] += n
+                vocab[kind].add(word)
+        self.counts_ = counts
+        self.vocabulary_ = {k: sorted(v) for k, v in vocab.items()}
+        self.n_requests_ = n_requests
+        return self
+
+    def log_prob(self, kind: str, word: str, values: np.ndarray) -> np.ndarray:
+        """log p(w | x) for each object, given the objects' values of ``kind``."""
+        counts = self.counts_[kind]
+        vocab = set(self.vocabulary_[kind]) | {word} | set(values.tolist())
+        alpha = self.smoothing
+        out = np.empty(len(values))
+        for i, v in enumerate(values):
+            total = sum(n for (w, vv), n in counts.items() if vv == v)
+            num = counts.get((word, v), 0) + alpha
+            den = total + alpha * len(vocab)
+            out[i] = np.log(num / den) if num > 0 else -np.inf
+        return out
+
+    def table(self, kind: str, values: np.ndarray) -> dict[str, np.ndarray]:
+        """log p(w | x) for every word of the kind's vocabulary (fast lookups)."""
+        words = set(self.vocabulary_[kind]) | set(values.tolist())
+        return {w: self.log_prob(kind, w, values) for w in sorted(words)}

@@ -1,0 +1,186 @@
+"""The pure filter functions and the batched replay against independent references:
+dense transition matrices and filterpy.discrete_bayes.update, per row."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from filterpy.discrete_bayes import update as fp_update
+
+from fusion import bayes
+from fusion.config import FilterConfig
+from fusion.replay import ReplayBatch, replay
+
+
+def _dense_predict(b, dt, rate, active):
+    return bayes.transition_matrix(dt, rate, active) @ b
+
+
+def test_predict_matches_dense_transition_and_stays_normalised(rng):
+    n = 7
+    active = np.ones(n, bool)
+    active[[2, 5]] = False
+    b = rng.random(n) * active
+    b /= b.sum()
+    rate = bayes.switch_rate(0.9, n)
+    for dt in (0.0, 0.017, 0.5, 3.0):
+        with np.errstate(divide="ignore"):
+            got = np.exp(bayes.predict(np.log(b), dt, rate, active))
+        want = _dense_predict(b, dt, rate, active)
+        np.testing.assert_allclose(got, want, atol=1e-12)
+        assert got[~active].max() == 0.0
+        assert got.sum() == pytest.approx(1.0, abs=1e-12)
+
+
+def test_transition_is_a_semigroup_so_row_spacing_does_not_matter(rng):
+    # P(a) P(b) == P(a + b): sixty 1/60 s steps equal one 1 s step.
+    active = np.ones(16, bool)
+    rate = bayes.switch_rate(0.95, 16)
+    b = rng.dirichlet(np.ones(16))
+    many = np.log(b)
+    for _ in range(60):
+        many = bayes.predict(many, 1 / 60, rate, active)
+    once = bayes.predict(np.log(b), 1.0, rate, active)
+    np.testing.assert_allclose(np.exp(many), np.exp(once), atol=1e-12)
+
+
+def test_stay_probability_over_one_period_is_c():
+    n = 16
+    rate = bayes.switch_rate(0.8, n, period_s=1.0)
+    P = bayes.transition_matrix(1.0, rate, np.ones(n, bool))
+    np.testing.assert_allclose(np.diag(P), 0.8)
+    np.testing.assert_allclose(P.sum(axis=0), 1.0)
+    off = P[~np.eye(n, dtype=bool)]
+    np.testing.assert_allclose(off, 0.2 / (n - 1))
+
+
+def test_stay_prob_at_or_below_uniform_is_refused():
+    with pytest.raises(ValueError, match="must exceed 1/N"):
+        bayes.switch_rate(0.05, 16)
+
+
+def test_update_matches_filterpy(rng):
+    for _ in range(20):
+        n = rng.integers(1, 20)
+        prior = rng.dirichlet(np.ones(n))
+        lik = rng.random(n) * 3
+        got = np.exp(bayes.update(np.log(prior), np.log(lik)))
+        np.testing.assert_allclose(got, fp_update(lik, prior.copy()), atol=1e-12)
+
+
+def test_all_zero_likelihood_leaves_belief_unchanged_and_never_nan():
+    prior = np.log(np.array([0.2, 0.3, 0.5]))
+    out = bayes.update(prior, np.full(3, -np.inf))
+    assert not np.isnan(out).any()
+    np.testing.assert_array_equal(out, prior)
+    # Zero likelihood only where the belief is already zero: also no information.
+    with np.errstate(divide="ignore"):
+        prior2 = np.log(np.array([0.0, 0.4, 0.6]))
+        out2 = bayes.update(prior2, np.log(np.array([1.0, 0.0, 0.0])))
+    assert np.all(np.isfinite(out2[1:])) and not np.isnan(out2).any()
+    np.testing.assert_allclose(np.exp(out2), [0.0, 0.4, 0.6])
+
+
+def test_excluded_object_stays_zero_through_predict_and_update(rng):
+    b = np.log(rng.dirichlet(np.ones(5)))
+    b = bayes.exclude(b, 3)
+    active = np.isfinite(b)
+    rate = bayes.switch_rate(0.9, 5)
+    for _ in range(10):
+        b = bayes.predict(b, 0.7, rate, active)
+        b = bayes.update(b, rng.normal(size=5) * 5)
+        assert np.exp(b[3]) == 0.0
+        assert np.exp(b).sum() == pytest.approx(1.0)
+
+
+def test_one_object_and_all_but_one_excluded():
+    one = bayes.uniform(np.array([True]))
+    assert np.exp(bayes.predict(one, 2.0, bayes.switch_rate(0.9, 1), np.array([True])))[0] == 1.0
+    b = np.log(np.full(4, 0.25))
+    for i in (0, 1, 2):
+        b = bayes.exclude(b, i)
+    active = np.isfinite(b)
+    b = bayes.predict(b, 5.0, bayes.switch_rate(0.9, 4), active)
+    np.testing.assert_allclose(np.exp(b), [0, 0, 0, 1])
+
+
+def _random_batch(rng, R=6, N=5, max_len=30, zero_rows=True):
+    lengths = rng.integers(1, max_len, size=R)
+    offsets = np.r_[0, np.cumsum(lengths)]
+    n = offsets[-1]
+    t = np.concatenate([np.cumsum(rng.exponential(0.6, size=m)) - 0.5 for m in lengths])
+    dt = np.zeros(n)
+    for r in range(R):
+        a, b = offsets[r], offsets[r + 1]
+        dt[a + 1 : b] = np.diff(t[a:b])
+    cont = rng.normal(scale=0.6, size=(n, N))
+    disc = np.where(rng.random((n, N)) < 0.2, rng.normal(scale=1.5, size=(n, N)), 0.0)
+    if zero_rows:
+        disc[rng.random(n) < 0.05] = -np.inf  # all likelihoods zero
+    Ns = rng.integers(1, N + 1, size=R)
+    active = np.arange(N)[None, :] < Ns[:, None]
+    target = np.array([rng.integers(0, k) for k in Ns])
+    cfg = FilterConfig(stay_prob=0.9)
+    rate = np.array([bayes.switch_rate(cfg.stay_prob, k) for k in Ns])
+    return ReplayBatch(
+        np.array([f"p{r}" for r in range(R)], dtype=object), np.arange(R), offsets, t, dt, cont, disc, active,
+        target, rng.uniform(0, 1, R), rate, np.full((R, N), "o", dtype=object),
+    )
+
+
+def _reference_replay(batch: ReplayBatch, threshold: float):
+    """Per-row reference: dense transitions and filterpy's update, the paper's
+    protocol written out plainly."""
+    R, N = batch.active.shape
+    beliefs = np.zeros((len(batch.t), N))
+    attempts = []
+    for r in range(R):
+        active = batch.active[r].copy()
+        b = active / active.sum()
+        for k in range(batch.offsets[r], batch.offsets[r + 1]):
+            P = bayes.transition_matrix(batch.dt[k] / 2, batch.rate[r], active)
+            for lik_log in (batch.cont[k], batch.disc[k]):
+                b = P @ b
+                lik = np.exp(lik_log)
+                if (lik * b).sum() > 0:
+                    b = fp_update(lik, b.copy())
+            beliefs[k] = b
+            last = k == batch.offsets[r + 1] - 1
+            i = int(np.argmax(b))
+            if b[i] >= threshold:
+                attempts.append((r, k, i, True, i == batch.target[r]))
+                if i == batch.target[r]:
+                    break
+                active[i] = False
+                b = b * active
+                b = b / b.sum() if b.sum() > 0 else b
+            if last:
+                if active.any():
+                    j = int(np.argmax(np.where(active, b, -1)))
+                    attempts.append((r, k, j, False, j == batch.target[r]))
+                break
+    return beliefs, attempts
+
+
+def test_batched_replay_agrees_with_filterpy_reference(rng):
+    for trial in range(5):
+        batch = _random_batch(rng)
+        for threshold in (0.85, 0.6):
+            res, beliefs = replay(batch, threshold=threshold, record_beliefs=True)
+            ref_b, ref_att = _reference_replay(batch, threshold)
+            order = np.argsort(res.attempts["request"], kind="stable")  # replay logs in time order
+            got_att = [(int(res.attempts["request"][j]), int(res.attempts["slot"][j]),
+                        bool(res.attempts["voluntary"][j]), bool(res.attempts["correct"][j])) for j in order]
+            want_att = [(r, i, bool(v), bool(c)) for (r, k, i, v, c) in ref_att]
+            assert got_att == want_att
+            # Beliefs agree on every row the reference visited (before its decisions).
+            for (r, k, i, v, c) in ref_att:
+                a = batch.offsets[r]
+                np.testing.assert_allclose(beliefs[a : k + 1], ref_b[a : k + 1], atol=1e-9)
+
+
+def test_replay_never_produces_nan(rng):
+    batch = _random_batch(rng, zero_rows=True)
+    batch.cont[:] = -np.inf
+    res, beliefs = replay(batch, record_beliefs=True)
+    assert not np.isnan(beliefs).any()
+    assert (res.n_attempts >= 1).all()
