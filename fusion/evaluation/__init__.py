@@ -1,0 +1,1 @@
+"""Leave-one-participant-out evaluation of BF, BF+TP and BF+TP+OA."""

@@ -1,0 +1,96 @@
+"""The fold runner: everything learned is fit on the other participants only.
+
+``prepare`` does the fold-independent work once (each participant calibrated on
+their own calibration data, keyword changes, lag vectors); ``run_fold`` fits the
+models on all participants but the held-out one and replays the held-out
+person's requests in the order performed.  Folds are independent, so they can run
+in any order, in parallel, or on a cluster, with identical results.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fusion.calibration import CalibrationConfig
+from fusion.config import MODELS, FilterConfig
+from fusion.data import Dataset
+from fusion.model import BFModel
+from fusion.prepare import ParticipantRequests, prepare_participant
+from fusion.replay import ReplayResult, replay
+from fusion.temporal.features import TimingFeatures, timing_features
+from fusion.temporal.prior import TPModel
+
+
+@dataclass
+class Prepared:
+    parts: list[ParticipantRequests]
+    feats: list[TimingFeatures]
+
+    @property
+    def participants(self) -> list[str]:
+        return [p.participant_id for p in self.parts]
+
+
+def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
+            calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False) -> Prepared:
+    pids = dataset.participants
+    it = pids
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(pids, desc="calibrate + features", unit="participant", leave=False)
+    parts = [prepare_participant(dataset, pid, calibration_config) for pid in it]
+    feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in parts]
+    return Prepared(parts, feats)
+
+
+def check_models(models) -> tuple[str, ...]:
+    models = tuple(models)
+    bad = [m for m in models if m not in MODELS]
+    if bad or not models:
+        raise ValueError(f"unknown model(s) {', '.join(map(repr, bad)) or '(none)'}; choose from {', '.join(MODELS)}")
+    return models
+
+
+def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig):
+    """Per model, the ReplayBatch of the held-out participant's requests."""
+    models = check_models(models)
+    train_idx = [i for i in range(len(prepared.parts)) if i != held]
+    if not train_idx:
+        raise ValueError("leave-one-participant-out needs at least two participants")
+    train = [prepared.parts[i] for i in train_idx]
+    part, feat = prepared.parts[held], prepared.feats[held]
+    out = {}
+    if "bf" in models and not any(m.startswith("bf+tp") for m in models):
+        out["bf"] = BFModel(config).fit(train).batch([part])
+        return out
+    tp = TPModel(config).fit(train, [prepared.feats[i] for i in train_idx])
+    base = tp.bf_.batch([part])
+    if "bf" in models:
+        out["bf"] = base
+    if "bf+tp" in models:
+        out["bf+tp"] = base.with_disc(tp.tp_evidence(part, feat, adapt=False))
+    if "bf+tp+oa" in models:
+        out["bf+tp+oa"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True))
+    return out
+
+
+def run_fold(prepared: Prepared, held: int, models=MODELS, config: FilterConfig = FilterConfig(),
+             thresholds=None, busy_time=None) -> dict:
+    """{model: {threshold: ReplayResult}} for one held-out participant."""
+    thresholds = [config.threshold] if thresholds is None else list(thresholds)
+    batches = fold_batches(prepared, held, models, config)
+    return {m: {th: replay(b, th, busy_time=busy_time) for th in thresholds} for m, b in batches.items()}
+
+
+def request_outcomes(result: ReplayResult) -> dict[str, np.ndarray]:
+    """Per-request metrics of both protocols from one replay."""
+    return {
+        "first_correct": result.first_correct,
+        "first_time": result.first_time,
+        "first_voluntary": result.first_voluntary,
+        "multi_correct": result.multi_correct,
+        "multi_time": result.multi_time,
+        "n_attempts": result.n_attempts,
+    }

@@ -1,0 +1,171 @@
+"""Events of the temporal prior and the per-object lag vectors.
+
+Events (docs/model.md):
+  * head fixation intervals: maximal runs of rows with head_fixation = 1 and the
+    head observed; pointing intervals per hand: runs with ``*_pointing`` = 1 and
+    the hand tracked.  An interval's onset is the t of its first row.
+  * speech events: the onset (first rising edge of ``speaking``), and each row at
+    which new attribute or deictic words first appear in the hypothesis (words
+    recognised together form one event).
+For a speech event of time T_s, the score is taken at the first row with
+t >= T_s + after (causal: a live filter can do the same), over the intervals
+whose onset lies in [T_s - window, T_s + after].  Each interval belongs to the
+object nearest to its mean mapped point over its rows so far.  For object i and
+modality m, the interval of i with the onset nearest to T_s is paired with the
+event: dT_m = T_s - onset; no such interval leaves dT_m missing (NaN).
+An event whose window has not closed when the request ends is never scored.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+EVENT_TYPES = ("onset", "deictic", "attribute")
+TIMING_MODALITIES = ("head", "left", "right")
+
+
+@dataclass
+class TimingFeatures:
+    """Per speech event of one participant: request r, type, the row where the
+    score is applied, T_s, and X (E, N, 3) lags (dT_h, dT_l, dT_r) per object."""
+
+    request: np.ndarray
+    etype: np.ndarray  # index into EVENT_TYPES
+    row: np.ndarray  # participant-local row index where the event is scored
+    time: np.ndarray
+    X: np.ndarray
+
+    def of_request(self, r: int) -> np.ndarray:
+        return np.flatnonzero(self.request == r)
+
+
+def _runs(flag: np.ndarray, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) row indices of runs of True in flag[a:b]."""
+    f = flag[a:b].astype(np.int8)
+    d = np.diff(np.r_[0, f, 0])
+    return np.flatnonzero(d == 1) + a, np.flatnonzero(d == -1) + a
+
+
+def speech_events(part, r: int) -> list[tuple[int, int]]:
+    """(event type index, row) of the speech events of request r, in row order."""
+    a, b = part.offsets[r], part.offsets[r + 1]
+    out = []
+    spk = part.speaking[a:b]
+    hit = np.flatnonzero(spk)
+    onset_row = a + hit[0] if hit.size else -1
+    for k in range(a, b):
+        if k == onset_row:
+            out.append((0, k))
+        if part.deictic_new[k] > 0:
+            out.append((1, k))
+        if sum(part.added[k].values()) > 0:
+            out.append((2, k))
+    return out
+
+
+def timing_features(part, window_s: float = 3.0, after_s: float = 1.0) -> TimingFeatures:
+    """The lag vectors of every speech event of a participant (vectorised per event)."""
+    N = part.n_objects
+    flags = {"head": part.fixation, "left": part.pointing["left"], "right": part.pointing["right"]}
+    csum = {}
+    for m in TIMING_MODALITIES:
+        p = np.where(flags[m][:, None], part.points[m], 0.0)
+        csum[m] = np.vstack([np.zeros((1, 2)), np.cumsum(p, axis=0)])
+    req, ety, rows, times, Xs = [], [], [], [], []
+    for r in range(len(part.target)):
+        a, b = part.offsets[r], part.offsets[r + 1]
+        if b == a:
+            continue
+        t = part.t[a:b]
+        runs = {m: _runs(flags[m], a, b) for m in TIMING_MODALITIES}
+        for etype, k in speech_events(part, r):
+            ts = part.t[k]
+            j = np.searchsorted(t, ts + after_s, side="left")
+            if j >= b - a:
+                continue  # the window never closes within this request
+            k_score = a + j
+            X = np.full((N, 3), np.nan)
+            for mi, m in enumerate(TIMING_MODALITIES):
+                starts, ends = runs[m]
+                onsets = part.t[starts] if starts.size else np.zeros(0)
+                sel = (onsets >= ts - window_s) & (onsets <= ts + after_s) & (starts <= k_score)
+                if not sel.any():
+                    continue
+                s, e = starts[sel], np.minimum(ends[sel], k_score + 1)
+                mean = (csum[m][e] - csum[m][s]) / (e - s)[:, None]
+                d2 = ((mean[:, None, :] - part.objects_xy[None, :, :]) ** 2).sum(axis=2)
+                owner = np.argmin(d2, axis=1)
+                lag = ts - onsets[sel]
+                for i in np.unique(owner):
+                    li = lag[owner == i]
+                    X[i, mi] = li[np.argmin(np.abs(li))]
+            req.append(r)
+            ety.append(etype)
+            rows.append(k_score)
+            times.append(ts)
+            Xs.append(X)
+    X = np.stack(Xs) if Xs else np.zeros((0, N, 3))
+    return TimingFeatures(np.array(req, np.int64), np.array(ety, np.int64), np.array(rows, np.int64),
+                          np.array(times, float), X)
+
+
+class LiveTimingTracker:
+    """The same lag vectors computed incrementally, one row at a time.
+
+    ``observe(t, fixation, pointing_left, pointing_right, points, speaking,
+    new_deictic, new_attribute)`` returns the list of (event type, X (N, 3)) whose
+    windows close at this row.
+    """
+
+    def __init__(self, objects_xy: np.ndarray, window_s: float = 3.0, after_s: float = 1.0):
+        self.objects_xy = np.asarray(objects_xy, float)
+        self.window_s = window_s
+        self.after_s = after_s
+        self.reset()
+
+    def reset(self):
+        # per modality: list of [onset, sum_xy (2,), count, open]
+        self.runs = {m: [] for m in TIMING_MODALITIES}
+        self.pending: list[tuple[int, float]] = []
+        self.spoke = False
+
+    def observe(self, t, flags: dict, points: dict, speaking: bool, new_deictic: bool, new_attribute: bool):
+        for m in TIMING_MODALITIES:
+            runs = self.runs[m]
+            on = bool(flags[m])
+            if on:
+                if runs and runs[-1][3]:
+                    runs[-1][1] = runs[-1][1] + points[m]
+                    runs[-1][2] += 1
+                else:
+                    runs.append([t, np.array(points[m], float), 1, True])
+            elif runs and runs[-1][3]:
+                runs[-1][3] = False
+        if speaking and not self.spoke:
+            self.pending.append((0, t))
+            self.spoke = True
+        if new_deictic:
+            self.pending.append((1, t))
+        if new_attribute:
+            self.pending.append((2, t))
+        ready = [(e, ts) for e, ts in self.pending if t >= ts + self.after_s]
+        self.pending = [(e, ts) for e, ts in self.pending if t < ts + self.after_s]
+        out = []
+        N = len(self.objects_xy)
+        for etype, ts in ready:
+            X = np.full((N, 3), np.nan)
+            for mi, m in enumerate(TIMING_MODALITIES):
+                best: dict[int, float] = {}
+                for onset, sxy, cnt, _ in self.runs[m]:
+                    if not (ts - self.window_s <= onset <= ts + self.after_s):
+                        continue
+                    mean = sxy / cnt
+                    i = int(np.argmin(((mean[None, :] - self.objects_xy) ** 2).sum(axis=1)))
+                    lag = ts - onset
+                    if i not in best or abs(lag) < abs(best[i]):
+                        best[i] = lag
+                for i, lag in best.items():
+                    X[i, mi] = lag
+            out.append((etype, X))
+        return out

@@ -1,0 +1,159 @@
+"""BF+TP and BF+TP+OA: the temporal prior as extra discrete evidence.
+
+For a speech event of type e scored at row k and each object i with lag vector
+x_i (observed sub-vector of (dT_h, dT_l, dT_r)):
+
+    log L_i = tp_weight * [ log g_e(x_i) - log q_e(x_i) ]
+
+g_e is the GMM of intentional lags (events of the target, labelled on training
+data), q_e a GMM of accidental lags (the same pairing rule applied to every other
+object), both marginalised over the missing entries.  An object with no interval
+in the window gets log L_i = 0.  docs/model.md explains why the likelihood ratio,
+and why presence alone is not scored.
+
+Online adaptation (OA): after each resolved request of the person being served,
+the intentional lag vectors of that request (its target is now known) are added
+to per-event-type MAP sufficient statistics; the next request uses the GMMs
+re-adapted from the population prior (Reynolds et al. 2000).  q_e is not adapted.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from fusion.config import FilterConfig
+from fusion.model import BFModel
+from fusion.prepare import ParticipantRequests
+from fusion.temporal.features import EVENT_TYPES, TimingFeatures
+from fusion.temporal.gmm import TemporalGMM
+
+MAX_BACKGROUND_SAMPLES = 4000
+
+
+class TemporalPriorWarning(UserWarning):
+    """An event type had too few training samples for a prior and is not scored."""
+
+
+def training_samples(parts, feats) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Intentional and accidental lag vectors per event type from labelled requests."""
+    out = {}
+    for e, name in enumerate(EVENT_TYPES):
+        inten, acc = [], []
+        for p, f in zip(parts, feats):
+            sel = np.flatnonzero(f.etype == e)
+            if not sel.size:
+                continue
+            tgt = p.target[f.request[sel]]
+            X = f.X[sel]  # (E, N, 3)
+            inten.append(X[np.arange(len(sel)), tgt])
+            mask = np.ones(X.shape[:2], bool)
+            mask[np.arange(len(sel)), tgt] = False
+            acc.append(X[mask])
+        cat = lambda a: np.concatenate(a) if a else np.zeros((0, 3))  # noqa: E731
+        xi, xa = cat(inten), cat(acc)
+        xi = xi[np.isfinite(xi).any(axis=1)]
+        xa = xa[np.isfinite(xa).any(axis=1)]
+        out[name] = (xi, xa)
+    return out
+
+
+class TPModel:
+    """BF plus the temporal prior; ``adapt=True`` at evidence time gives BF+TP+OA."""
+
+    def __init__(self, config: FilterConfig = FilterConfig(), n_components_range=(1, 2, 3, 4), random_state: int = 0):
+        self.config = config
+        self.n_components_range = n_components_range
+        self.random_state = random_state
+
+    def fit(self, train: list[ParticipantRequests], feats: list[TimingFeatures]) -> "TPModel":
+        if len(train) != len(feats):
+            raise ValueError("TPModel.fit: one TimingFeatures per training participant is needed")
+        self.bf_ = BFModel(self.config).fit(train)
+        rng = np.random.default_rng(self.random_state)
+        self.gmms_: dict[str, TemporalGMM] = {}
+        self.background_: dict[str, TemporalGMM] = {}
+        self.n_samples_: dict[str, tuple[int, int]] = {}
+        for name, (xi, xa) in training_samples(train, feats).items():
+            self.n_samples_[name] = (len(xi), len(xa))
+            if len(xa) > MAX_BACKGROUND_SAMPLES:
+                xa = xa[np.sort(rng.choice(len(xa), MAX_BACKGROUND_SAMPLES, replace=False))]
+            try:
+                g = self._gmm().fit(xi)
+                q = self._gmm().fit(xa)
+            except ValueError as exc:
+                warnings.warn(f"temporal prior for {name!r} events not fitted ({exc}); they are not scored",
+                              TemporalPriorWarning, stacklevel=2)
+                continue
+            self.gmms_[name] = g
+            self.background_[name] = q
+        return self
+
+    def _gmm(self) -> TemporalGMM:
+        return TemporalGMM(self.n_components_range, random_state=self.random_state)
+
+    @property
+    def config_(self) -> FilterConfig:
+        return self.config
+
+    def event_loglik(self, name: str, X: np.ndarray, gmm: TemporalGMM | None = None) -> np.ndarray:
+        """log g/q for lag vectors X (..., 3); 0 where every entry is missing."""
+        g = gmm if gmm is not None else self.gmms_[name]
+        q = self.background_[name]
+        flat = X.reshape(-1, 3)
+        out = np.zeros(len(flat))
+        seen = np.isfinite(flat).any(axis=1)
+        if seen.any():
+            out[seen] = g.score_samples(flat[seen]) - q.score_samples(flat[seen])
+        return self.config.tp_weight * out.reshape(X.shape[:-1])
+
+    def tp_evidence(self, part: ParticipantRequests, feat: TimingFeatures, adapt: bool = False,
+                    history: list | None = None) -> np.ndarray:
+        """(n, N) temporal-prior evidence to add to the discrete evidence.
+
+        With ``adapt``, the GMMs are MAP-adapted to this participant request by
+        request, in the order performed; ``history`` (optional list) receives the
+        adapted GMMs used for each request.
+        """
+        disc = np.zeros((len(part.t), part.n_objects))
+        if not len(feat.request):
+            return disc
+        if not adapt:
+            for e, name in enumerate(EVENT_TYPES):
+                if name not in self.gmms_:
+                    continue
+                sel = np.flatnonzero(feat.etype == e)
+                if sel.size:
+                    np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.X[sel]))
+            return disc
+        from fusion.temporal.map_adapt import MapAdapter
+
+        adapters = {name: MapAdapter(self.gmms_[name], relevance=self.config.relevance, adapt=self.config.adapt)
+                    for name in self.gmms_}
+        current = dict(self.gmms_)
+        for r in range(len(part.target)):
+            sel_r = feat.of_request(r)
+            for e, name in enumerate(EVENT_TYPES):
+                if name not in current:
+                    continue
+                sel = sel_r[feat.etype[sel_r] == e]
+                if sel.size:
+                    np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.X[sel], current[name]))
+            if history is not None:
+                history.append(dict(current))
+            # The request is resolved: its target is known, learn from its intentional lags.
+            changed = False
+            for e, name in enumerate(EVENT_TYPES):
+                if name not in adapters:
+                    continue
+                sel = sel_r[feat.etype[sel_r] == e]
+                if not sel.size:
+                    continue
+                x = feat.X[sel, part.target[r]]
+                x = x[np.isfinite(x).any(axis=1)]
+                if len(x):
+                    adapters[name].accumulate(x)
+                    changed = True
+            if changed:
+                current = {name: adapters[name].adapted() for name in adapters}
+        return disc
