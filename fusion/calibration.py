@@ -18,6 +18,7 @@ scaling), as the paper's gamma refers to.
 """
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass, fields
@@ -26,6 +27,7 @@ from typing import Mapping
 import numpy as np
 from sklearn.exceptions import NotFittedError
 from sklearn.svm import SVR
+from threadpoolctl import ThreadpoolController
 
 MODALITIES: tuple[str, ...] = ("head", "left", "right")
 
@@ -200,6 +202,14 @@ class _KernelMap:
         return cls(np.ascontiguousarray(X[union]), coef, intercept, float(gamma))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
+        if len(X) <= _PREDICT_CHUNK:
+            return self._blocks(X)
+        # The products have inner size 3-6 or output size 2: BLAS threads do
+        # not pay there, and on a busy machine they made predict 2-4x slower.
+        with _blas_controller().limit(limits=1, user_api="blas"):
+            return self._blocks(X)
+
+    def _blocks(self, X: np.ndarray) -> np.ndarray:
         sv, g = self.support_vectors, self.gamma
         sv2 = (sv * sv).sum(axis=1) * g
         sv_scaled = (2.0 * g) * sv.T
@@ -214,6 +224,11 @@ class _KernelMap:
             out[a : a + _PREDICT_CHUNK] = k @ self.coef
         out += self.intercept
         return out
+
+
+@functools.lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()  # inspecting the loaded libraries once; limiting is then ~20 us
 
 
 def _fit_svrs(X: np.ndarray, Y: np.ndarray, config: CalibrationConfig) -> tuple[SVR, SVR]:
