@@ -1,0 +1,696 @@
+"""Full-covariance Gaussian mixture over time lags, with missing entries (NaN).
+
+A temporal prior is a density over x = (dT_h, dT_l, dT_r) (seconds, dT = T_speech -
+T_modality) for one speech-event type.  Rows often miss entries (no left-hand pointing
+near that speech event), so everything here works on the OBSERVED sub-vector of each row:
+
+* Fitting.  Without missing values, scikit-learn's ``GaussianMixture``
+  (``covariance_type="full"``, EM) is used as is.  With missing values, EM for Gaussian
+  mixtures under missing-at-random data (Ghahramani & Jordan 1994): the E-step uses the
+  marginal density of each row's observed sub-vector for the responsibilities and the
+  conditional mean of the missing entries given the observed ones; the M-step adds the
+  conditional covariance of the missing block to the scatter.  It starts from a
+  ``GaussianMixture`` fit on mean-imputed data and follows sklearn's loop exactly
+  (E-step, M-step, stop when the mean log-likelihood changes by less than ``tol``), so on
+  complete data it reproduces sklearn from the same initialisation.
+* Model order by BIC, computed with the observed-data log-likelihood.
+* Scoring marginalises the missing dimensions analytically (sub-vector of the means,
+  sub-matrix of the covariances), vectorised per missingness pattern (at most 2^d).
+
+Rows with every entry missing carry no information: ``fit`` drops them (counted in
+``n_rows_dropped_``) and ``score_samples`` gives them log density 0.0 (log 1).
+"""
+from __future__ import annotations
+
+import math
+import numbers
+import warnings
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from sklearn.base import BaseEstimator, DensityMixin
+from sklearn.exceptions import ConvergenceWarning, NotFittedError
+from sklearn.mixture import GaussianMixture
+
+LOG_2PI = math.log(2.0 * math.pi)
+
+FORMAT = "mrfetch.temporal_gmm"
+FORMAT_VERSION = 1
+
+# Values accepted by GaussianMixture(init_params=...): passed through to the sklearn fit
+# (complete data) or to the sklearn fit that initialises the missing-data EM.
+ALLOWED_INIT_PARAMS = ("kmeans", "k-means++", "random", "random_from_data")
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _check_X(X: Any, where: str, n_features: int | None = None) -> np.ndarray:
+    """2-D float array; NaN means missing, +-inf is an error."""
+    X = np.asarray(X, dtype=float)
+    if X.ndim != 2:
+        raise ValueError(f"{where}: X must be 2-D (n_samples, n_features), got shape {X.shape}")
+    if n_features is not None and X.shape[1] != n_features:
+        raise ValueError(
+            f"{where}: X has {X.shape[1]} features but the model has {n_features}"
+        )
+    if np.isinf(X).any():
+        raise ValueError(f"{where}: X contains +-inf; use NaN for a missing entry")
+    return X
+
+
+def _pattern_codes(observed: np.ndarray) -> np.ndarray:
+    """Bit-code of each row's observed dimensions (bit j set: dimension j observed)."""
+    d = observed.shape[1]
+    if d > 16:
+        raise ValueError(f"temporal GMM: {d} dimensions is more than this supports (16)")
+    codes = np.zeros(observed.shape[0], dtype=np.uint16)  # uint16: radix-sortable
+    for j in range(d):  # column ops: an integer matmul would not use BLAS
+        codes |= observed[:, j].astype(np.uint16) << np.uint16(j)
+    return codes
+
+
+def missingness_groups(observed: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Rows grouped by which dimensions they observe.
+
+    ``observed`` is a bool array (n, d).  Returns ``[(obs_idx, rows), ...]`` with the
+    observed dimension indices and the row indices of each pattern present, leaving out
+    the all-missing pattern.
+    """
+    d = observed.shape[1]
+    codes = _pattern_codes(observed)
+    present = np.flatnonzero(np.bincount(codes, minlength=1 << d))
+    bits = np.arange(d)
+    groups = []
+    for code in present:
+        if code == 0:
+            continue
+        obs_idx = np.flatnonzero((int(code) >> bits) & 1)
+        groups.append((obs_idx, np.flatnonzero(codes == code)))
+    return groups
+
+
+def _precision_cholesky(cov: np.ndarray, where: str) -> np.ndarray:
+    """U with U U^T = inv(cov), stacked over the leading axis (as sklearn stores it)."""
+    try:
+        chol = np.linalg.cholesky(cov)
+    except np.linalg.LinAlgError as exc:
+        raise ValueError(
+            f"{where}: a covariance matrix is not positive definite; increase reg_covar"
+        ) from exc
+    eye = np.broadcast_to(np.eye(cov.shape[-1]), cov.shape)
+    return np.swapaxes(np.linalg.solve(chol, eye), -1, -2)
+
+
+_CHUNK = 4096  # columns per block in _log_gauss: the (k*p, chunk) temporaries stay in cache
+
+
+def _log_gauss(
+    Xo: np.ndarray,
+    means_o: np.ndarray,
+    prec_chol: np.ndarray,
+    offset: np.ndarray | None = None,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """log N(x_o; mu_j, Sigma_j) (+ offset[j]) for every component j and row: (k, m).
+
+    Same arithmetic as sklearn's ``_estimate_log_gaussian_prob`` (y = x U - mu U), with
+    all components in one (k*p, p) x (p, chunk) product per block of rows: batched
+    matmul/einsum miss BLAS on these tiny matrices and whole-array temporaries fall out of
+    cache, each ~5x slower on 1e5 rows; reductions run over leading axes (fast).
+    ``out`` (k, m) may be a view into a larger array."""
+    m, p = Xo.shape
+    k = means_o.shape[0]
+    log_det = np.log(np.diagonal(prec_chol, axis1=-2, axis2=-1)).sum(axis=-1)  # (k,)
+    u_all = np.swapaxes(prec_chol, 1, 2).reshape(k * p, p)  # rows: U_j^T stacked
+    mu_u = np.einsum("kp,kpq->kq", means_o, prec_chol).reshape(k * p, 1)
+    const = log_det - 0.5 * p * LOG_2PI
+    if offset is not None:
+        const = const + offset
+    if out is None:
+        out = np.empty((k, m))
+    for start in range(0, m, _CHUNK):
+        y = u_all @ Xo[start:start + _CHUNK].T
+        y -= mu_u
+        y *= y
+        np.sum(y.reshape(k, p, -1), axis=1, out=out[:, start:start + _CHUNK])
+    out *= -0.5
+    out += const[:, None]
+    return out
+
+
+def _logsumexp_cols(a: np.ndarray) -> np.ndarray:
+    """logsumexp over axis 0 of a (k, n) array (scipy's is slower on these shapes)."""
+    if a.shape[0] == 1:
+        return a[0].copy()
+    top = a.max(axis=0)
+    return np.log(np.exp(a - top).sum(axis=0)) + top
+
+
+def n_free_parameters(n_components: int, n_features: int) -> int:
+    """Free parameters of a full-covariance mixture (the BIC penalty count)."""
+    k, d = n_components, n_features
+    return (k - 1) + k * d + k * d * (d + 1) // 2
+
+
+def _check_mixture_params(weights, means, covariances, where: str):
+    weights = np.asarray(weights, dtype=float)
+    means = np.asarray(means, dtype=float)
+    covariances = np.asarray(covariances, dtype=float)
+    if weights.ndim != 1 or means.ndim != 2 or covariances.ndim != 3:
+        raise ValueError(
+            f"{where}: expected weights (k,), means (k, d), covariances (k, d, d); got "
+            f"{weights.shape}, {means.shape}, {covariances.shape}"
+        )
+    k, d = means.shape
+    if weights.shape != (k,) or covariances.shape != (k, d, d):
+        raise ValueError(
+            f"{where}: inconsistent shapes weights {weights.shape}, means {means.shape}, "
+            f"covariances {covariances.shape}"
+        )
+    for name, arr in (("weights", weights), ("means", means), ("covariances", covariances)):
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{where}: {name} contains non-finite values")
+    if (weights <= 0).any() or abs(weights.sum() - 1.0) > 1e-6:
+        raise ValueError(f"{where}: weights must be positive and sum to 1, got {weights}")
+    if not np.allclose(covariances, np.swapaxes(covariances, 1, 2), rtol=1e-10, atol=1e-12):
+        raise ValueError(f"{where}: covariances must be symmetric")
+    _precision_cholesky(covariances, where)  # raises if not positive definite
+    return weights / weights.sum(), means, covariances
+
+
+# ------------------------------------------------------------------ missing-data EM
+
+
+@dataclass(frozen=True)
+class MissingEMResult:
+    """Outcome of :func:`fit_gmm_missing`.  ``mean_log_likelihood`` is the observed-data
+    log-likelihood per row of the parameters BEFORE the last M-step (sklearn's
+    ``lower_bound_`` convention); the history has one entry per iteration."""
+
+    weights: np.ndarray
+    means: np.ndarray
+    covariances: np.ndarray
+    mean_log_likelihood: float
+    n_iter: int
+    converged: bool
+    mean_log_likelihood_history: tuple[float, ...]
+
+
+def fit_gmm_missing(
+    X: np.ndarray,
+    weights_init: np.ndarray,
+    means_init: np.ndarray,
+    covariances_init: np.ndarray,
+    *,
+    reg_covar: float = 1e-6,
+    max_iter: int = 100,
+    tol: float = 1e-3,
+) -> MissingEMResult:
+    """EM for a full-covariance Gaussian mixture with missing-at-random entries (NaN).
+
+    Every row must observe at least one entry.  Defaults are sklearn's so that, on
+    complete data and from the same initialisation, the result equals
+    ``GaussianMixture(weights_init=..., means_init=..., precisions_init=...)``.
+    Does not warn; check ``converged``.
+    """
+    X = _check_X(X, "fit_gmm_missing")
+    weights, means, covs = _check_mixture_params(
+        weights_init, means_init, covariances_init, "fit_gmm_missing"
+    )
+    n, d = X.shape
+    if means.shape[1] != d:
+        raise ValueError(f"fit_gmm_missing: means have {means.shape[1]} features, X has {d}")
+    observed = ~np.isnan(X)
+    if not observed.any(axis=1).all():
+        raise ValueError("fit_gmm_missing: every row must observe at least one entry")
+    k = weights.shape[0]
+    groups = []
+    for obs, rows in missingness_groups(observed):
+        mis = np.setdiff1d(np.arange(d), obs)
+        groups.append((obs, mis, rows, X[np.ix_(rows, obs)]))
+    # Per component, each row completed with its conditional expectation (E[x | x_o, k]).
+    x_hat = np.broadcast_to(np.nan_to_num(X), (k, n, d)).copy()
+    eye = np.eye(d)
+    eps10 = 10 * np.finfo(float).eps  # sklearn's guard against empty components
+
+    lower_bound = -np.inf
+    history: list[float] = []
+    converged = False
+    n_iter = 0
+    for n_iter in range(1, max_iter + 1):
+        prev = lower_bound
+        # E-step
+        resp = np.empty((n, k))
+        cond_cov_sum = np.zeros((k, d, d))
+        log_norm_total = 0.0
+        for obs, mis, rows, Xo in groups:
+            cov_oo = covs[:, obs][:, :, obs]
+            prec_chol = _precision_cholesky(cov_oo, "fit_gmm_missing")
+            wlp = _log_gauss(Xo, means[:, obs], prec_chol) + np.log(weights)[:, None]
+            log_norm = _logsumexp_cols(wlp)
+            log_norm_total += log_norm.sum()
+            r = np.exp(wlp - log_norm).T
+            resp[rows] = r
+            if mis.size:
+                prec_oo = prec_chol @ np.swapaxes(prec_chol, 1, 2)  # inv(Sigma_oo)
+                cov_om = covs[:, obs][:, :, mis]
+                gain = prec_oo @ cov_om  # (k, p, q): inv(S_oo) S_om
+                cond_cov = covs[:, mis][:, :, mis] - np.swapaxes(cov_om, 1, 2) @ gain
+                r_sum = r.sum(axis=0)
+                for j in range(k):
+                    x_hat[j][np.ix_(rows, mis)] = means[j, mis] + (Xo - means[j, obs]) @ gain[j]
+                    cond_cov_sum[j][np.ix_(mis, mis)] += r_sum[j] * cond_cov[j]
+        lower_bound = log_norm_total / n
+        history.append(lower_bound)
+        # M-step (sklearn's _estimate_gaussian_parameters plus the conditional covariance)
+        nk = resp.sum(axis=0) + eps10
+        means = np.einsum("nk,knd->kd", resp, x_hat) / nk[:, None]
+        covs = np.empty((k, d, d))
+        for j in range(k):
+            diff = x_hat[j] - means[j]
+            covs[j] = (resp[:, j, None] * diff).T @ diff / nk[j]
+            covs[j] += cond_cov_sum[j] / nk[j] + reg_covar * eye
+        weights = nk / n
+        weights /= weights.sum()
+        if abs(lower_bound - prev) < tol:
+            converged = True
+            break
+    return MissingEMResult(
+        weights=weights,
+        means=means,
+        covariances=covs,
+        mean_log_likelihood=float(lower_bound),
+        n_iter=n_iter,
+        converged=converged,
+        mean_log_likelihood_history=tuple(history),
+    )
+
+
+# ----------------------------------------------------------------------- the model
+
+
+@dataclass(frozen=True)
+class DenseRegion:
+    """One mixture component seen as a temporal pattern (for the "patterns" report).
+
+    ``peak_density`` is the component's Gaussian density at its mean,
+    (2 pi)^(-d/2) det(Sigma)^(-1/2); ``score = weight * peak_density`` is the mixture's
+    contribution at that mean, which orders the regions."""
+
+    component: int
+    weight: float
+    mean: tuple[float, ...]
+    std: tuple[float, ...]
+    peak_density: float
+    score: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "component": self.component,
+            "weight": self.weight,
+            "mean": list(self.mean),
+            "std": list(self.std),
+            "peak_density": self.peak_density,
+            "score": self.score,
+        }
+
+
+class TemporalGMM(DensityMixin, BaseEstimator):
+    """Full-covariance GMM over time lags with missing entries; model order by BIC.
+
+    Parameters (stored as given; validated in ``fit``)
+    ----------
+    n_components_range : sequence of int, default (1, 2, 3, 4)
+        Candidate numbers of components; the one with the lowest BIC is kept (ties: the
+        smaller).
+    reg_covar : float, default 1e-3
+        Added to covariance diagonals (s^2): a floor of ~32 ms standard deviation, finer
+        than the recordings' timing (speech-hypothesis updates at ~1.2 Hz) yet enough to
+        stop a component collapsing onto repeated, quantised lags.
+    max_iter : int, default 300
+    tol : float, default 1e-4
+        EM stops when the mean observed-data log-likelihood changes by less than this.
+    n_init : int, default 1
+        Initialisations of the sklearn fit (the best is kept).
+    init_params : str, default "kmeans"
+        One of ``ALLOWED_INIT_PARAMS`` (passed to ``GaussianMixture``).
+    random_state : int or None, default 0
+        Seed for the sklearn initialisation (fixed by default: reproducible).
+    min_samples_per_component : int or None, default None (= n_features + 1)
+        A candidate with k components is tried only if the number of usable rows is at
+        least ``k * min_samples_per_component`` (d + 1 points determine a full d-dim
+        covariance).  Candidates left out are listed in ``skipped_n_components_``; when
+        none is left ``fit`` raises ValueError.
+
+    Attributes (after ``fit`` or ``from_params``)
+    ----------
+    n_features_in_, n_components_ : int
+    weights_ (k,), means_ (k, d), covariances_ (k, d, d) : ndarray
+    bic_ : dict[int, float]
+        BIC (observed-data log-likelihood) of each candidate fitted; {} from from_params.
+    log_likelihood_ : float
+        Total observed-data log-likelihood of the chosen model on the fit rows.
+    n_iter_ : int, converged_ : bool
+    n_samples_fit_ : int    rows used (with at least one observed entry)
+    n_rows_dropped_ : int   rows with every entry missing, dropped
+    skipped_n_components_ : tuple[int, ...]
+    used_missing_em_ : bool  whether the missing-data EM was needed
+    """
+
+    def __init__(
+        self,
+        n_components_range: Sequence[int] = (1, 2, 3, 4),
+        *,
+        reg_covar: float = 1e-3,
+        max_iter: int = 300,
+        tol: float = 1e-4,
+        n_init: int = 1,
+        init_params: str = "kmeans",
+        random_state: int | None = 0,
+        min_samples_per_component: int | None = None,
+    ):
+        self.n_components_range = n_components_range
+        self.reg_covar = reg_covar
+        self.max_iter = max_iter
+        self.tol = tol
+        self.n_init = n_init
+        self.init_params = init_params
+        self.random_state = random_state
+        self.min_samples_per_component = min_samples_per_component
+
+    # ---------------------------------------------------------------- validation
+
+    def _candidates(self) -> list[int]:
+        try:
+            ks = [int(k) for k in self.n_components_range]
+        except TypeError as exc:
+            raise ValueError(
+                f"TemporalGMM: n_components_range must be a sequence of ints, got "
+                f"{self.n_components_range!r}"
+            ) from exc
+        if not ks or any(k < 1 for k in ks):
+            raise ValueError(
+                f"TemporalGMM: n_components_range must be non-empty positive ints, got "
+                f"{self.n_components_range!r}"
+            )
+        return sorted(set(ks))
+
+    def _validate_params(self) -> None:
+        def need(ok: bool, what: str) -> None:
+            if not ok:
+                raise ValueError(f"TemporalGMM: {what}")
+
+        need(isinstance(self.reg_covar, numbers.Real) and self.reg_covar >= 0,
+             f"reg_covar must be >= 0, got {self.reg_covar!r}")
+        need(isinstance(self.max_iter, numbers.Integral) and self.max_iter >= 1,
+             f"max_iter must be an int >= 1, got {self.max_iter!r}")
+        need(isinstance(self.tol, numbers.Real) and self.tol >= 0,
+             f"tol must be >= 0, got {self.tol!r}")
+        need(isinstance(self.n_init, numbers.Integral) and self.n_init >= 1,
+             f"n_init must be an int >= 1, got {self.n_init!r}")
+        need(self.init_params in ALLOWED_INIT_PARAMS,
+             f"init_params must be one of {ALLOWED_INIT_PARAMS}, got {self.init_params!r}")
+        m = self.min_samples_per_component
+        need(m is None or (isinstance(m, numbers.Integral) and m >= 1),
+             f"min_samples_per_component must be None or an int >= 1, got {m!r}")
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "means_"):
+            raise NotFittedError("TemporalGMM is not fitted: call fit() or from_params() first")
+
+    # ---------------------------------------------------------------------- fit
+
+    def _sklearn_gmm(self, k: int) -> GaussianMixture:
+        return GaussianMixture(
+            n_components=k,
+            covariance_type="full",
+            reg_covar=self.reg_covar,
+            max_iter=self.max_iter,
+            tol=self.tol,
+            n_init=self.n_init,
+            init_params=self.init_params,
+            random_state=self.random_state,
+        )
+
+    def _fit_one(self, X: np.ndarray, k: int, has_missing: bool):
+        if not has_missing:
+            gm = self._sklearn_gmm(k).fit(X)  # its ConvergenceWarning is real news: let it out
+            return gm.weights_, gm.means_, gm.covariances_, gm.n_iter_, gm.converged_
+        # Initialise from sklearn on mean-imputed data; only a starting point, so its own
+        # convergence does not matter.
+        imputed = np.where(np.isnan(X), np.nanmean(X, axis=0), X)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gm = self._sklearn_gmm(k).fit(imputed)
+        res = fit_gmm_missing(
+            X, gm.weights_, gm.means_, gm.covariances_,
+            reg_covar=self.reg_covar, max_iter=self.max_iter, tol=self.tol,
+        )
+        if not res.converged:
+            warnings.warn(
+                f"TemporalGMM: missing-data EM with {k} components did not converge in "
+                f"{self.max_iter} iterations (tol={self.tol}); increase max_iter or tol",
+                ConvergenceWarning,
+                stacklevel=3,
+            )
+        return res.weights, res.means, res.covariances, res.n_iter, res.converged
+
+    def fit(self, X, y=None) -> "TemporalGMM":
+        """Fit on X (n, d), NaN = missing.  Rows with every entry missing are dropped."""
+        self._validate_params()
+        candidates = self._candidates()
+        X = _check_X(X, "TemporalGMM.fit")
+        observed = ~np.isnan(X)
+        keep = observed.any(axis=1)
+        n_dropped = int((~keep).sum())
+        X, observed = X[keep], observed[keep]
+        n, d = X.shape
+        if n == 0:
+            raise ValueError("TemporalGMM.fit: no row has an observed entry")
+        empty = np.flatnonzero(~observed.any(axis=0))
+        if empty.size:
+            raise ValueError(
+                f"TemporalGMM.fit: dimension(s) {empty.tolist()} are missing (NaN) in every "
+                "row; nothing can be learned about them (drop the column or add data)"
+            )
+        per = self.min_samples_per_component or d + 1
+        feasible = [k for k in candidates if k * per <= n]
+        if not feasible:
+            raise ValueError(
+                f"TemporalGMM.fit: {n} usable rows, but the smallest candidate "
+                f"({candidates[0]} components) needs at least {candidates[0] * per} "
+                f"(min_samples_per_component={per})"
+            )
+        has_missing = not observed.all()
+        fits = {}
+        bic = {}
+        for k in feasible:
+            w, m, c, n_iter, conv = self._fit_one(X, k, has_missing)
+            ll = float(_weighted_log_prob_sum(X, observed, w, m, c))
+            fits[k] = (w, m, c, n_iter, conv, ll)
+            bic[k] = -2.0 * ll + n_free_parameters(k, d) * math.log(n)
+        best = min(feasible, key=lambda k: (bic[k], k))
+        w, m, c, n_iter, conv, ll = fits[best]
+        self._set_state(w, m, c)
+        self.bic_ = bic
+        self.log_likelihood_ = ll
+        self.n_iter_ = int(n_iter)
+        self.converged_ = bool(conv)
+        self.n_samples_fit_ = int(n)
+        self.n_rows_dropped_ = n_dropped
+        self.skipped_n_components_ = tuple(k for k in candidates if k not in feasible)
+        self.used_missing_em_ = bool(has_missing)
+        return self
+
+    def _set_state(self, weights, means, covariances) -> None:
+        self.weights_ = np.array(weights, dtype=float)
+        self.means_ = np.array(means, dtype=float)
+        self.covariances_ = np.array(covariances, dtype=float)
+        self.n_components_, self.n_features_in_ = self.means_.shape
+        self._marginals: dict[tuple[int, ...], tuple] = {}
+
+    @classmethod
+    def from_params(cls, weights, means, covariances, **params) -> "TemporalGMM":
+        """A fitted model with the given parameters (``params`` go to ``__init__``)."""
+        weights, means, covariances = _check_mixture_params(
+            weights, means, covariances, "TemporalGMM.from_params"
+        )
+        model = cls(**params)
+        model._set_state(weights, means, covariances)
+        model.bic_ = {}
+        model.log_likelihood_ = float("nan")
+        model.n_iter_ = 0
+        model.converged_ = True
+        model.n_samples_fit_ = 0
+        model.n_rows_dropped_ = 0
+        model.skipped_n_components_ = ()
+        model.used_missing_em_ = False
+        return model
+
+    # ------------------------------------------------------------------ scoring
+
+    def _marginal(self, obs_idx: np.ndarray):
+        """(means_o, precision Cholesky of Sigma_oo, log weights) cached per pattern."""
+        key = tuple(int(i) for i in obs_idx)
+        hit = self._marginals.get(key)
+        if hit is None:
+            cov_oo = self.covariances_[:, obs_idx][:, :, obs_idx]
+            hit = (
+                self.means_[:, obs_idx],
+                _precision_cholesky(cov_oo, "TemporalGMM"),
+                np.log(self.weights_),
+            )
+            self._marginals[key] = hit
+        return hit
+
+    def _weighted_log_prob(self, X: np.ndarray):
+        """log w_j + log N(x_o; marginal j) as a (k, n) array whose COLUMNS ARE IN THE ORDER
+        ``order`` (rows grouped by missingness pattern, so each pattern is a contiguous
+        block: fancy-indexed gathers/scatters per pattern cost more than the maths), a
+        mask (in that order) of rows observing anything (all-missing ones are left at 0),
+        and ``order`` itself (None when it is the identity)."""
+        n, d = X.shape
+        observed = ~np.isnan(X)
+        codes = _pattern_codes(observed)
+        counts = np.bincount(codes, minlength=1 << d)
+        present = np.flatnonzero(counts)
+        if present.size == 1:
+            order, Xs = None, X
+        else:
+            # small unsigned codes: numpy's stable sort is a radix sort, O(n)
+            order = np.argsort(codes, kind="stable")
+            Xs = X[order]
+        out = np.zeros((self.n_components_, n))
+        any_obs = np.ones(n, dtype=bool)
+        starts = np.concatenate(([0], np.cumsum(counts[present])))
+        bits = np.arange(d)
+        for code, start, stop in zip(present, starts[:-1], starts[1:]):
+            if code == 0:
+                any_obs[start:stop] = False
+                continue
+            obs_idx = np.flatnonzero((int(code) >> bits) & 1)
+            block = Xs[start:stop]
+            if obs_idx.size < d:
+                block = block[:, obs_idx]
+            means_o, prec_chol, log_w = self._marginal(obs_idx)
+            _log_gauss(block, means_o, prec_chol, offset=log_w, out=out[:, start:stop])
+        return out, any_obs, order
+
+    def score_samples(self, X) -> np.ndarray:
+        """Log density of each row's observed sub-vector (missing dims marginalised).
+
+        Rows with every entry missing get 0.0 (log 1: no information)."""
+        self._check_fitted()
+        X = _check_X(X, "TemporalGMM.score_samples", self.n_features_in_)
+        wlp, any_obs, order = self._weighted_log_prob(X)
+        dens = _logsumexp_cols(wlp)
+        dens[~any_obs] = 0.0
+        if order is None:
+            return dens
+        out = np.empty_like(dens)
+        out[order] = dens
+        return out
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Responsibilities p(k | x_o), shape (n, k), from the observed sub-vector;
+        all-missing rows get the mixture weights."""
+        self._check_fitted()
+        X = _check_X(X, "TemporalGMM.predict_proba", self.n_features_in_)
+        wlp, any_obs, order = self._weighted_log_prob(X)
+        resp = np.exp(wlp - _logsumexp_cols(wlp)).T
+        resp[~any_obs] = self.weights_
+        if order is None:
+            return resp
+        out = np.empty_like(resp)
+        out[order] = resp
+        return out
+
+    def sample(self, n_samples: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
+        """Complete samples (n, d) and their component labels."""
+        self._check_fitted()
+        rng = np.random.default_rng(random_state)
+        labels = rng.choice(self.n_components_, size=int(n_samples), p=self.weights_)
+        chol = np.linalg.cholesky(self.covariances_)
+        z = rng.standard_normal((int(n_samples), self.n_features_in_))
+        X = self.means_[labels] + np.einsum("nij,nj->ni", chol[labels], z)
+        return X, labels
+
+    # ----------------------------------------------------------------- reports
+
+    def densest_regions(self) -> list[DenseRegion]:
+        """Components as temporal patterns, densest first (by weight * peak density)."""
+        self._check_fitted()
+        d = self.n_features_in_
+        _, logdet = np.linalg.slogdet(self.covariances_)
+        peak = np.exp(-0.5 * (d * LOG_2PI + logdet))
+        regions = [
+            DenseRegion(
+                component=i,
+                weight=float(self.weights_[i]),
+                mean=tuple(float(v) for v in self.means_[i]),
+                std=tuple(float(v) for v in np.sqrt(np.diag(self.covariances_[i]))),
+                peak_density=float(peak[i]),
+                score=float(self.weights_[i] * peak[i]),
+            )
+            for i in range(self.n_components_)
+        ]
+        return sorted(regions, key=lambda r: (-r.score, r.component))
+
+    # --------------------------------------------------------------------- JSON
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready state.  A random_state that is not an int or None is stored as None."""
+        self._check_fitted()
+        params = self.get_params()
+        params["n_components_range"] = [int(k) for k in params["n_components_range"]]
+        if not (params["random_state"] is None or isinstance(params["random_state"], numbers.Integral)):
+            params["random_state"] = None
+        return {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "params": params,
+            "weights": self.weights_.tolist(),
+            "means": self.means_.tolist(),
+            "covariances": self.covariances_.tolist(),
+            "bic": {str(k): float(v) for k, v in self.bic_.items()},
+            "log_likelihood": None if math.isnan(self.log_likelihood_) else self.log_likelihood_,
+            "n_iter": self.n_iter_,
+            "converged": self.converged_,
+            "n_samples_fit": self.n_samples_fit_,
+            "n_rows_dropped": self.n_rows_dropped_,
+            "skipped_n_components": list(self.skipped_n_components_),
+            "used_missing_em": self.used_missing_em_,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "TemporalGMM":
+        if data.get("format") != FORMAT or data.get("version") != FORMAT_VERSION:
+            raise ValueError(
+                f"TemporalGMM.from_dict: expected format {FORMAT!r} version {FORMAT_VERSION}, got "
+                f"{data.get('format')!r} version {data.get('version')!r}"
+            )
+        params = dict(data["params"])
+        params["n_components_range"] = tuple(params["n_components_range"])
+        model = cls.from_params(data["weights"], data["means"], data["covariances"], **params)
+        model.bic_ = {int(k): float(v) for k, v in data["bic"].items()}
+        ll = data["log_likelihood"]
+        model.log_likelihood_ = float("nan") if ll is None else float(ll)
+        model.n_iter_ = int(data["n_iter"])
+        model.converged_ = bool(data["converged"])
+        model.n_samples_fit_ = int(data["n_samples_fit"])
+        model.n_rows_dropped_ = int(data["n_rows_dropped"])
+        model.skipped_n_components_ = tuple(int(k) for k in data["skipped_n_components"])
+        model.used_missing_em_ = bool(data["used_missing_em"])
+        return model
+
+
+def _weighted_log_prob_sum(X, observed, weights, means, covs) -> float:
+    """Total observed-data log-likelihood (all rows observe something)."""
+    total = 0.0
+    for obs_idx, rows in missingness_groups(observed):
+        prec_chol = _precision_cholesky(covs[:, obs_idx][:, :, obs_idx], "TemporalGMM")
+        wlp = _log_gauss(X[np.ix_(rows, obs_idx)], means[:, obs_idx], prec_chol)
+        total += _logsumexp_cols(wlp + np.log(weights)[:, None]).sum()
+    return total

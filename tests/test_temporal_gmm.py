@@ -1,0 +1,266 @@
+"""TemporalGMM and the missing-data EM against sklearn, scipy and closed-form facts."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+from scipy.special import logsumexp
+from scipy.stats import multivariate_normal
+from sklearn.mixture import GaussianMixture
+
+from fusion.temporal.gmm import TemporalGMM, fit_gmm_missing, n_free_parameters
+
+MEANS = np.array([[-0.4, 0.1, 0.3], [1.5, 1.2, -0.8]])
+COVS = np.array(
+    [
+        [[0.09, 0.03, 0.0], [0.03, 0.06, 0.01], [0.0, 0.01, 0.05]],
+        [[0.04, -0.01, 0.0], [-0.01, 0.05, 0.0], [0.0, 0.0, 0.08]],
+    ]
+)
+
+
+def two_clusters(rng, n=(300, 200)):
+    return np.vstack(
+        [rng.multivariate_normal(MEANS[j], COVS[j], size=n[j]) for j in range(2)]
+    )
+
+
+def knock_out(rng, X, p):
+    """MCAR missing entries with probability p; every row keeps one observed entry."""
+    X = X.copy()
+    mask = rng.random(X.shape) < p
+    mask[np.arange(len(X)), rng.integers(0, X.shape[1], len(X))] = False
+    X[mask] = np.nan
+    return X
+
+
+def scipy_mixture_logpdf(x, weights, means, covs):
+    """Independent reference: log density of the observed entries of one row."""
+    o = ~np.isnan(x)
+    if not o.any():
+        return 0.0
+    return logsumexp(
+        [
+            math.log(w) + multivariate_normal(m[o], c[np.ix_(o, o)]).logpdf(x[o])
+            for w, m, c in zip(weights, means, covs)
+        ]
+    )
+
+
+# ------------------------------------------------------------ missing-data EM
+
+
+def test_missing_em_equals_sklearn_on_complete_data(rng):
+    X = two_clusters(rng)
+    w0 = np.array([0.4, 0.6])
+    m0 = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, -0.5]])
+    c0 = np.array([np.eye(3) * 0.5, np.eye(3) * 0.3])
+    gm = GaussianMixture(
+        2, covariance_type="full", weights_init=w0, means_init=m0,
+        precisions_init=np.linalg.inv(c0), reg_covar=1e-6, max_iter=200, tol=1e-6,
+    ).fit(X)
+    res = fit_gmm_missing(X, w0, m0, c0, reg_covar=1e-6, max_iter=200, tol=1e-6)
+    assert res.converged and gm.converged_
+    assert res.n_iter == gm.n_iter_
+    np.testing.assert_allclose(res.weights, gm.weights_, atol=1e-6)
+    np.testing.assert_allclose(res.means, gm.means_, atol=1e-6)
+    np.testing.assert_allclose(res.covariances, gm.covariances_, atol=1e-6)
+    assert res.mean_log_likelihood == pytest.approx(gm.lower_bound_, abs=1e-6)
+
+
+def _observed_nll(theta, groups, d):
+    """Negative observed-data log-likelihood of one Gaussian; theta = mean, log-Cholesky.
+    ``groups``: [(observed mask, rows restricted to it)]."""
+    mu = theta[:d]
+    L = np.zeros((d, d))
+    L[np.tril_indices(d)] = theta[d:]
+    L[np.diag_indices(d)] = np.exp(np.diag(L))
+    cov = L @ L.T
+    total = 0.0
+    for o, rows in groups:
+        c = cov[np.ix_(o, o)]
+        diff = rows - mu[o]
+        _, logdet = np.linalg.slogdet(c)
+        maha = np.einsum("ni,ni->n", diff, np.linalg.solve(c, diff.T).T)
+        total += 0.5 * (maha + logdet + o.sum() * math.log(2 * math.pi)).sum()
+    return total
+
+
+def test_missing_em_reaches_observed_data_mle_single_gaussian(rng):
+    d = 3
+    X = knock_out(rng, rng.multivariate_normal(MEANS[0], COVS[0], size=80), 0.3)
+    res = fit_gmm_missing(
+        X, [1.0], [np.nanmean(X, axis=0)], [np.diag(np.nanvar(X, axis=0))],
+        reg_covar=0.0, max_iter=5000, tol=1e-12,
+    )
+    assert res.converged
+    history = np.array(res.mean_log_likelihood_history)
+    assert (np.diff(history) >= -1e-10).all(), "EM must not decrease the likelihood"
+
+    theta0 = np.concatenate([np.nanmean(X, axis=0), np.zeros(d * (d + 1) // 2)])
+    theta0[d:][[0, 2, 5]] = np.log(np.nanstd(X, axis=0))  # diagonal of tril(3) in order
+    obs = ~np.isnan(X)
+    groups = []
+    for pattern in {tuple(r) for r in obs}:
+        o = np.array(pattern)
+        groups.append((o, X[(obs == o).all(axis=1)][:, o]))
+    opt = minimize(_observed_nll, theta0, args=(groups, d), method="BFGS",
+                   options={"gtol": 1e-7, "maxiter": 2000})
+    mu_opt = opt.x[:d]
+    L = np.zeros((d, d))
+    L[np.tril_indices(d)] = opt.x[d:]
+    L[np.diag_indices(d)] = np.exp(np.diag(L))
+    em_nll = -len(X) * TemporalGMM.from_params(
+        res.weights, res.means, res.covariances).score_samples(X).mean()
+    assert em_nll <= opt.fun + 1e-6
+    np.testing.assert_allclose(res.means[0], mu_opt, atol=1e-4)
+    np.testing.assert_allclose(res.covariances[0], L @ L.T, atol=1e-4)
+
+
+def test_fit_with_missing_recovers_the_mixture(rng):
+    X = knock_out(rng, two_clusters(rng, (1200, 800)), 0.35)
+    model = TemporalGMM(n_components_range=(1, 2, 3)).fit(X)
+    assert model.used_missing_em_ and model.converged_
+    assert model.n_components_ == 2
+    order = np.argsort(model.means_[:, 0])
+    np.testing.assert_allclose(model.means_[order], MEANS, atol=0.05)
+    np.testing.assert_allclose(model.covariances_[order], COVS, atol=0.02)
+    np.testing.assert_allclose(np.sort(model.weights_), [0.4, 0.6], atol=0.04)
+    # BIC with the observed-data log-likelihood of each candidate
+    ll = model.score_samples(X).sum()
+    expected = -2 * ll + n_free_parameters(2, 3) * math.log(len(X))
+    assert model.bic_[2] == pytest.approx(expected, rel=1e-10)
+
+
+# -------------------------------------------------------------------- fitting
+
+
+def test_complete_data_fit_is_sklearn_and_bic_matches(rng):
+    X = two_clusters(rng)
+    model = TemporalGMM(n_components_range=(1, 2, 3), reg_covar=1e-4, random_state=3).fit(X)
+    assert not model.used_missing_em_
+    assert set(model.bic_) == {1, 2, 3}
+    for k in (1, 2, 3):
+        gm = GaussianMixture(k, covariance_type="full", reg_covar=1e-4, max_iter=300,
+                             tol=1e-4, random_state=3).fit(X)
+        assert model.bic_[k] == pytest.approx(gm.bic(X), rel=1e-10)
+        if k == 2:
+            ref = gm
+    assert model.n_components_ == 2 == min(model.bic_, key=model.bic_.get)
+    np.testing.assert_array_equal(model.means_, ref.means_)
+    np.testing.assert_array_equal(model.covariances_, ref.covariances_)
+    np.testing.assert_allclose(model.score_samples(X), ref.score_samples(X), atol=1e-10)
+    np.testing.assert_allclose(model.predict_proba(X), ref.predict_proba(X), atol=1e-10)
+    assert model.log_likelihood_ == pytest.approx(ref.score(X) * len(X), rel=1e-12)
+
+
+def test_bic_picks_one_component_for_one_gaussian(rng):
+    X = rng.multivariate_normal(MEANS[1], COVS[1], size=400)
+    assert TemporalGMM().fit(X).n_components_ == 1
+
+
+def test_all_missing_rows_are_dropped(rng):
+    X = knock_out(rng, two_clusters(rng, (60, 40)), 0.2)
+    padded = np.vstack([X[:30], np.full((5, 3), np.nan), X[30:]])
+    a = TemporalGMM(n_components_range=(1, 2)).fit(X)
+    b = TemporalGMM(n_components_range=(1, 2)).fit(padded)
+    assert b.n_rows_dropped_ == 5 and b.n_samples_fit_ == len(X) == a.n_samples_fit_
+    np.testing.assert_allclose(b.means_, a.means_, atol=1e-12)
+    assert b.bic_ == pytest.approx(a.bic_)
+
+
+def test_too_few_samples_skip_candidates_then_raise(rng):
+    X = two_clusters(rng, (5, 5))  # 10 rows, d + 1 = 4 per component
+    model = TemporalGMM().fit(X)
+    assert set(model.bic_) == {1, 2} and model.skipped_n_components_ == (3, 4)
+    with pytest.raises(ValueError, match="usable rows"):
+        TemporalGMM().fit(X[:3])
+    with pytest.raises(ValueError, match="usable rows"):
+        TemporalGMM(n_components_range=(2,), min_samples_per_component=6).fit(X)
+
+
+def test_bad_inputs_raise_clear_errors(rng):
+    X = two_clusters(rng, (20, 20))
+    X[:, 1] = np.nan
+    with pytest.raises(ValueError, match=r"dimension\(s\) \[1\]"):
+        TemporalGMM().fit(X)
+    with pytest.raises(ValueError, match="inf"):
+        TemporalGMM().fit(np.array([[0.0, np.inf, 1.0]] * 10))
+    with pytest.raises(ValueError, match="2-D"):
+        TemporalGMM().fit(np.zeros(10))
+    with pytest.raises(ValueError, match="no row"):
+        TemporalGMM().fit(np.full((4, 3), np.nan))
+    with pytest.raises(ValueError, match="init_params"):
+        TemporalGMM(init_params="magic").fit(two_clusters(rng))
+    with pytest.raises(ValueError, match="n_components_range"):
+        TemporalGMM(n_components_range=()).fit(two_clusters(rng))
+    model = TemporalGMM.from_params([1.0], [[0.0, 0.0, 0.0]], [np.eye(3)])
+    with pytest.raises(ValueError, match="features"):
+        model.score_samples(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="positive definite"):
+        TemporalGMM.from_params([1.0], [[0.0, 0.0]], [[[1.0, 2.0], [2.0, 1.0]]])
+    with pytest.raises(ValueError, match="sum to 1"):
+        TemporalGMM.from_params([0.5, 0.2], [[0.0], [1.0]], [[[1.0]], [[1.0]]])
+
+
+# -------------------------------------------------------------------- scoring
+
+
+def test_score_samples_marginalises_missing_dims_like_scipy(rng):
+    weights = np.array([0.5, 0.3, 0.2])
+    means = rng.normal(size=(3, 3))
+    A = rng.normal(size=(3, 3, 3))
+    covs = A @ np.swapaxes(A, 1, 2) + 0.2 * np.eye(3)
+    model = TemporalGMM.from_params(weights, means, covs)
+    X = rng.normal(size=(160, 3)) * 1.5
+    X[rng.random(X.shape) < 0.4] = np.nan  # all 8 patterns, interleaved
+    X[:4] = np.nan
+    got = model.score_samples(X)
+    want = np.array([scipy_mixture_logpdf(x, weights, means, covs) for x in X])
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+    assert (got[:4] == 0.0).all()
+    # responsibilities from the observed sub-vector; all-missing rows get the weights
+    resp = model.predict_proba(X)
+    np.testing.assert_allclose(resp[:4], np.tile(weights, (4, 1)))
+    x = X[10]
+    o = ~np.isnan(x)
+    if o.any():
+        comp = [w * multivariate_normal(m[o], c[np.ix_(o, o)]).pdf(x[o])
+                for w, m, c in zip(weights, means, covs)]
+        np.testing.assert_allclose(resp[10], np.array(comp) / sum(comp), rtol=1e-10)
+
+
+def test_sample_draws_from_the_mixture(rng):
+    model = TemporalGMM.from_params([0.3, 0.7], MEANS, COVS)
+    X, labels = model.sample(20000, random_state=1)
+    assert abs((labels == 1).mean() - 0.7) < 0.02
+    np.testing.assert_allclose(X[labels == 0].mean(axis=0), MEANS[0], atol=0.02)
+    np.testing.assert_allclose(np.cov(X[labels == 1].T), COVS[1], atol=0.01)
+
+
+def test_densest_regions_sorted_by_weight_times_peak_density():
+    covs = np.array([np.eye(2) * 1.0, np.eye(2) * 0.01, np.eye(2) * 0.25])
+    model = TemporalGMM.from_params([0.6, 0.1, 0.3], [[0, 0], [1, 1], [2, 2]], covs)
+    regions = model.densest_regions()
+    # peaks 1/(2 pi var): 0.6/(2pi) = 0.095, 0.1/(0.02 pi) = 1.59, 0.3/(0.5 pi) = 0.19
+    assert [r.component for r in regions] == [1, 2, 0]
+    top = regions[0]
+    assert top.peak_density == pytest.approx(1 / (2 * math.pi * 0.01))
+    assert top.score == pytest.approx(0.1 / (2 * math.pi * 0.01))
+    assert top.std == pytest.approx((0.1, 0.1)) and top.mean == (1.0, 1.0)
+    assert json.loads(json.dumps(top.to_dict()))["weight"] == pytest.approx(0.1)
+
+
+def test_json_round_trip(rng):
+    X = knock_out(rng, two_clusters(rng, (80, 60)), 0.3)
+    model = TemporalGMM(n_components_range=(1, 2), reg_covar=1e-4).fit(X)
+    back = TemporalGMM.from_dict(json.loads(json.dumps(model.to_dict())))
+    np.testing.assert_array_equal(back.score_samples(X), model.score_samples(X))
+    assert back.bic_ == model.bic_ and back.n_components_ == model.n_components_
+    assert back.get_params() == model.get_params()
+    assert back.used_missing_em_ and back.n_iter_ == model.n_iter_
+    with pytest.raises(ValueError, match="format"):
+        TemporalGMM.from_dict({"format": "other"})
