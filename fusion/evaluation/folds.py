@@ -53,8 +53,9 @@ def check_models(models) -> tuple[str, ...]:
     return models
 
 
-def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig):
-    """Per model, the ReplayBatch of the held-out participant's requests."""
+def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, seed: int = 0):
+    """Per model, the ReplayBatch of the held-out participant's requests
+    (``seed``: the TPModel's random_state)."""
     models = check_models(models)
     train_idx = [i for i in range(len(prepared.parts)) if i != held]
     if not train_idx:
@@ -65,7 +66,7 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig):
     if "bf" in models and not any(m.startswith("bf+tp") for m in models):
         out["bf"] = BFModel(config).fit(train).batch([part])
         return out
-    tp = TPModel(config).fit(train, [prepared.feats[i] for i in train_idx])
+    tp = TPModel(config, random_state=seed).fit(train, [prepared.feats[i] for i in train_idx])
     base = tp.bf_.batch([part])
     if "bf" in models:
         out["bf"] = base
@@ -77,10 +78,10 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig):
 
 
 def run_fold(prepared: Prepared, held: int, models=MODELS, config: FilterConfig = FilterConfig(),
-             thresholds=None, busy_time=None) -> dict:
+             thresholds=None, busy_time=None, seed: int = 0) -> dict:
     """{model: {threshold: ReplayResult}} for one held-out participant."""
     thresholds = [config.threshold] if thresholds is None else list(thresholds)
-    batches = fold_batches(prepared, held, models, config)
+    batches = fold_batches(prepared, held, models, config, seed)
     return {m: {th: replay(b, th, busy_time=busy_time) for th in thresholds} for m, b in batches.items()}
 
 
