@@ -1,0 +1,57 @@
+"""``mrfetch simulate OUT``: write a simulated dataset folder (with truth.json)."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from fusion.simulator.config import SAMPLING_EVENT, SceneConfig, SimulationConfig
+
+
+def sampling_arg(value: str):
+    """'event' or a positive rate in Hz."""
+    if value == SAMPLING_EVENT:
+        return value
+    try:
+        hz = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--sampling must be 'event' or a rate in Hz, got {value!r}") from None
+    if not hz > 0 or hz != hz or hz == float("inf"):
+        raise argparse.ArgumentTypeError(f"--sampling rate must be a positive number of Hz, got {value!r}")
+    return int(hz) if hz.is_integer() else hz
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("out", metavar="OUT", help="dataset folder to write (created if needed)")
+    parser.add_argument("--participants", type=int, default=30, help="number of participants (default 30)")
+    parser.add_argument("--requests", type=int, default=20, help="requests per participant (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0); same seed, same bytes")
+    parser.add_argument("--sampling", type=sampling_arg, default=SAMPLING_EVENT,
+                        help="'event' (a row per speech-hypothesis update and sensor change, default) or a rate in Hz")
+    parser.add_argument("--no-timing-link", dest="timing_link", action="store_false",
+                        help="null check: place intended fixations/pointing independently of speech")
+    parser.add_argument("--objects", type=int, default=16, help="blocks per scene (even, at most 16; default 16)")
+    parser.add_argument("--no-calibration", dest="calibration", action="store_false",
+                        help="do not write calibration.csv")
+    parser.add_argument("--compress", action="store_true", help="write the CSV files gzip-compressed")
+
+
+def run(args: argparse.Namespace) -> int:
+    from fusion.simulator.simulate import simulate_to
+
+    try:
+        cfg = SimulationConfig(participants=args.participants, requests=args.requests, sampling=args.sampling,
+                               timing_link=args.timing_link, calibration=args.calibration,
+                               scene=SceneConfig(n_objects=args.objects))
+        if args.seed < 0:
+            raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        if args.objects % cfg.scene.copies or not 2 <= args.objects <= 16:
+            raise ValueError(f"--objects must be an even number from 2 to 16, got {args.objects}")
+    except ValueError as exc:
+        print(f"mrfetch simulate: error: {exc}", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    folder = simulate_to(args.out, cfg, args.seed, compress=args.compress)
+    print(f"wrote {folder} ({cfg.participants} participants x {cfg.requests} requests, sampling "
+          f"{cfg.sampling}, seed {args.seed}) in {time.perf_counter() - start:.1f} s")
+    return 0

@@ -1,0 +1,234 @@
+"""Every parameter of the participant simulator, in frozen dataclasses.
+
+Units: metres, radians, seconds.  "median/sigma" pairs are log-normal
+distributions (median exp(mu), sigma of the log).  "Beta(a, b)" pairs give the
+population distribution of a person-specific probability.  docs/simulator.md
+explains each group and lists every default in a table.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+# Allowed values, as data.
+SAMPLING_EVENT = "event"
+EVENT_TRIGGERS = ("hypothesis", "speaking_onset", "speaking_offset", "wizard", "fixation_onset",
+                  "fixation_offset", "pointing", "tracking")
+PATTERNS = ("P1", "P2", "P3")
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    n_objects: int = 16  # blocks per participant scene (a multiple of copies, <= 16)
+    copies: int = 2  # identical blocks per (colour, shape, size) type (>= 2: every block has a twin)
+
+
+@dataclass(frozen=True)
+class PersonConfig:
+    """Population distributions of person-specific parameters (fusion.simulator.person)."""
+
+    head_position_sd: tuple[float, float, float] = (0.03, 0.04, 0.03)  # seated head around catalog.PARTICIPANT_HEAD
+    head_bias_sd: float = 0.03  # per-axis table-plane offset of where the head ray lands
+    head_gain_sd: float = 0.08  # gain of the head aim about the table centre, around 1
+    head_noise_median: float = 0.010  # per-sample angular noise sd (rad), log-normal over people
+    head_noise_sigma: float = 0.3
+    hand_bias_sd: float = 0.05  # per-axis table-plane offset of the pointing ray, per hand
+    hand_gain_sd: float = 0.12
+    hand_noise_median: float = 0.025  # per-sample finger-direction noise sd (rad)
+    hand_noise_sigma: float = 0.3
+    p_right_handed: float = 0.88
+    dominant_hand_beta: tuple[float, float] = (17.0, 3.0)  # P(point with the dominant hand), mean 0.85
+    point_beta: tuple[float, float] = (3.0, 2.0)  # P(point | deictic phrase), mean 0.6: how often one points
+    colour_beta: tuple[float, float] = (2.5, 1.0)  # P(mention colour) per description, mean 0.71
+    size_beta: tuple[float, float] = (1.2, 1.5)  # P(mention size), mean 0.44
+    shape_beta: tuple[float, float] = (1.2, 1.5)  # P(mention shape), mean 0.44
+    p_attribute_avoider: float = 0.15  # share of people who rarely use attributes (probabilities x0.25)
+    deictic_beta: tuple[float, float] = (2.0, 2.0)  # P(deictic phrase) per description, mean 0.5
+    spatial_beta: tuple[float, float] = (1.5, 4.0)  # P(spatial phrase) per description, mean 0.27
+    filler_beta: tuple[float, float] = (1.5, 3.0)  # P(hesitation "um"/"uh") per phrase, mean 0.33
+    speech_rate_sd: float = 0.15  # person's word-duration scale ~ N(1, sd), clipped to [0.7, 1.4]
+    lag_person_sd: float = 0.25  # person offset of every pattern lag around the population mean
+    onset_delay_median: float = 3.3  # person's typical speech onset after the target is shown
+    onset_delay_sigma: float = 0.35  # spread over people (log)
+    fixation_scale_sigma: float = 0.15  # person's fixation-duration scale, log-normal around 1
+
+
+@dataclass(frozen=True)
+class PatternConfig:
+    """The paper's patterns.  A lag is dT = T_speech - T_modality, with T_modality
+    the onset of the fixation/pointing and T_speech the start of the word."""
+
+    p1_head_lag: float = 0.45  # P1: intended fixation ~0.45 s before speech onset
+    p2_head_lag: float = 0.60  # P2: intended fixation before the deictic word
+    p2_point_lag: float = 0.35  # P2: pointing onset before the deictic word
+    p3_head_lag: float = 0.15  # P3: intended fixation around the attribute word
+    jitter_sd: float = 0.15  # per-event jitter of each lag
+    p_p1: float = 0.9  # P(P1 fixation at the request's speech onset)
+    p_p1_clarification: float = 0.0  # P(P1-like fixation at the onset of a clarification)
+    p_p2_head: float = 0.85  # P(intended fixation with a deictic phrase)
+    p_p3: float = 0.7  # P(intended fixation with an attribute word)
+    min_onset: float = 0.05  # no intended event starts before this
+
+
+@dataclass(frozen=True)
+class HeadConfig:
+    fixation_median: float = 1.7  # fixation duration, the same for intended and distractor fixations
+    fixation_sigma: float = 0.45
+    fixation_min: float = 0.25
+    gap_median: float = 0.6  # head movement between fixations (head_fixation = 0)
+    gap_sigma: float = 0.5
+    gap_min: float = 0.12
+    # where distractor fixations go (normalised weights); 'guess' only while a
+    # wrong guess is displayed, 'previous' only from the second request on
+    distractor_weights: tuple[tuple[str, float], ...] = (
+        ("twin", 0.22), ("same_colour", 0.22), ("robot", 0.12), ("previous", 0.08),
+        ("guess", 0.16), ("other", 0.20),
+    )
+    robot_point: tuple[float, float, float] = (0.6, 0.0, 0.4)  # a glance at the robot, in the air
+    aim_offset_sd: float = 0.006  # per-fixation offset of the aimed point
+    drift_amplitude: float = 0.012  # slow angular drift (rad), sum of sinusoids
+    drift_period: tuple[float, float] = (4.0, 15.0)  # periods drawn uniformly in this range
+    roll_sd: float = 0.02
+    sway_amplitude: float = 0.01  # slow head-position sway (m)
+    position_noise_sd: float = 0.002
+    detect_delay: tuple[float, float] = (0.03, 0.12)  # tracker flags a fixation this late (uniform)
+    p_missed_fixation: float = 0.04  # fixation the tracker does not flag
+    false_fixation_rate: float = 0.05  # per second of head movement: a short spurious flag
+    false_fixation_duration: tuple[float, float] = (0.08, 0.3)
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    pointing_median: float = 1.3  # pointing duration
+    pointing_sigma: float = 0.4
+    pointing_min: float = 0.3
+    raise_time: float = 0.35  # hand moves from rest to the pointing pose before the flag rises
+    accidental_rate_speaking: float = 0.05  # per second of speaking: gesturing that the tracker calls pointing
+    accidental_rate_idle: float = 0.008  # per second otherwise
+    reach: float = 0.42  # fingertip distance from the shoulder when pointing
+    shoulder_offset: tuple[float, float, float] = (0.05, 0.18, -0.25)  # from the head; y mirrored per hand
+    rest_tip: tuple[float, float, float] = (-0.45, 0.17, 0.03)  # resting left fingertip; y mirrored for right
+    rest_jitter: float = 0.015
+    rest_direction_sd: float = 0.5  # resting finger direction: arbitrary, rad around forward-down
+    tip_noise_sd: float = 0.003
+    p_missed_pointing: float = 0.03  # pointing the tracker does not flag
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    head_loss_rate: float = 0.004  # head tracking-loss episodes per second
+    head_loss_median: float = 0.5
+    hand_loss_rate: float = 0.025  # per hand
+    hand_loss_median: float = 1.2
+    loss_sigma: float = 0.6
+    calibration_scale: float = 0.2  # loss rates during calibration are scaled by this
+
+
+@dataclass(frozen=True)
+class SpeechConfig:
+    word_base: float = 0.13  # word duration = rate * (base + per_char * letters) * jitter
+    word_per_char: float = 0.045
+    word_jitter_sigma: float = 0.15
+    word_gap: tuple[float, float] = (0.02, 0.10)  # silence between words inside a phrase (speaking stays 1)
+    pause_median: float = 0.8  # pause between phrases (speaking = 0)
+    pause_sigma: float = 0.4
+    latency: tuple[float, float] = (0.3, 0.8)  # recogniser latency after the word ends, uniform
+    p_substitute: float = 0.07
+    p_delete: float = 0.04
+    p_revise: float = 0.6  # a substituted word is corrected at the next hypothesis update
+    p_split_phrase: float = 0.5  # P(description continues in a second phrase after a pause)
+
+
+@dataclass(frozen=True)
+class WizardConfig:
+    deliberation_median: float = 6.0  # wizard guesses this long after the utterance's last hypothesis
+    deliberation_sigma: float = 0.45
+    preview_median: float = 7.5  # a correct guess is confirmed after the robot's preview motion
+    preview_sigma: float = 0.25
+    reject_median: float = 2.8  # a wrong guess is rejected this long after it appears
+    reject_sigma: float = 0.35
+    end_delay: tuple[float, float] = (0.2, 0.6)  # request ends after "yes" is recognised
+    p_base: float = 0.15  # P(correct guess) from speech and head alone
+    p_per_attribute: float = 0.05  # per attribute mentioned in the round
+    p_pointed: float = 0.25  # the person pointed at the target in this round
+    p_per_round: float = 0.08  # clarifications help
+    p_max: float = 0.95
+    max_rounds: int = 8  # the guess at this round is always right
+    wrong_weights: tuple[tuple[str, float], ...] = (("twin", 0.6), ("same_colour", 0.25), ("other", 0.15))
+    clear_guess_on_no: bool = True  # the displayed guess disappears when "no" is recognised
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    # 14 known table points (x, y): rows of 5, 4 and 5 across the workspace
+    points: tuple[tuple[float, float], ...] = (
+        (-0.22, -0.30), (-0.22, -0.15), (-0.22, 0.0), (-0.22, 0.15), (-0.22, 0.30),
+        (0.0, -0.225), (0.0, -0.075), (0.0, 0.075), (0.0, 0.225),
+        (0.22, -0.30), (0.22, -0.15), (0.22, 0.0), (0.22, 0.15), (0.22, 0.30),
+    )
+    point_duration: float = 1.95
+    rate: float = 60.0  # rows per second
+    settle: tuple[float, float] = (0.3, 0.7)  # time to settle on a point (uniform per point)
+    modalities: tuple[str, ...] = ("head", "left", "right")
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    # event sampling takes a snapshot of every sensor at each of these events
+    event_triggers: tuple[str, ...] = ("hypothesis", "speaking_onset", "wizard", "fixation_onset", "pointing")
+    time_decimals: int = 4
+    angle_decimals: int = 5
+    position_decimals: int = 4
+    direction_decimals: int = 4
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    participants: int = 30
+    requests: int = 20
+    sampling: str | float = SAMPLING_EVENT  # "event" or a rate in Hz
+    timing_link: bool = True  # False: intended events placed independently of speech (null check)
+    calibration: bool = True  # write calibration.csv
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    person: PersonConfig = field(default_factory=PersonConfig)
+    patterns: PatternConfig = field(default_factory=PatternConfig)
+    head: HeadConfig = field(default_factory=HeadConfig)
+    hands: HandConfig = field(default_factory=HandConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    speech: SpeechConfig = field(default_factory=SpeechConfig)
+    wizard: WizardConfig = field(default_factory=WizardConfig)
+    calib: CalibrationConfig = field(default_factory=CalibrationConfig)
+    output: SamplingConfig = field(default_factory=SamplingConfig)
+
+    def __post_init__(self):
+        problems = []
+        if self.participants < 1:
+            problems.append(f"participants must be >= 1, got {self.participants}")
+        if self.requests < 1:
+            problems.append(f"requests must be >= 1, got {self.requests}")
+        if self.sampling != SAMPLING_EVENT:
+            if isinstance(self.sampling, bool) or not isinstance(self.sampling, (int, float)) or not self.sampling > 0:
+                problems.append(f"sampling must be {SAMPLING_EVENT!r} or a positive rate in Hz, got {self.sampling!r}")
+        unknown = set(self.output.event_triggers) - set(EVENT_TRIGGERS)
+        if unknown:
+            problems.append(f"unknown event triggers {sorted(unknown)}; choose from {EVENT_TRIGGERS}")
+        if self.scene.copies < 2:
+            problems.append("scene.copies must be >= 2: every block needs a twin")
+        if problems:
+            raise ValueError("; ".join(problems))
+
+    def with_(self, **changes) -> "SimulationConfig":
+        """A copy with some top-level fields changed (dataclasses.replace)."""
+        return replace(self, **changes)
+
+
+def parameter_table(config: SimulationConfig | None = None) -> list[tuple[str, str, object]]:
+    """(group, name, value) of every parameter, for docs and reports."""
+    config = config or SimulationConfig()
+    rows = []
+    for f in fields(config):
+        value = getattr(config, f.name)
+        if hasattr(value, "__dataclass_fields__"):
+            rows += [(f.name, g.name, getattr(value, g.name)) for g in fields(value)]
+        else:
+            rows.append(("simulation", f.name, value))
+    return rows

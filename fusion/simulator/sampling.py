@@ -1,0 +1,50 @@
+"""Row times of a request: event sampling (a snapshot at every update of the
+speech hypothesis and at the changes named in SamplingConfig.event_triggers,
+the paper's way) or fixed-rate sampling at HZ.  Either way the first row is at
+t = 0 and the last at the end of the request."""
+from __future__ import annotations
+
+import numpy as np
+
+from fusion.simulator.behaviour import RequestTimeline
+from fusion.simulator.config import SAMPLING_EVENT, SamplingConfig
+
+
+def event_times(tl: RequestTimeline, cfg: SamplingConfig) -> np.ndarray:
+    parts = [np.array([0.0, tl.duration])]
+    trig = set(cfg.event_triggers)
+    if "hypothesis" in trig:
+        parts.append(tl.hyp_times)
+    phrases = np.asarray(tl.phrases, dtype=float).reshape(-1, 2)
+    if "speaking_onset" in trig:
+        parts.append(phrases[:, 0])
+    if "speaking_offset" in trig:
+        parts.append(phrases[:, 1])
+    if "wizard" in trig:
+        parts.append(tl.wizard_times)
+    if "fixation_onset" in trig and len(tl.head_flags):
+        parts.append(tl.head_flags[:, 0])
+    if "fixation_offset" in trig and len(tl.head_flags):
+        parts.append(tl.head_flags[:, 1])
+    for side in ("left", "right"):
+        if "pointing" in trig and len(tl.pointing_flags[side]):
+            parts.append(tl.pointing_flags[side].ravel())
+        if "tracking" in trig and len(tl.losses[side]):
+            parts.append(tl.losses[side].ravel())
+    if "tracking" in trig and len(tl.losses["head"]):
+        parts.append(tl.losses["head"].ravel())
+    t = np.unique(np.round(np.concatenate(parts), 3))
+    return t[(t >= 0.0) & (t <= tl.duration)]
+
+
+def fixed_times(duration: float, hz: float) -> np.ndarray:
+    n = int(np.floor(duration * hz + 1e-9)) + 1
+    t = np.arange(n) / hz
+    t = t[t < duration - 1e-9]
+    return np.append(t, duration)
+
+
+def row_times(tl: RequestTimeline, sampling, cfg: SamplingConfig) -> np.ndarray:
+    if sampling == SAMPLING_EVENT:
+        return event_times(tl, cfg)
+    return fixed_times(tl.duration, float(sampling))

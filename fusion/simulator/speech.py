@@ -1,0 +1,217 @@
+"""What simulated people say, when, and what the speech recogniser makes of it.
+
+Attribute synonyms and deictic words come from :mod:`fusion.vocabulary` (shared
+with the keyword classifier).  Spatial phrases are what a keyword model cannot
+use (the paper's forced-decision cases); some even name another block's colour.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fusion import vocabulary
+from fusion.simulator.config import SpeechConfig
+from fusion.simulator.person import OPENERS, Person
+
+FILLERS = ("um", "uh")
+NOUNS = ("block", "one", "piece")
+DEICTIC_PHRASES = ("this one", "that one", "the one here", "the one there", "right here", "over there",
+                   "this", "that")
+# {colour} is filled with a random colour: it names a neighbour, not the target.
+SPATIAL_PHRASES = ("to the left", "on the right", "in the corner", "near the robot", "close to me",
+                   "in the middle", "at the back", "the same as the previous one", "next to the {colour} one")
+REJECTIONS = ("no the other one", "no not that one", "no", "no the other", "nope the other one")
+CONFIRMATIONS = ("yes", "yes thanks", "yes thank you", "yes perfect", "yes that is it")
+# Recogniser confusions: sound-alike substitutions (others become a short function word).
+CONFUSIONS = {
+    "red": "read", "blue": "blew", "green": "grain", "yellow": "hello", "small": "fall",
+    "large": "charge", "cube": "cute", "brick": "trick", "cylinder": "cinder", "this": "these",
+    "that": "at", "here": "hear", "there": "their", "give": "live", "me": "be", "one": "won",
+    "no": "know", "yes": "yeah", "big": "pig", "little": "middle", "round": "around",
+}
+GENERIC_CONFUSIONS = ("and", "a", "in", "on", "it")
+
+
+@dataclass
+class Word:
+    text: str
+    start: float
+    end: float
+    kind: str  # "attribute", "deictic" or "other" (vocabulary classes)
+    about_target: bool  # an attribute word that describes the target
+    round: int
+    phrase: int
+
+
+def word_kind(text: str) -> str:
+    if vocabulary.canonical(text):
+        return "attribute"
+    if text in vocabulary.DEICTIC_WORDS:
+        return "deictic"
+    return "other"
+
+
+def _spell(rng, value: str) -> str:
+    options = vocabulary.spellings(value)
+    if len(options) == 1 or rng.random() < 0.7:
+        return options[0]
+    return options[1 + int(rng.integers(len(options) - 1))]
+
+
+def _noun_phrase(rng, person: Person, target: dict, boost: float) -> tuple[list[str], set[int]]:
+    """'the small red cylinder' / 'the round yellow one' / 'the block'; returns
+    words and the indices of words that describe the target."""
+    def mention(p):
+        return rng.random() < 1.0 - (1.0 - p) ** boost
+
+    words, about = ["the"], set()
+    if mention(person.p_size):
+        about.add(len(words))
+        words.append(_spell(rng, target["size"]))
+    shape_word = ""
+    if mention(person.p_shape):
+        shape_word = _spell(rng, target["shape"])
+    if mention(person.p_colour):
+        about.add(len(words))
+        words.append(target["colour"])
+    if shape_word:
+        about.add(len(words))
+        words.append(shape_word)
+        if shape_word != target["shape"]:  # an adjective synonym ("round") needs a noun
+            words.append(NOUNS[int(rng.integers(len(NOUNS)))])
+    else:
+        words.append(NOUNS[int(rng.integers(len(NOUNS)))])
+    return words, about
+
+
+def describe(rng: np.random.Generator, person: Person, target: dict, clarification: bool) -> dict:
+    """One round's utterance as phrases of words, with what each part is for.
+
+    Returns {"phrases": [[word, ...], ...], "about": set of (phrase, index) of
+    target attribute words, "deictic": (phrase, index) or None, "point": bool}.
+    """
+    boost = 1.6 if clarification else 1.0
+    phrases: list[list[str]] = []
+    about: set[tuple[int, int]] = set()
+    if clarification:
+        phrases.append(REJECTIONS[int(rng.integers(len(REJECTIONS)))].split())
+    np_words, np_about = _noun_phrase(rng, person, target, boost)
+    use_deictic = rng.random() < min(1.0, person.p_deictic * (1.3 if clarification else 1.0))
+    has_attr = bool(np_about)
+    first: list[str] = []
+    if rng.random() < person.p_filler:
+        first.append(FILLERS[int(rng.integers(len(FILLERS)))])
+    if not clarification:
+        opener = OPENERS[int(rng.choice(len(OPENERS), p=np.asarray(person.opener_weights)))]
+        first += opener.split()
+    deictic_phrase = DEICTIC_PHRASES[int(rng.integers(len(DEICTIC_PHRASES)))].split()
+    if use_deictic and not has_attr:
+        # "give me that one": the deictic phrase is the noun phrase
+        base = len(first)
+        first += deictic_phrase
+        phrases.append(first)
+        deictic_idx = (len(phrases) - 1, base + _first_deictic(deictic_phrase))
+    else:
+        base = len(first)
+        first += np_words
+        phrases.append(first)
+        about |= {(len(phrases) - 1, base + i) for i in np_about}
+        deictic_idx = None
+        if use_deictic:
+            if rng.random() < 0.5:  # "... the red block this one" without a pause
+                base = len(phrases[-1])
+                phrases[-1] += deictic_phrase
+            else:
+                base = 0
+                phrases.append(list(deictic_phrase))
+            deictic_idx = (len(phrases) - 1, base + _first_deictic(deictic_phrase))
+    if rng.random() < person.p_spatial:
+        spatial = SPATIAL_PHRASES[int(rng.integers(len(SPATIAL_PHRASES)))]
+        if "{colour}" in spatial:
+            from robot_assets import catalog
+
+            spatial = spatial.format(colour=catalog.COLOURS[int(rng.integers(len(catalog.COLOURS)))])
+        phrases.append(spatial.split())
+    point = deictic_idx is not None and rng.random() < person.p_point
+    return {"phrases": phrases, "about": about, "deictic": deictic_idx, "point": point}
+
+
+def _first_deictic(words: list[str]) -> int:
+    for i, w in enumerate(words):
+        if w in vocabulary.DEICTIC_WORDS:
+            return i
+    raise AssertionError(f"no deictic word in {words}")
+
+
+def confirmation(rng: np.random.Generator) -> list[list[str]]:
+    return [CONFIRMATIONS[int(rng.integers(len(CONFIRMATIONS)))].split()]
+
+
+def time_words(rng: np.random.Generator, phrases: list[list[str]], start: float, person: Person,
+               cfg: SpeechConfig, round_index: int, about=frozenset()) -> tuple[list[Word], list[tuple[float, float]]]:
+    """Word and phrase timing from ``start``: words with short gaps inside a
+    phrase, pauses between phrases (voice activity off)."""
+    words: list[Word] = []
+    spans = []
+    t = start
+    for p, phrase in enumerate(phrases):
+        if p:
+            t += float(cfg.pause_median * np.exp(rng.normal(0.0, cfg.pause_sigma)))
+        p_start = t
+        for i, text in enumerate(phrase):
+            if i:
+                t += float(rng.uniform(*cfg.word_gap))
+            dur = person.speech_rate * (cfg.word_base + cfg.word_per_char * len(text))
+            dur *= float(np.exp(rng.normal(0.0, cfg.word_jitter_sigma)))
+            words.append(Word(text, round(t, 3), round(t + dur, 3), word_kind(text), (p, i) in about,
+                              round_index, p))
+            t += dur
+        spans.append((round(p_start, 3), round(t, 3)))
+    return words, spans
+
+
+class Recogniser:
+    """Incremental dictation: one hypothesis update per recognised word, after a
+    latency; substitutions (sound-alikes), deletions, and revisions that fix an
+    earlier substitution at a later update.  The hypothesis covers everything
+    said in the request so far."""
+
+    def __init__(self, rng: np.random.Generator, cfg: SpeechConfig):
+        self.rng = rng
+        self.cfg = cfg
+        self.tokens: list[str] = []  # current hypothesis
+        self.truth: list[str] = []  # what was said, aligned with tokens
+        self.pending: list[int] = []  # substituted token positions to be revised
+        self.last = 0.0
+        self.times: list[float] = []
+        self.texts: list[str] = []
+        self.word_update: list[float] = []  # per heard word: time it first appears (nan: deleted)
+
+    def hear(self, words: list[Word]) -> None:
+        cfg, rng = self.cfg, self.rng
+        for w in words:
+            if rng.random() < cfg.p_delete:
+                self.word_update.append(float("nan"))
+                continue
+            shown = w.text
+            if rng.random() < cfg.p_substitute:
+                shown = CONFUSIONS.get(w.text) or GENERIC_CONFUSIONS[int(rng.integers(len(GENERIC_CONFUSIONS)))]
+            # earlier substitutions may be fixed now that more context is heard
+            still = []
+            for pos in self.pending:
+                if rng.random() < cfg.p_revise:
+                    self.tokens[pos] = self.truth[pos]
+                else:
+                    still.append(pos)
+            self.pending = still
+            self.tokens.append(shown)
+            self.truth.append(w.text)
+            if shown != w.text:
+                self.pending.append(len(self.tokens) - 1)
+            t = max(w.end + float(rng.uniform(*cfg.latency)), self.last + 0.01)
+            t = round(t, 3)
+            self.last = t
+            self.times.append(t)
+            self.texts.append(" ".join(self.tokens))
+            self.word_update.append(t)
