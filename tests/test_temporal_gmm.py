@@ -10,6 +10,7 @@ from scipy.optimize import minimize
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
 
 from fusion.temporal.gmm import TemporalGMM, fit_gmm_missing, n_free_parameters
 
@@ -144,8 +145,9 @@ def test_complete_data_fit_is_sklearn_and_bic_matches(rng):
     assert not model.used_missing_em_
     assert set(model.bic_) == {1, 2, 3}
     for k in (1, 2, 3):
-        gm = GaussianMixture(k, covariance_type="full", reg_covar=1e-4, max_iter=300,
-                             tol=1e-4, random_state=3).fit(X)
+        with threadpool_limits(limits=1):  # as fit does: threads only slow tiny k-means
+            gm = GaussianMixture(k, covariance_type="full", reg_covar=1e-4, max_iter=300,
+                                 tol=1e-4, random_state=3).fit(X)
         assert model.bic_[k] == pytest.approx(gm.bic(X), rel=1e-10)
         if k == 2:
             ref = gm

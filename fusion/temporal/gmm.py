@@ -32,6 +32,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, DensityMixin
 from sklearn.exceptions import ConvergenceWarning, NotFittedError
 from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -458,7 +459,15 @@ class TemporalGMM(DensityMixin, BaseEstimator):
         return res.weights, res.means, res.covariances, res.n_iter, res.converged
 
     def fit(self, X, y=None) -> "TemporalGMM":
-        """Fit on X (n, d), NaN = missing.  Rows with every entry missing are dropped."""
+        """Fit on X (n, d), NaN = missing.  Rows with every entry missing are dropped.
+
+        Runs with BLAS/OpenMP limited to one thread: on a few thousand 3-D points the
+        threads only add overhead (sklearn's k-means init was ~10x slower on a busy
+        2-core machine), and callers parallelise over folds instead."""
+        with threadpool_limits(limits=1):
+            return self._fit(X)
+
+    def _fit(self, X) -> "TemporalGMM":
         self._validate_params()
         candidates = self._candidates()
         X = _check_X(X, "TemporalGMM.fit")

@@ -1,0 +1,267 @@
+"""MAP adaptation of a temporal-prior GMM to one participant (Reynolds, Quatieri & Dunn
+2000, "Speaker verification using adapted Gaussian mixture models", Bayesian adaptation).
+
+The adapter keeps SUFFICIENT STATISTICS of every sample accumulated so far, with the
+responsibilities gamma_ti always computed against the PRIOR (population) model, as
+Reynolds does; ``adapted()`` re-adapts the prior from all statistics at once, so
+adapting after requests A then B equals adapting on A+B (no chaining of adapted models).
+
+Complete data (Reynolds' eqs. 7-14, with relevance factor r):
+
+    n_i = sum_t gamma_ti,  E_i[x] = sum_t gamma_ti x_t / n_i,  E_i[x x^T] likewise,
+    alpha_i = n_i / (n_i + r),
+    w_i'     = [alpha_i n_i / T + (1 - alpha_i) w_i] * g     (g renormalises to sum 1)
+    mu_i'    = alpha_i E_i[x] + (1 - alpha_i) mu_i
+    Sigma_i' = alpha_i E_i[x x^T] + (1 - alpha_i)(Sigma_i + mu_i mu_i^T) - mu_i' mu_i'^T
+
+Missing entries (NaN), the choice made here:
+
+* gamma_ti comes from the marginal density of sample t's observed sub-vector under the
+  prior; samples with nothing observed are ignored (they carry no information) and do
+  not count in T.
+* Per-dimension statistics for the means: n_id = sum_t gamma_ti [d observed in t],
+  E_id[x] over those samples only, alpha_id = n_id / (n_id + r).  A dimension never
+  observed keeps the prior's mean.
+* Per-pair statistics for the covariances: n_ide counts samples observing both d and e,
+  E_ide[.] averages over those, alpha_ide = n_ide / (n_ide + r).
+* Weights use n_i (every sample observing anything), as in the complete case.
+* The covariance is written as a blend of second moments about the mean m_i the adapted
+  model will have (mu_i' if the means are adapted, else mu_i):
+
+      Sigma_ide' = alpha_ide E_ide[(x_d - m_id)(x_e - m_ie)]
+                   + (1 - alpha_ide) [Sigma_ide + (mu_id - m_id)(mu_ie - m_ie)].
+
+  With complete data and m_i = mu_i' (same alpha) this expands to Reynolds' formula
+  above exactly; with m_i = mu_i (covariances adapted, means kept) it is the scatter
+  about the kept mean blended with the prior (Reynolds' formula with mu_i' there would
+  describe spread about a mean the model does not have); and the centred form avoids
+  cancellation between E[x x^T] and mu mu^T.  It needs the per-pair first moments
+  E_ide[x_d].  With differing per-pair alphas the result need not be positive definite,
+  so it is symmetrised and eigenvalues below ``covariance_floor`` are raised to it (a
+  matrix already above the floor is left untouched).
+
+With nothing missing every n_id and n_ide equals n_i: exactly Reynolds.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .gmm import TemporalGMM, _check_X
+
+ADAPTABLE_PARAMETERS = ("means", "weights", "covariances")
+
+FORMAT = "mrfetch.map_adapter"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SufficientStatistics:
+    """Accumulated statistics against the prior (k components, d dimensions).
+
+    zeroth (k,): sum_t gamma_ti;  pair_counts (k, d, d): sum_t gamma_ti o_td o_te (its
+    diagonal is n_id);  pair_first (k, d, d): sum_t gamma_ti o_td o_te x_td (its
+    diagonal is the per-dimension first moment sum_t gamma_ti o_td x_td);  second
+    (k, d, d): sum_t gamma_ti o_td o_te x_td x_te;  n_samples: samples observing
+    anything (T).  o_td = 1 if sample t observes dimension d."""
+
+    zeroth: np.ndarray
+    pair_counts: np.ndarray
+    pair_first: np.ndarray
+    second: np.ndarray
+    n_samples: int
+
+
+class MapAdapter:
+    """Accumulates a participant's samples and gives the MAP-adapted prior.
+
+    Parameters
+    ----------
+    prior : TemporalGMM (fitted)
+        The population model; never modified.
+    relevance : float, default 16.0
+        Reynolds' relevance factor r > 0 (``math.inf`` keeps the prior).
+    adapt : sequence of str, default ("means",)
+        Which parameters to adapt, a non-empty subset of ``ADAPTABLE_PARAMETERS``.
+    covariance_floor : float or None, default None
+        Smallest eigenvalue allowed in an adapted covariance; None: the smaller of the
+        prior's ``reg_covar`` and the prior covariances' own smallest eigenvalue (so
+        the prior itself is never altered).
+    """
+
+    def __init__(
+        self,
+        prior: TemporalGMM,
+        relevance: float = 16.0,
+        adapt: Sequence[str] = ("means",),
+        *,
+        covariance_floor: float | None = None,
+    ):
+        if not isinstance(prior, TemporalGMM) or not hasattr(prior, "means_"):
+            raise ValueError("MapAdapter: prior must be a fitted TemporalGMM")
+        if not isinstance(relevance, numbers.Real) or not relevance > 0:
+            raise ValueError(f"MapAdapter: relevance must be a number > 0, got {relevance!r}")
+        if isinstance(adapt, str):
+            raise ValueError(f"MapAdapter: adapt must be a sequence of names, got the string {adapt!r}")
+        adapt = tuple(adapt)
+        unknown = [a for a in adapt if a not in ADAPTABLE_PARAMETERS]
+        if unknown or not adapt or len(set(adapt)) != len(adapt):
+            raise ValueError(
+                f"MapAdapter: adapt must be a non-empty subset of {ADAPTABLE_PARAMETERS} "
+                f"without repeats, got {adapt!r}"
+            )
+        if covariance_floor is None:
+            prior_min = float(np.linalg.eigvalsh(prior.covariances_).min())
+            covariance_floor = min(float(prior.reg_covar), prior_min)
+        if not isinstance(covariance_floor, numbers.Real) or not covariance_floor > 0:
+            raise ValueError(
+                f"MapAdapter: covariance_floor must be > 0, got {covariance_floor!r}"
+            )
+        self.prior = prior
+        self.relevance = float(relevance)
+        self.adapt = tuple(a for a in ADAPTABLE_PARAMETERS if a in adapt)  # canonical order
+        self.covariance_floor = float(covariance_floor)
+        self.reset()
+
+    # ---------------------------------------------------------------- statistics
+
+    def reset(self) -> "MapAdapter":
+        """Forget every accumulated sample."""
+        k, d = self.prior.means_.shape
+        self._zeroth = np.zeros(k)
+        self._pairs = np.zeros((k, d, d))
+        self._pair_first = np.zeros((k, d, d))
+        self._second = np.zeros((k, d, d))
+        self.n_samples_ = 0
+        self.n_rows_ignored_ = 0
+        return self
+
+    def accumulate(self, X) -> "MapAdapter":
+        """Add samples X (n, d), NaN = missing; responsibilities against the prior."""
+        X = _check_X(X, "MapAdapter.accumulate", self.prior.n_features_in_)
+        observed = ~np.isnan(X)
+        keep = observed.any(axis=1)
+        self.n_rows_ignored_ += int((~keep).sum())
+        X, observed = X[keep], observed[keep].astype(float)
+        if X.shape[0] == 0:
+            return self
+        gamma = self.prior.predict_proba(X)  # (n, k), never an adapted model
+        x0 = np.where(observed > 0, X, 0.0)  # missing entries contribute nothing
+        self._zeroth += gamma.sum(axis=0)
+        self._pairs += np.einsum("nk,nd,ne->kde", gamma, observed, observed, optimize=True)
+        self._pair_first += np.einsum("nk,nd,ne->kde", gamma, x0, observed, optimize=True)
+        self._second += np.einsum("nk,nd,ne->kde", gamma, x0, x0, optimize=True)
+        self.n_samples_ += int(X.shape[0])
+        return self
+
+    def statistics(self) -> SufficientStatistics:
+        return SufficientStatistics(
+            zeroth=self._zeroth.copy(),
+            pair_counts=self._pairs.copy(),
+            pair_first=self._pair_first.copy(),
+            second=self._second.copy(),
+            n_samples=self.n_samples_,
+        )
+
+    # ------------------------------------------------------------------ adapt
+
+    def _alpha(self, n: np.ndarray) -> np.ndarray:
+        # n / (n + r); with r = inf this is 0 (inf arithmetic, no warning)
+        return n / (n + self.relevance)
+
+    def adapted(self) -> TemporalGMM:
+        """The prior adapted with every sample accumulated so far (a new model)."""
+        prior = self.prior
+        w, mu, sigma = prior.weights_, prior.means_, prior.covariances_
+        r_params = prior.get_params()
+        if self.n_samples_ == 0:
+            return TemporalGMM.from_params(w, mu, sigma, **r_params)
+
+        n_d = np.diagonal(self._pairs, axis1=1, axis2=2)  # (k, d)
+        new_mu = mu
+        if "means" in self.adapt:
+            alpha = self._alpha(n_d)
+            first = np.diagonal(self._pair_first, axis1=1, axis2=2)
+            mean_x = np.divide(first, n_d, out=mu.copy(), where=n_d > 0)
+            new_mu = alpha * mean_x + (1.0 - alpha) * mu
+
+        new_w = w
+        if "weights" in self.adapt:
+            alpha = self._alpha(self._zeroth)
+            raw = alpha * self._zeroth / self.n_samples_ + (1.0 - alpha) * w
+            new_w = raw / raw.sum()
+
+        new_sigma = sigma
+        if "covariances" in self.adapt:
+            n_de = self._pairs
+            alpha = self._alpha(n_de)
+            seen = n_de > 0
+            zeros = np.zeros_like(n_de)
+            e_xx = np.divide(self._second, n_de, out=zeros.copy(), where=seen)
+            e_xd = np.divide(self._pair_first, n_de, out=zeros.copy(), where=seen)  # E_de[x_d]
+            e_xe = np.swapaxes(e_xd, 1, 2)  # E_de[x_e]
+            m_d, m_e = new_mu[:, :, None], new_mu[:, None, :]
+            centred = e_xx - e_xd * m_e - m_d * e_xe + m_d * m_e
+            off = mu - new_mu
+            prior_part = sigma + off[:, :, None] * off[:, None, :]
+            new_sigma = np.where(seen, alpha * centred, 0.0) + (1.0 - alpha) * prior_part
+            new_sigma = self._make_positive_definite(new_sigma)
+
+        return TemporalGMM.from_params(new_w, new_mu, new_sigma, **r_params)
+
+    def _make_positive_definite(self, sigma: np.ndarray) -> np.ndarray:
+        sigma = 0.5 * (sigma + np.swapaxes(sigma, 1, 2))
+        out = sigma.copy()
+        for i, s in enumerate(sigma):
+            vals, vecs = np.linalg.eigh(s)
+            if vals.min() < self.covariance_floor:
+                out[i] = (vecs * np.maximum(vals, self.covariance_floor)) @ vecs.T
+                out[i] = 0.5 * (out[i] + out[i].T)
+        return out
+
+    # ------------------------------------------------------------------- JSON
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "relevance": self.relevance if math.isfinite(self.relevance) else "inf",
+            "adapt": list(self.adapt),
+            "covariance_floor": self.covariance_floor,
+            "prior": self.prior.to_dict(),
+            "n_samples": self.n_samples_,
+            "n_rows_ignored": self.n_rows_ignored_,
+            "statistics": {
+                "zeroth": self._zeroth.tolist(),
+                "pair_counts": self._pairs.tolist(),
+                "pair_first": self._pair_first.tolist(),
+                "second": self._second.tolist(),
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "MapAdapter":
+        if data.get("format") != FORMAT or data.get("version") != FORMAT_VERSION:
+            raise ValueError(
+                f"MapAdapter.from_dict: expected format {FORMAT!r} version {FORMAT_VERSION}, "
+                f"got {data.get('format')!r} version {data.get('version')!r}"
+            )
+        relevance = math.inf if data["relevance"] == "inf" else float(data["relevance"])
+        adapter = cls(
+            TemporalGMM.from_dict(data["prior"]),
+            relevance=relevance,
+            adapt=tuple(data["adapt"]),
+            covariance_floor=float(data["covariance_floor"]),
+        )
+        stats = data["statistics"]
+        adapter._zeroth = np.asarray(stats["zeroth"], dtype=float)
+        adapter._pairs = np.asarray(stats["pair_counts"], dtype=float)
+        adapter._pair_first = np.asarray(stats["pair_first"], dtype=float)
+        adapter._second = np.asarray(stats["second"], dtype=float)
+        adapter.n_samples_ = int(data["n_samples"])
+        adapter.n_rows_ignored_ = int(data["n_rows_ignored"])
+        return adapter
