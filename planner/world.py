@@ -135,6 +135,7 @@ class World:
             link_index[info[12].decode()] = j
         self.arm_joints = tuple(joint_index[n] for n in panda.ARM_JOINT_NAMES)
         self.finger_joints = tuple(joint_index[n] for n in panda.FINGER_JOINT_NAMES)
+        self._arm_list = list(self.arm_joints)
         self.grasp_link = link_index[panda.GRASP_LINK_NAME]
         self.link_index = dict(link_index)
         self.hand_links = tuple(link_index[n] for n in ("panda_hand", "panda_leftfinger", "panda_rightfinger"))
@@ -295,6 +296,16 @@ class World:
                 if cp[8] < 0.0 and not (cp[2] == r and cp[4] in hand) and cp[2] not in ignore_bodies
             ]
         return hits
+
+    def collision_free(self, q: Sequence[float]) -> bool:
+        """Fast path of ``not in_collision(q)`` for planners (no attached block, nothing ignored)."""
+        c, r = self.checker_client, self.checker_robot
+        p.resetJointStatesMultiDof(r, self._arm_list, [[v] for v in q], physicsClientId=c)
+        p.performCollisionDetection(physicsClientId=c)
+        for cp in p.getContactPoints(bodyA=r, physicsClientId=c):
+            if cp[8] < 0.0:
+                return False
+        return True
 
     def in_collision(self, q: Sequence[float] | None = None, **kwargs) -> bool:
         """Whether :meth:`collisions` finds any contact (same arguments)."""

@@ -68,7 +68,7 @@ def centre_height(shape: str, size: str) -> float:
 # WORKSPACE; the planner guarantees that region is reachable.
 TABLE_SIZE = (1.0, 1.4)  # x extent, y extent
 TABLE_HEIGHT = 0.75  # table top above the floor
-ROBOT_BASE_XY = (0.42, 0.0)  # Panda base on the table top, robot's side
+ROBOT_BASE_XY = (0.48, 0.0)  # Panda base on the table top, robot's side (0.42 left the near grid cells, 0.26 m from the base, reachable only with the elbow folded to its limit)
 # Blocks sit on a jittered 4x4 grid (x pitch 0.12 m, y pitch 0.16 m) with their
 # long axis near +x, so the gripper closes along y with at least 0.1 m clearance.
 WORKSPACE_X = (-0.20, 0.20)

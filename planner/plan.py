@@ -1,0 +1,334 @@
+"""Pick planning: top-down grasp, IK, OMPL RRTConnect transfer, straight-line
+approach, simplification and time parameterisation, with the motion's cost.
+
+OMPL objects live only inside :func:`_rrt_connect`; state values are copied out
+into numpy before it returns (the nanobind bindings must not outlive them).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from planner import panda
+from planner.grasp import APPROACH_DISTANCE, Grasp, reachable, top_down_grasps
+from planner.ik import IKConfig, _refine, solve_ik
+from planner.trajectory import CurveSegment, TimingConfig, Trajectory, polyline_segments
+from planner.world import World
+
+# OMPL informs on every solve; keep warnings and errors only.
+ou.setLogLevel(ou.LOG_WARN)
+
+REASONS = ("unreachable", "no_ik", "timeout", "start_in_collision", "start_out_of_limits")
+
+
+class PlanningError(RuntimeError):
+    """A pick could not be planned; ``reason`` is one of :data:`REASONS`."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        if reason not in REASONS:
+            raise ValueError(f"PlanningError: unknown reason {reason!r}")
+        self.reason, self.detail = reason, detail
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    """Settings of :func:`plan_pick`.
+
+    time_limit : seconds RRTConnect may search before the plan fails with "timeout".
+    simplify_time : seconds of shortcutting after a solution is found.
+    check_resolution : largest joint-space step (rad, Euclidean, hence also per
+        joint) between collision checks along every motion.
+    approach_distance : length (m) of the vertical straight-line approach.
+    approach_step : Cartesian spacing (m) of the approach's IK samples.
+    max_ik_jump : largest joint change (rad) between consecutive approach samples.
+    direct_first : check the straight joint-space motion with OMPL's motion
+        validator before growing RRTConnect trees (most transfers over a free
+        table are straight lines; RRTConnect runs when that motion is blocked).
+    """
+
+    time_limit: float = 1.0
+    simplify_time: float = 0.02
+    check_resolution: float = 0.01
+    approach_distance: float = APPROACH_DISTANCE
+    approach_step: float = 0.01
+    max_ik_jump: float = 0.08
+    direct_first: bool = True
+    ik: IKConfig = field(default_factory=IKConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+
+
+@dataclass
+class PickPlan:
+    """A planned pick: the whole motion from ``start`` to the grasp, and its cost.
+
+    waypoints (K, 7) at ``times`` (K,) sample ``trajectory`` at most
+    ``timing.sample_dt`` apart and at every corner; ``ee_path`` (K, 3) is the
+    grasp point along them.  ``retreat`` lifts the block straight back up.
+    """
+
+    object_id: str
+    waypoints: np.ndarray
+    times: np.ndarray
+    ee_path: np.ndarray
+    planning_time_s: float
+    joint_path_length_rad: float
+    ee_path_length_m: float
+    duration_s: float
+    grasp: Grasp
+    q_pregrasp: np.ndarray
+    q_grasp: np.ndarray
+    trajectory: Trajectory
+    retreat: Trajectory
+    stage_times_s: dict = field(default_factory=dict)
+    planner: str = "RRTConnect"  # or "direct" when the straight joint motion was free
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.waypoints[0]
+
+
+# -- path checks ------------------------------------------------------------------
+def densify(path: np.ndarray, max_step: float) -> np.ndarray:
+    """Straight-line interpolation of ``path`` so that no joint moves more than ``max_step`` per step."""
+    path = np.asarray(path, float)
+    out = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(1, int(math.ceil(np.abs(b - a).max() / max_step)))
+        out.append(a + np.outer(np.arange(1, n + 1) / n, b - a))
+    return np.vstack(out)
+
+
+def first_collision(world: World, path: np.ndarray, max_step: float = 0.01, **collision_kwargs) -> int | None:
+    """Index into ``densify(path, max_step)`` of the first state in collision or out of limits, or None."""
+    dense = densify(path, max_step)
+    for k, q in enumerate(dense):
+        if not world.within_limits(q) or world.in_collision(q, **collision_kwargs):
+            return k
+    return None
+
+
+# -- the stages ---------------------------------------------------------------------
+def _straight_line(world: World, q_from: np.ndarray, p_from, p_to, orn, cfg: PlanConfig) -> np.ndarray | None:
+    """IK samples of the Cartesian segment p_from -> p_to at fixed orientation, each seeded by the last.
+
+    Steps of ``approach_step`` are halved (down to 1/16 of it) wherever a joint
+    would move more than ``max_ik_jump``, so the samples trace one continuous
+    IK branch; None if that fails or IK does not converge.
+    """
+    p_from, p_to = np.asarray(p_from, float), np.asarray(p_to, float)
+    length = float(np.linalg.norm(p_to - p_from))
+    qs, q, u = [q_from], q_from, 0.0
+    du0 = min(1.0, cfg.approach_step / length) if length > 0 else 1.0
+    du = du0
+    while u < 1.0 - 1e-12:
+        step = min(du, 1.0 - u)
+        q_new, ep, er = _refine(world, q, p_from + (p_to - p_from) * (u + step), orn, cfg.ik)
+        if ep > cfg.ik.pos_tol or er > cfg.ik.rot_tol or np.abs(q_new - q).max() > cfg.max_ik_jump:
+            if du <= du0 / 16:
+                return None
+            du *= 0.5
+            continue
+        qs.append(q_new)
+        q, u = q_new, u + step
+        du = min(du0, 2 * du)
+    return np.array(qs)
+
+
+def _curve_collision_free(world: World, curve: CurveSegment, max_step: float) -> bool:
+    d1, _ = curve.bounds()
+    n = max(2, int(math.ceil(d1.max() / max_step)) + 1)
+    qs = curve.position(np.linspace(0.0, 1.0, n))
+    return all(world.within_limits(q) and world.collision_free(q) for q in qs)
+
+
+def _rrt_connect(world: World, q_start: np.ndarray, q_goal: np.ndarray, seed: int, cfg: PlanConfig, free=None):
+    """RRTConnect + simplification in the 7-D joint space.
+
+    Returns (path (M, 7), planner name, solve_s, simplify_s), or None on timeout.
+    """
+    # Reseeding OMPL's seed generator makes every planner created afterwards
+    # deterministic; OMPL logs an error about it once sampling has started.
+    level = ou.getLogLevel()
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+    ou.setLogLevel(level)
+
+    space = ob.RealVectorStateSpace(7)
+    bounds = ob.RealVectorBounds(7)
+    for i in range(7):
+        bounds.setLow(i, float(world.q_min[i]))
+        bounds.setHigh(i, float(world.q_max[i]))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    errors: list[BaseException] = []
+    free = world.collision_free if free is None else free
+
+    def valid(state) -> bool:
+        try:
+            return free([state[i] for i in range(7)])
+        except BaseException as exc:  # never let an exception cross into OMPL
+            errors.append(exc)
+            return False
+
+    setup.setStateValidityChecker(valid)
+    si = setup.getSpaceInformation()
+    si.setStateValidityCheckingResolution(cfg.check_resolution / space.getMaximumExtent())
+    setup.setPlanner(og.RRTConnect(si))
+    start, goal = space.allocState(), space.allocState()
+    for i in range(7):
+        start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+    setup.setStartAndGoalStates(start, goal)
+    t0 = time.perf_counter()
+    if cfg.direct_first:
+        si.setup()
+        direct = si.checkMotion(start, goal)
+        if errors:
+            raise errors[0]
+        if direct:
+            return np.array([q_start, q_goal], dtype=float), "direct", time.perf_counter() - t0, 0.0
+    setup.solve(cfg.time_limit)
+    t1 = time.perf_counter()
+    if errors:
+        raise errors[0]
+    if not setup.haveExactSolutionPath():
+        return None
+    setup.simplifySolution(cfg.simplify_time)
+    t2 = time.perf_counter()
+    path = setup.getSolutionPath()
+    out = np.array([[path.getState(k)[i] for i in range(7)] for k in range(path.getStateCount())])
+    if errors:
+        raise errors[0]
+    return out, "RRTConnect", t1 - t0, t2 - t1
+
+
+def _as_configuration(world: World, q, name: str) -> np.ndarray:
+    q = np.asarray(q, dtype=float).reshape(-1)
+    if q.shape != (7,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"{name} must be 7 finite joint values, got {q!r}")
+    return q
+
+
+def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config: PlanConfig = PlanConfig()) -> PickPlan:
+    """Plans a top-down pick of ``object_id`` from ``start`` (default ``world.home``).
+
+    Uses the blocks' current poses in the physics world; the physics world is not
+    changed.  Raises :class:`PlanningError` (reason ``unreachable``, ``no_ik``,
+    ``timeout``, ``start_in_collision`` or ``start_out_of_limits``) and
+    KeyError for an unknown object.
+    """
+    t_begin = time.perf_counter()
+    world.body_of(object_id)
+    q_start = _as_configuration(world, world.home if start is None else start, "start")
+    world.sync_checker()
+    world._cc_arm(q_start, fingers=panda.FINGER_OPEN)
+    if not world.within_limits(q_start):
+        raise PlanningError("start_out_of_limits", f"start {np.round(q_start, 4).tolist()} outside Franka's limits")
+    hits = world.collisions(q_start)
+    if hits:
+        raise PlanningError("start_in_collision", f"start touches body {hits[0][0]} (robot link {hits[0][1]})")
+
+    grasps = top_down_grasps(world, object_id)
+    if not reachable(world, grasps[0].position):
+        raise PlanningError("unreachable", f"{object_id} at {np.round(grasps[0].position, 3).tolist()} is beyond the arm's reach")
+
+    rng = np.random.default_rng(seed)
+    chosen = None
+    for g in grasps:
+        pre = g.pregrasp(config.approach_distance)
+        q_pre = solve_ik(world, pre, g.orientation, q_start, rng=rng, config=config.ik, accept=world.collision_free)
+        if q_pre is None:
+            continue
+        approach = _straight_line(world, q_pre, pre, g.position, g.orientation, config)
+        if approach is None:
+            continue
+        curve = CurveSegment(approach)
+        if not _curve_collision_free(world, curve, config.check_resolution):
+            continue
+        chosen = g, q_pre, approach, curve
+        break
+    if chosen is None:
+        raise PlanningError("no_ik", f"no collision-free IK for a top-down grasp of {object_id} and its approach")
+    g, q_pre, approach, curve = chosen
+    t_ik = time.perf_counter()
+
+    result = _rrt_connect(world, q_start, q_pre, seed, config)
+    if result is None:
+        raise PlanningError("timeout", f"RRTConnect found no path in {config.time_limit} s")
+    transfer, planner_name, _, _ = result
+    t_rrt = time.perf_counter()
+
+    v = world.v_max * config.timing.velocity_scale
+    a = world.a_max * config.timing.acceleration_scale
+    traj = Trajectory([*polyline_segments(transfer), curve], v, a)
+    retreat = Trajectory([CurveSegment(approach[::-1])], v, a)
+    times, waypoints = traj.sample(config.timing.sample_dt)
+    t_end = time.perf_counter()
+
+    ee_path = world.ee_positions(waypoints)
+    return PickPlan(
+        object_id=str(object_id),
+        waypoints=waypoints,
+        times=times,
+        ee_path=ee_path,
+        planning_time_s=t_end - t_begin,
+        joint_path_length_rad=float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum()),
+        ee_path_length_m=float(np.linalg.norm(np.diff(ee_path, axis=0), axis=1).sum()),
+        duration_s=traj.duration,
+        grasp=g,
+        q_pregrasp=q_pre,
+        q_grasp=approach[-1].copy(),
+        trajectory=traj,
+        retreat=retreat,
+        planner=planner_name,
+        stage_times_s={"ik": t_ik - t_begin, "rrt_simplify": t_rrt - t_ik, "parameterise": t_end - t_rrt},
+    )
+
+
+def plan_motion(world: World, q_from, q_to, seed: int = 0, *, config: PlanConfig = PlanConfig(),
+                free=None) -> tuple[np.ndarray, Trajectory, str]:
+    """A collision-free joint motion q_from -> q_to: (path (M, 7), trajectory, planner name).
+
+    ``free(q) -> bool`` replaces the world's collision check (for a carried
+    block); raises PlanningError like :func:`plan_pick`.
+    """
+    q_from = _as_configuration(world, q_from, "q_from")
+    q_to = _as_configuration(world, q_to, "q_to")
+    free = world.collision_free if free is None else free
+    for name, q in (("start", q_from), ("goal", q_to)):
+        if not world.within_limits(q):
+            raise PlanningError("start_out_of_limits" if name == "start" else "no_ik", f"{name} outside the limits")
+        if not free(q):
+            raise PlanningError("start_in_collision" if name == "start" else "no_ik", f"{name} in collision")
+    result = _rrt_connect(world, q_from, q_to, seed, config, free=free)
+    if result is None:
+        raise PlanningError("timeout", f"RRTConnect found no path in {config.time_limit} s")
+    path, name, _, _ = result
+    v = world.v_max * config.timing.velocity_scale
+    a = world.a_max * config.timing.acceleration_scale
+    return path, Trajectory(polyline_segments(path), v, a), name
+
+
+def plan_home(world: World, start, seed: int = 0, *, config: PlanConfig = PlanConfig()) -> dict:
+    """Cost of the motion from ``start`` back to ``world.home``: planning time, lengths and duration."""
+    t0 = time.perf_counter()
+    world.sync_checker()
+    path, traj, name = plan_motion(world, start, world.home, seed, config=config)
+    elapsed = time.perf_counter() - t0
+    times, qs = traj.sample(config.timing.sample_dt)
+    ee = world.ee_positions(qs)
+    return {
+        "planner": name,
+        "planning_time_s": elapsed,
+        "joint_path_length_rad": float(np.linalg.norm(np.diff(qs, axis=0), axis=1).sum()),
+        "ee_path_length_m": float(np.linalg.norm(np.diff(ee, axis=0), axis=1).sum()),
+        "duration_s": traj.duration,
+        "waypoints": qs,
+        "times": times,
+    }
