@@ -13,13 +13,14 @@ file name in the header).
 from __future__ import annotations
 
 import csv
+import gc
 import gzip
 import io
 import json
 import re
 import zlib
 from dataclasses import dataclass, field
-from itertools import islice
+from itertools import chain, islice
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +35,9 @@ _KEEP_PROBLEMS = 20000  # problems stored per file before only counting (sorted,
 GZIP_LEVEL = 6
 
 # Characters of plain decimal numbers; a column made of only these goes straight to numpy.
-_FLOAT_CHARS = frozenset("0123456789+-.eE")
-_INT_CHARS = frozenset("0123456789+-")
+_FLOAT_DELETE = b"0123456789+-.eE,"
+_INT_DELETE = b"0123456789+-,"
+_BOOL_CODES = {"0": 0, "1": 1, "": MISSING_BOOL}
 _FLOAT_RE = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity|nan)",
                        re.ASCII | re.IGNORECASE)
 _INT_RE = re.compile(r"[+-]?[0-9]+", re.ASCII)
@@ -154,6 +156,18 @@ def _line_breaks(value: str) -> int:
 def parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
     """Parse one CSV file of the schema ``name``; None if it could not be parsed
     at all (problems say why)."""
+    # The millions of row lists csv.reader makes trigger cyclic-GC passes that
+    # cost about a third of the parse; none of them can form a cycle.
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return _parse_csv(path, name, problems)
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
     text = _read_text(path, problems)
     if text is None:
         return None
@@ -218,10 +232,11 @@ def parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
             starts = starts[~ragged]
             if not rows:
                 continue
-        fields = list(zip(*rows))
+        flat = list(chain.from_iterable(rows))  # then a column is a strided slice: cheaper than zip(*rows)
+        del rows
         line_chunks.append(starts)
         for col, j, kind in wanted:
-            arr, bad = _convert(fields[j], kind, col in non_empty, starts, file, col, problems)
+            arr, bad = _convert(flat[j::nfields], kind, col in non_empty, starts, file, col, problems)
             chunks[col].append(arr)
             bad_chunks[col].append(bad)
 
@@ -250,7 +265,17 @@ def _missing_column(kind: str, n: int) -> np.ndarray:
     return np.full(n, "", dtype=object)
 
 
-def _convert(values: tuple, kind: str, non_empty: bool, lines: np.ndarray, file: str, col: str,
+def _plain_numbers(values: list, allowed: bytes) -> bool:
+    """All values use only ``allowed`` ASCII characters (so float()/int() accept
+    exactly the plain decimal syntax: no spaces, underscores, 'inf' or non-ASCII digits)."""
+    try:
+        joined = ",".join(values).encode("ascii")
+    except UnicodeEncodeError:
+        return False
+    return not joined.translate(None, allowed)
+
+
+def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: str, col: str,
              problems: Problems) -> tuple[np.ndarray, np.ndarray]:
     """Column strings -> numpy array of the kind, plus a mask of bad values."""
     n = len(values)
@@ -263,31 +288,34 @@ def _convert(values: tuple, kind: str, non_empty: bool, lines: np.ndarray, file:
                 bad[i] = True
         return arr, bad
     if kind == "bool":
-        arr = np.full(n, MISSING_BOOL, np.int8)
-        u = np.array(values, dtype=object)
-        arr[u == "0"] = 0
-        arr[u == "1"] = 1
-        if not set(values) <= {"0", "1", ""}:
-            for i in np.flatnonzero((u != "0") & (u != "1") & (u != "")).tolist():
-                problems.add(file, lines[i], col, f"expected a boolean 0 or 1, found {_show(values[i])}")
-                bad[i] = True
+        try:
+            arr = np.fromiter(map(_BOOL_CODES.__getitem__, values), np.int8, n)
+        except KeyError:
+            arr = np.full(n, MISSING_BOOL, np.int8)
+            for i, v in enumerate(values):
+                if v in _BOOL_CODES:
+                    arr[i] = _BOOL_CODES[v]
+                else:
+                    problems.add(file, lines[i], col, f"expected a boolean 0 or 1, found {_show(v)}")
+                    bad[i] = True
         if non_empty and "" in values:
-            for i in np.flatnonzero(u == "").tolist():
-                problems.add(file, lines[i], col, "required value is empty")
-                bad[i] = True
+            for i in np.flatnonzero(arr == MISSING_BOOL).tolist():
+                if values[i] == "":
+                    problems.add(file, lines[i], col, "required value is empty")
+                    bad[i] = True
         return arr, bad
     if kind == "float":
         arr = None
-        if set("".join(values)) <= _FLOAT_CHARS:
+        if _plain_numbers(values, _FLOAT_DELETE):
             try:
                 if "" in values:
                     u = np.array(values, dtype=object)
-                    empty = u == ""
+                    given = u != ""
                     arr = np.full(n, np.nan)
-                    arr[~empty] = np.array(u[~empty].tolist(), dtype=np.float64)
+                    arr[given] = np.fromiter(map(float, u[given].tolist()), np.float64)
                 else:
-                    arr = np.array(values, dtype=np.float64)
-            except ValueError:
+                    arr = np.fromiter(map(float, values), np.float64, n)
+            except ValueError:  # e.g. "1e" or "+-1": find it below
                 arr = None
         if arr is None:  # slow path: find the bad values
             arr = np.full(n, np.nan)
@@ -306,7 +334,7 @@ def _convert(values: tuple, kind: str, non_empty: bool, lines: np.ndarray, file:
         return arr, bad
     if kind == "int":
         arr = None
-        if "" not in values and set("".join(values)) <= _INT_CHARS:
+        if "" not in values and _plain_numbers(values, _INT_DELETE):
             try:
                 arr = np.fromiter(map(int, values), np.int64, n)
             except (ValueError, OverflowError):

@@ -14,9 +14,12 @@ _WORDS = np.array(["the", "red", "blue", "brick", "small", "large", "one", "left
                    "cylinder", "cube", "green", "yellow", "next", "to", "\"big\"", "a,b", "é"], dtype=object)
 
 
-def _sensor_values(rng: np.random.Generator, n: int, kind: str, nan_rate: float) -> np.ndarray:
+def _sensor_values(rng: np.random.Generator, n: int, kind: str, nan_rate: float,
+                   decimals: int | None = None) -> np.ndarray:
     if kind == "float":
         v = rng.normal(size=n)
+        if decimals is not None:
+            v = np.round(v, decimals)
         v[rng.random(n) < nan_rate] = np.nan
         return v
     v = rng.integers(0, 2, n).astype(np.int8)
@@ -26,9 +29,10 @@ def _sensor_values(rng: np.random.Generator, n: int, kind: str, nan_rate: float)
 
 def random_dataset(rng: np.random.Generator, *, participants: int = 2, objects: int = 4, requests: int = 2,
                    rows_per_request: int = 5, calibration_rows: int = 6, nan_rate: float = 0.2,
-                   tricky_text: bool = True) -> Dataset:
+                   tricky_text: bool = True, decimals: int | None = None) -> Dataset:
     """A valid dataset with ``participants * requests * rows_per_request`` datapoints.
-    ``tricky_text`` puts commas, quotes and non-ASCII letters in speech_text."""
+    ``tricky_text`` puts commas, quotes and non-ASCII letters in speech_text;
+    ``decimals`` rounds the sensor values (as real trackers and the simulator do)."""
     pids = [f"p{k:02d}" for k in range(participants)]
     ob_pid = np.repeat(np.array(pids, dtype=object), objects)
     ob_id = np.array([f"o{j}" for _ in pids for j in range(objects)], dtype=object)
@@ -53,10 +57,12 @@ def random_dataset(rng: np.random.Generator, *, participants: int = 2, objects: 
         "request_id": np.tile(np.repeat(np.arange(requests, dtype=np.int64), r), participants),
         "t": np.tile(np.cumsum(rng.uniform(0.0, 0.05, r)), participants * requests),
     }
+    if decimals is not None:
+        dp["t"] = np.round(dp["t"], 3)
     for col, kind, _ in DATAPOINT_COLUMNS[3:]:
         if col in ("speaking", "speech_text", "target_id", "wizard_guess_id"):
             continue
-        dp[col] = _sensor_values(rng, n, kind, nan_rate if col != "head_x" else 0.0)
+        dp[col] = _sensor_values(rng, n, kind, nan_rate if col != "head_x" else 0.0, decimals)
     dp["speaking"] = _sensor_values(rng, n, "bool", 0.05)
     words = _WORDS if tricky_text else _WORDS[:16]
     text = np.empty(n, dtype=object)
@@ -84,6 +90,6 @@ def random_dataset(rng: np.random.Generator, *, participants: int = 2, objects: 
         "t": np.tile(np.arange(calibration_rows) * 0.1, participants),
     }
     for col, kind, _ in CALIBRATION_COLUMNS[6:]:
-        cal[col] = _sensor_values(rng, k, kind, nan_rate)
+        cal[col] = _sensor_values(rng, k, kind, nan_rate, decimals)
     meta = {"schema": SCHEMA, "description": "random test dataset", "sampling": "event"}
     return Dataset(meta, Table(obj), Table(dp), Table(cal) if calibration_rows else None)
