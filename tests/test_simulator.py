@@ -92,3 +92,121 @@ def test_written_dataset_reads_back(tmp_path, event_run):
     back = read_dataset(folder)
     assert back.equals(ds)
     assert json.loads((folder / TRUTH_FILE).read_text()) == json.loads(truth_json(truth))
+
+
+def _facing(yaw, pitch):
+    return np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), -np.sin(pitch)], axis=-1)
+
+
+def _undistort(person_bias, gain, xy):
+    # inverse of g' = g + bias + (gain - 1) g  (table centre at the origin)
+    return (xy - np.asarray(person_bias)) / gain
+
+
+def test_intended_events_are_on_the_target_in_the_signals():
+    ds, truth = simulate(small(participants=3, requests=5, sampling=60), seed=11)
+    objects = {(p, o): (x, y, z) for p, o, x, y, z in zip(*(ds.objects[c] for c in
+                                                          ("participant_id", "object_id", "x", "y", "z")))}
+    head_err, hand_err, n_point = [], [], 0
+    for k in range(len(ds.requests)):
+        pid, rid = ds.requests.participant_id[k], int(ds.requests.request_id[k])
+        rows = ds.request_rows(k)
+        person = truth["participants"][pid]["person"]
+        req = truth["participants"][pid]["requests"][rid]
+        target = np.array(objects[(pid, req["target_id"])])
+        for e in req["events"]:
+            if not e["intended"]:
+                assert e["object_id"] != req["target_id"]  # distractors are never on the target
+                continue
+            assert e["object_id"] == req["target_id"]
+            t = rows["t"]
+            mid = (t > e["onset"] + 0.1) & (t < e["end"] - 0.05)
+            if e["modality"] == "head":
+                head = np.column_stack([rows[f"head_{a}"][mid] for a in "xyz"])
+                d = _facing(rows["head_yaw"][mid], rows["head_pitch"][mid])
+                ok = ~np.isnan(d[:, 0])
+                s = (target[2] - head[ok, 2]) / d[ok, 2]  # ray meets the plane of the block centre
+                hit = head[ok, :2] + s[:, None] * d[ok, :2]
+                head_err += list(np.hypot(*(_undistort(person["head_bias"], person["head_gain"], hit)
+                                            - target[:2]).T))
+            else:
+                side = e["modality"]
+                tip = np.column_stack([rows[f"{side}_tip_{a}"][mid] for a in "xyz"])
+                d = np.column_stack([rows[f"{side}_dir_{a}"][mid] for a in "xyz"])
+                ok = ~np.isnan(d[:, 0])
+                s = (target[2] - tip[ok, 2]) / d[ok, 2]
+                hit = tip[ok, :2] + s[:, None] * d[ok, :2]
+                hand_err += list(np.hypot(*(_undistort(person["hand_bias"][side], person["hand_gain"][side], hit)
+                                            - target[:2]).T))
+                n_point += 1
+    assert len(head_err) > 200 and n_point > 0
+    # angular noise and drift of ~0.01-0.02 rad at ~0.8 m: a few centimetres; the
+    # nearest other block is >= 0.1 m away
+    assert np.median(head_err) < 0.04
+    assert np.median(hand_err) < 0.06
+
+
+def test_intended_events_follow_the_person_lags(event_run):
+    _, truth = event_run
+    for p in truth["participants"].values():
+        lags = p["lags"]
+        for req in p["requests"]:
+            for inst in req["patterns"]:
+                if inst["head_event"] >= 0 and inst["head_lag"] is not None:
+                    ev = req["events"][inst["head_event"]]
+                    assert ev["intended"] and inst["head_event"] in range(len(req["events"]))
+                    assert inst["head_lag"] == pytest.approx(inst["speech_time"] - ev["onset"], abs=1e-3)
+    # planned lags scatter around the person's lag by the per-event jitter
+    for p in truth["participants"].values():
+        for key, pattern in (("P1_head", "P1"), ("P3_head", "P3")):
+            planned = [i["head_lag_planned"] for r in p["requests"] for i in r["patterns"]
+                       if i["pattern"] == pattern and "head_lag_planned" in i]
+            if len(planned) >= 4:
+                assert abs(np.mean(planned) - p["lags"][key]) < 4 * 0.15 / np.sqrt(len(planned)) + 0.06
+
+
+def _lag_stats(truth, pattern="P1"):
+    """Realised head lags of the first pattern instance that owns its fixation."""
+    out, durations, counts = [], [], []
+    for p in truth["participants"].values():
+        for req in p["requests"]:
+            owned = [i for i in req["patterns"] if i["pattern"] == pattern and i["head_event"] >= 0]
+            out += [i["head_lag"] - p["lags"][f"{pattern}_head"] for i in owned]
+            ev = [e for e in req["events"] if e["intended"]]
+            counts.append((len(ev), sorted(e["object_id"] for e in ev)))
+            durations += sorted(round(e["end"] - e["onset"], 3) for e in ev)
+    return np.array(out), durations, counts
+
+
+def test_no_timing_link_keeps_events_but_breaks_the_lag():
+    cfg = small(participants=4, requests=6)
+    _, linked = simulate(cfg, seed=2)
+    _, unlinked = simulate(cfg.with_(timing_link=False), seed=2)
+    lag_l, dur_l, cnt_l = _lag_stats(linked)
+    lag_u, dur_u, cnt_u = _lag_stats(unlinked)
+    assert cnt_l == cnt_u  # same intended events (count and objects) per request
+    assert sorted(dur_l) == pytest.approx(sorted(dur_u), abs=2e-3)
+    # speech, wizard and duration untouched
+    for pid in linked["participants"]:
+        for a, b in zip(linked["participants"][pid]["requests"], unlinked["participants"][pid]["requests"]):
+            assert a["words"] == b["words"] and a["rounds"] == b["rounds"] and a["duration"] == b["duration"]
+    # linked: P1 lag within jitter of the person's lag; unlinked: spread over seconds
+    assert np.median(np.abs(lag_l)) < 0.2
+    assert np.median(np.abs(lag_u)) > 2.0
+
+
+def test_calibration_to_the_paper_recording():
+    # the paper: 600 requests, 429 min (42.9 s a request), 30705 datapoints (51.2 a request)
+    ds, truth = simulate(SimulationConfig(participants=10, requests=20), seed=1)
+    durations = [r["duration"] for p in truth["participants"].values() for r in p["requests"]]
+    assert np.mean(durations) == pytest.approx(429 * 60 / 600, rel=0.15)
+    assert len(ds.datapoints) / len(ds.requests) == pytest.approx(30705 / 600, rel=0.25)
+    assert min(durations) < 25 and max(durations) > 70  # requests vary
+    # calibration: 14 points x 1950 ms at 60 Hz per modality and participant
+    cal = ds.calibration
+    for pid in ds.participants:
+        for modality in ("head", "left", "right"):
+            sel = (cal["participant_id"] == pid) & (cal["modality"] == modality)
+            assert len(set(cal["point_id"][sel])) == 14
+            t = cal["t"][sel & (cal["point_id"] == "c00")]
+            assert t[0] == 0.0 and t[-1] < 1.95 and len(t) == 117

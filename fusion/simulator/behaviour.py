@@ -146,10 +146,10 @@ def _speech_and_wizard(streams, person: Person, scene: _Scene, target: int, cfg:
     words, phrases, rounds = [], [], []
     wiz_t, wiz_id = [0.0], [""]
     excluded: set = set()
-    start = max(0.8, float(person.onset_delay * np.exp(rs.normal(0.0, 0.3))))
+    start = max(cfg.person.onset_min, float(person.onset_delay * np.exp(rs.normal(0.0, cfg.person.onset_jitter_sigma))))
     r = 0
     while True:
-        plan = sp.describe(rs, person, scene.rows[target], clarification=r > 0)
+        plan = sp.describe(rs, person, scene.rows[target], r > 0, sc)
         w, spans = sp.time_words(rs, plan["phrases"], start, person, sc, r, plan["about"])
         n0 = len(words)
         recogniser.hear(w)
@@ -162,7 +162,7 @@ def _speech_and_wizard(streams, person: Person, scene: _Scene, target: int, cfg:
             deictic_word = n0 + int(offsets[plan["deictic"][0]]) + plan["deictic"][1]
         attr_words = [n0 + int(offsets[p]) + i for p, i in sorted(plan["about"])]
         if r > 0 and wc.clear_guess_on_no:  # the operator hears "no" and hides the guess
-            wiz_t.append(_r(max(w[0].end + 0.3, wiz_t[-1])))
+            wiz_t.append(_r(max(w[0].end + wc.clear_delay, wiz_t[-1])))
             wiz_id.append("")
         last_heard = max([t for t in recogniser.word_update[n0:] if t == t] + [spans[-1][1]])
         guess_t = _r(max(last_heard + _lognormal(rw, wc.deliberation_median, wc.deliberation_sigma),
@@ -391,7 +391,7 @@ def _accidental(rng, person, scene, target, sw, intended: dict, cfg) -> dict:
     talk = float(np.sum(spans[:, 1] - spans[:, 0]))
     out = {}
     for side in ("left", "right"):
-        share = 0.65 if side == person.dominant else 0.35
+        share = hc.accidental_dominant_share if side == person.dominant else 1.0 - hc.accidental_dominant_share
         n_talk = rng.poisson(share * hc.accidental_rate_speaking * talk)
         n_idle = rng.poisson(share * hc.accidental_rate_idle * end)
         onsets = []
@@ -408,13 +408,14 @@ def _accidental(rng, person, scene, target, sw, intended: dict, cfg) -> dict:
             margin = 2 * hc.raise_time
             if any(onset < e.end + margin and e.onset < stop + margin for e in events):
                 continue
-            if rng.random() < 0.5:
+            if rng.random() < hc.p_accidental_on_object:
                 j = _pick(rng, scene.others(target))
                 kind, oid, aim = "object", scene.ids[j], tuple(float(v) for v in scene.xyz[j])
             else:
                 while True:  # a table point away from the target
-                    xy = rng.uniform((-0.25, -0.35), (0.25, 0.35))
-                    if np.hypot(*(xy - scene.xyz[target, :2])) > 0.08:
+                    x0, x1, y0, y1 = hc.accidental_region
+                    xy = rng.uniform((x0, y0), (x1, y1))
+                    if np.hypot(*(xy - scene.xyz[target, :2])) > hc.accidental_min_distance:
                         break
                 kind, oid, aim = "point", "", (float(xy[0]), float(xy[1]), 0.0)
             events.append(Event(side, onset, stop, kind, oid, aim, False, "accidental"))

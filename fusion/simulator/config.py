@@ -30,25 +30,30 @@ class PersonConfig:
     head_bias_sd: float = 0.03  # per-axis table-plane offset of where the head ray lands
     head_gain_sd: float = 0.08  # gain of the head aim about the table centre, around 1
     head_noise_median: float = 0.010  # per-sample angular noise sd (rad), log-normal over people
-    head_noise_sigma: float = 0.3
+    head_noise_sigma: float = 0.3  # spread of the head noise over people (log)
     hand_bias_sd: float = 0.05  # per-axis table-plane offset of the pointing ray, per hand
-    hand_gain_sd: float = 0.12
+    hand_gain_sd: float = 0.12  # gain of the pointing aim about the table centre, per hand
     hand_noise_median: float = 0.025  # per-sample finger-direction noise sd (rad)
-    hand_noise_sigma: float = 0.3
-    p_right_handed: float = 0.88
+    hand_noise_sigma: float = 0.3  # spread of the finger noise over people (log)
+    p_right_handed: float = 0.88  # share of right-handed people (the dominant hand points)
     dominant_hand_beta: tuple[float, float] = (17.0, 3.0)  # P(point with the dominant hand), mean 0.85
-    point_beta: tuple[float, float] = (3.0, 2.0)  # P(point | deictic phrase), mean 0.6: how often one points
+    point_beta: tuple[float, float] = (3.0, 2.0)  # P(point given a deictic phrase), mean 0.6: how often one points
     colour_beta: tuple[float, float] = (2.5, 1.0)  # P(mention colour) per description, mean 0.71
     size_beta: tuple[float, float] = (1.2, 1.5)  # P(mention size), mean 0.44
     shape_beta: tuple[float, float] = (1.2, 1.5)  # P(mention shape), mean 0.44
-    p_attribute_avoider: float = 0.15  # share of people who rarely use attributes (probabilities x0.25)
+    p_attribute_avoider: float = 0.15  # share of people who rarely use attributes and point instead
+    avoider_attribute_scale: float = 0.25  # an avoider's attribute probabilities are scaled by this
+    avoider_lift: float = 0.5  # an avoider's P(deictic), P(point) become lift + (1 - lift) * p
+    opener_concentration: float = 0.5  # Dirichlet concentration of a person's opener preferences
     deictic_beta: tuple[float, float] = (2.0, 2.0)  # P(deictic phrase) per description, mean 0.5
     spatial_beta: tuple[float, float] = (1.5, 4.0)  # P(spatial phrase) per description, mean 0.27
-    filler_beta: tuple[float, float] = (1.5, 3.0)  # P(hesitation "um"/"uh") per phrase, mean 0.33
+    filler_beta: tuple[float, float] = (1.5, 3.0)  # P(hesitation "um"/"uh") per utterance, mean 0.33
     speech_rate_sd: float = 0.15  # person's word-duration scale ~ N(1, sd), clipped to [0.7, 1.4]
     lag_person_sd: float = 0.25  # person offset of every pattern lag around the population mean
     onset_delay_median: float = 3.3  # person's typical speech onset after the target is shown
     onset_delay_sigma: float = 0.35  # spread over people (log)
+    onset_jitter_sigma: float = 0.3  # spread of one request's speech onset around the person's (log)
+    onset_min: float = 0.8  # nobody starts speaking earlier
     fixation_scale_sigma: float = 0.15  # person's fixation-duration scale, log-normal around 1
 
 
@@ -72,11 +77,11 @@ class PatternConfig:
 @dataclass(frozen=True)
 class HeadConfig:
     fixation_median: float = 1.7  # fixation duration, the same for intended and distractor fixations
-    fixation_sigma: float = 0.45
-    fixation_min: float = 0.25
+    fixation_sigma: float = 0.45  # (log)
+    fixation_min: float = 0.25  # shortest fixation
     gap_median: float = 0.6  # head movement between fixations (head_fixation = 0)
-    gap_sigma: float = 0.5
-    gap_min: float = 0.12
+    gap_sigma: float = 0.5  # (log)
+    gap_min: float = 0.12  # shortest head movement between two fixations
     # where distractor fixations go (normalised weights); 'guess' only while a
     # wrong guess is displayed, 'previous' only from the second request on
     distractor_weights: tuple[tuple[str, float], ...] = (
@@ -84,68 +89,78 @@ class HeadConfig:
         ("guess", 0.16), ("other", 0.20),
     )
     robot_point: tuple[float, float, float] = (0.6, 0.0, 0.4)  # a glance at the robot, in the air
+    initial_aim: tuple[float, float, float] = (-0.05, 0.0, 0.0)  # where the head points before its first fixation
     aim_offset_sd: float = 0.006  # per-fixation offset of the aimed point
     drift_amplitude: float = 0.012  # slow angular drift (rad), sum of sinusoids
     drift_period: tuple[float, float] = (4.0, 15.0)  # periods drawn uniformly in this range
-    roll_sd: float = 0.02
+    roll_sd: float = 0.02  # head roll: slow drift of this size, small per-sample noise
     sway_amplitude: float = 0.01  # slow head-position sway (m)
-    position_noise_sd: float = 0.002
+    position_noise_sd: float = 0.002  # per-sample head-position noise (m)
     detect_delay: tuple[float, float] = (0.03, 0.12)  # tracker flags a fixation this late (uniform)
     p_missed_fixation: float = 0.04  # fixation the tracker does not flag
     false_fixation_rate: float = 0.05  # per second of head movement: a short spurious flag
-    false_fixation_duration: tuple[float, float] = (0.08, 0.3)
+    false_fixation_duration: tuple[float, float] = (0.08, 0.3)  # uniform
 
 
 @dataclass(frozen=True)
 class HandConfig:
     pointing_median: float = 1.3  # pointing duration
-    pointing_sigma: float = 0.4
-    pointing_min: float = 0.3
+    pointing_sigma: float = 0.4  # (log)
+    pointing_min: float = 0.3  # shortest pointing
     raise_time: float = 0.35  # hand moves from rest to the pointing pose before the flag rises
     accidental_rate_speaking: float = 0.05  # per second of speaking: gesturing that the tracker calls pointing
     accidental_rate_idle: float = 0.008  # per second otherwise
     reach: float = 0.42  # fingertip distance from the shoulder when pointing
     shoulder_offset: tuple[float, float, float] = (0.05, 0.18, -0.25)  # from the head; y mirrored per hand
     rest_tip: tuple[float, float, float] = (-0.45, 0.17, 0.03)  # resting left fingertip; y mirrored for right
-    rest_jitter: float = 0.015
+    rest_jitter: float = 0.015  # per-request offset of the resting fingertip (m)
     rest_direction_sd: float = 0.5  # resting finger direction: arbitrary, rad around forward-down
-    tip_noise_sd: float = 0.003
+    tip_noise_sd: float = 0.003  # per-sample fingertip noise (m)
     p_missed_pointing: float = 0.03  # pointing the tracker does not flag
+    accidental_dominant_share: float = 0.65  # share of accidental pointing done by the dominant hand
+    p_accidental_on_object: float = 0.5  # accidental pointing at a non-target block, else at a bare table point
+    accidental_min_distance: float = 0.08  # a bare table point is at least this far from the target
+    rest_drift: float = 0.1  # slow wander of the resting finger direction (unit-vector components)
+    rest_drift_rate: float = 0.3  # angular frequency of that wander (rad/s)
+    accidental_region: tuple[float, float, float, float] = (-0.25, 0.25, -0.35, 0.35)  # x0, x1, y0, y1 of bare points
 
 
 @dataclass(frozen=True)
 class TrackingConfig:
     head_loss_rate: float = 0.004  # head tracking-loss episodes per second
-    head_loss_median: float = 0.5
+    head_loss_median: float = 0.5  # episode length (s)
     hand_loss_rate: float = 0.025  # per hand
-    hand_loss_median: float = 1.2
-    loss_sigma: float = 0.6
+    hand_loss_median: float = 1.2  # episode length (s)
+    loss_sigma: float = 0.6  # spread of episode lengths (log)
     calibration_scale: float = 0.2  # loss rates during calibration are scaled by this
 
 
 @dataclass(frozen=True)
 class SpeechConfig:
     word_base: float = 0.13  # word duration = rate * (base + per_char * letters) * jitter
-    word_per_char: float = 0.045
-    word_jitter_sigma: float = 0.15
+    word_per_char: float = 0.045  # seconds per letter
+    word_jitter_sigma: float = 0.15  # per-word duration jitter (log)
     word_gap: tuple[float, float] = (0.02, 0.10)  # silence between words inside a phrase (speaking stays 1)
     pause_median: float = 0.8  # pause between phrases (speaking = 0)
-    pause_sigma: float = 0.4
+    pause_sigma: float = 0.4  # (log)
     latency: tuple[float, float] = (0.3, 0.8)  # recogniser latency after the word ends, uniform
-    p_substitute: float = 0.07
-    p_delete: float = 0.04
+    p_canonical: float = 0.7  # an attribute is said in its catalogue word, else a synonym (fusion.vocabulary)
+    p_deictic_same_phrase: float = 0.5  # "the red block this one" without a pause, else a separate phrase
+    clarification_attribute_boost: float = 1.6  # P(mention) becomes 1 - (1 - p) ** boost in clarifications
+    clarification_deictic_boost: float = 1.3  # P(deictic) is multiplied by this in clarifications
+    p_substitute: float = 0.07  # a word is shown as a sound-alike (speech.CONFUSIONS) or a function word
+    p_delete: float = 0.04  # a word never appears in the hypothesis (no update)
     p_revise: float = 0.6  # a substituted word is corrected at the next hypothesis update
-    p_split_phrase: float = 0.5  # P(description continues in a second phrase after a pause)
 
 
 @dataclass(frozen=True)
 class WizardConfig:
     deliberation_median: float = 6.0  # wizard guesses this long after the utterance's last hypothesis
-    deliberation_sigma: float = 0.45
+    deliberation_sigma: float = 0.45  # (log)
     preview_median: float = 7.5  # a correct guess is confirmed after the robot's preview motion
-    preview_sigma: float = 0.25
+    preview_sigma: float = 0.25  # (log)
     reject_median: float = 2.8  # a wrong guess is rejected this long after it appears
-    reject_sigma: float = 0.35
+    reject_sigma: float = 0.35  # (log)
     end_delay: tuple[float, float] = (0.2, 0.6)  # request ends after "yes" is recognised
     p_base: float = 0.15  # P(correct guess) from speech and head alone
     p_per_attribute: float = 0.05  # per attribute mentioned in the round
@@ -154,7 +169,8 @@ class WizardConfig:
     p_max: float = 0.95
     max_rounds: int = 8  # the guess at this round is always right
     wrong_weights: tuple[tuple[str, float], ...] = (("twin", 0.6), ("same_colour", 0.25), ("other", 0.15))
-    clear_guess_on_no: bool = True  # the displayed guess disappears when "no" is recognised
+    clear_guess_on_no: bool = True  # the displayed guess disappears once "no" is heard
+    clear_delay: float = 0.3  # ... this long after the word "no" ends
 
 
 @dataclass(frozen=True)
@@ -165,26 +181,26 @@ class CalibrationConfig:
         (0.0, -0.225), (0.0, -0.075), (0.0, 0.075), (0.0, 0.225),
         (0.22, -0.30), (0.22, -0.15), (0.22, 0.0), (0.22, 0.15), (0.22, 0.30),
     )
-    point_duration: float = 1.95
+    point_duration: float = 1.95  # each point is shown this long (the paper: 1950 ms)
     rate: float = 60.0  # rows per second
     settle: tuple[float, float] = (0.3, 0.7)  # time to settle on a point (uniform per point)
-    modalities: tuple[str, ...] = ("head", "left", "right")
+    modalities: tuple[str, ...] = ("head", "left", "right")  # one session each
 
 
 @dataclass(frozen=True)
 class SamplingConfig:
     # event sampling takes a snapshot of every sensor at each of these events
     event_triggers: tuple[str, ...] = ("hypothesis", "speaking_onset", "wizard", "fixation_onset", "pointing")
-    time_decimals: int = 4
-    angle_decimals: int = 5
-    position_decimals: int = 4
-    direction_decimals: int = 4
+    time_decimals: int = 4  # stored precision of t
+    angle_decimals: int = 5  # head_roll, head_pitch, head_yaw
+    position_decimals: int = 4  # head_*, *_tip_*, object and calibration-point coordinates
+    direction_decimals: int = 4  # *_dir_*
 
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    participants: int = 30
-    requests: int = 20
+    participants: int = 30  # simulated people
+    requests: int = 20  # fetching requests per person
     sampling: str | float = SAMPLING_EVENT  # "event" or a rate in Hz
     timing_link: bool = True  # False: intended events placed independently of speech (null check)
     calibration: bool = True  # write calibration.csv

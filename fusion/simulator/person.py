@@ -63,7 +63,7 @@ def sample_person(rng: np.random.Generator, participant_id: str, cfg: PersonConf
     head = np.asarray(catalog.PARTICIPANT_HEAD) + rng.normal(0.0, cfg.head_position_sd)
     dominant = "right" if rng.random() < cfg.p_right_handed else "left"
     avoid = rng.random() < cfg.p_attribute_avoider
-    scale = 0.25 if avoid else 1.0
+    scale = cfg.avoider_attribute_scale if avoid else 1.0
     p_colour = scale * rng.beta(*cfg.colour_beta)
     p_size = scale * rng.beta(*cfg.size_beta)
     p_shape = scale * rng.beta(*cfg.shape_beta)
@@ -71,15 +71,15 @@ def sample_person(rng: np.random.Generator, participant_id: str, cfg: PersonConf
     p_deictic = rng.beta(*cfg.deictic_beta)
     p_point = rng.beta(*cfg.point_beta)
     if avoid:
-        p_deictic = 0.5 + 0.5 * p_deictic
-        p_point = 0.5 + 0.5 * p_point
+        p_deictic = cfg.avoider_lift + (1.0 - cfg.avoider_lift) * p_deictic
+        p_point = cfg.avoider_lift + (1.0 - cfg.avoider_lift) * p_point
     lags = {
         "P1_head": patterns.p1_head_lag + rng.normal(0.0, cfg.lag_person_sd),
         "P2_head": patterns.p2_head_lag + rng.normal(0.0, cfg.lag_person_sd),
         "P2_point": patterns.p2_point_lag + rng.normal(0.0, cfg.lag_person_sd),
         "P3_head": patterns.p3_head_lag + rng.normal(0.0, cfg.lag_person_sd),
     }
-    opener = rng.dirichlet(np.full(len(OPENERS), 0.5))
+    opener = rng.dirichlet(np.full(len(OPENERS), cfg.opener_concentration))
     return Person(
         participant_id=participant_id,
         head_position=tuple(float(v) for v in head),

@@ -52,7 +52,7 @@ def head_signals(t: np.ndarray, onsets, ends, aim_points, flags, losses, head_po
                  person: Person, cfg: SimulationConfig, rng: np.random.Generator) -> dict:
     hc = cfg.head
     n = len(t)
-    start_angle = angles_to(head_position, np.array([[-0.05, 0.0, 0.0]]))  # before any fixation: table centre
+    start_angle = angles_to(head_position, np.array([hc.initial_aim]))  # before the first fixation
     ang = np.concatenate([start_angle, angles_to(head_position, aim_points)]) if len(aim_points) else start_angle
     on = np.concatenate([[-1.0], np.asarray(onsets, float)])
     en = np.concatenate([[0.0], np.asarray(ends, float)])
@@ -111,7 +111,7 @@ def hand_signals(t: np.ndarray, side: str, onsets, ends, aim_points, flags, loss
     tip_point = shoulder[None, :] + hc.reach * to_aim
     tip = (1.0 - w)[:, None] * rest_tip[None, :] + w[:, None] * tip_point
     tip = tip + rng.normal(0.0, hc.tip_noise_sd, (n, 3))
-    rest_d = rest_dir[None, :] + 0.1 * np.stack([np.sin(0.3 * t + k) for k in range(3)], axis=1)
+    rest_d = rest_dir[None, :] + hc.rest_drift * np.stack([np.sin(hc.rest_drift_rate * t + k) for k in range(3)], axis=1)
     d = (1.0 - w)[:, None] * rest_d + w[:, None] * to_aim
     d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
     d = d + rng.normal(0.0, person.hand_noise, (n, 3))

@@ -52,14 +52,14 @@ def word_kind(text: str) -> str:
     return "other"
 
 
-def _spell(rng, value: str) -> str:
+def _spell(rng, value: str, p_canonical: float) -> str:
     options = vocabulary.spellings(value)
-    if len(options) == 1 or rng.random() < 0.7:
+    if len(options) == 1 or rng.random() < p_canonical:
         return options[0]
     return options[1 + int(rng.integers(len(options) - 1))]
 
 
-def _noun_phrase(rng, person: Person, target: dict, boost: float) -> tuple[list[str], set[int]]:
+def _noun_phrase(rng, person: Person, target: dict, boost: float, cfg: SpeechConfig) -> tuple[list[str], set[int]]:
     """'the small red cylinder' / 'the round yellow one' / 'the block'; returns
     words and the indices of words that describe the target."""
     def mention(p):
@@ -68,10 +68,10 @@ def _noun_phrase(rng, person: Person, target: dict, boost: float) -> tuple[list[
     words, about = ["the"], set()
     if mention(person.p_size):
         about.add(len(words))
-        words.append(_spell(rng, target["size"]))
+        words.append(_spell(rng, target["size"], cfg.p_canonical))
     shape_word = ""
     if mention(person.p_shape):
-        shape_word = _spell(rng, target["shape"])
+        shape_word = _spell(rng, target["shape"], cfg.p_canonical)
     if mention(person.p_colour):
         about.add(len(words))
         words.append(target["colour"])
@@ -85,19 +85,20 @@ def _noun_phrase(rng, person: Person, target: dict, boost: float) -> tuple[list[
     return words, about
 
 
-def describe(rng: np.random.Generator, person: Person, target: dict, clarification: bool) -> dict:
+def describe(rng: np.random.Generator, person: Person, target: dict, clarification: bool,
+             cfg: SpeechConfig) -> dict:
     """One round's utterance as phrases of words, with what each part is for.
 
     Returns {"phrases": [[word, ...], ...], "about": set of (phrase, index) of
     target attribute words, "deictic": (phrase, index) or None, "point": bool}.
     """
-    boost = 1.6 if clarification else 1.0
+    boost = cfg.clarification_attribute_boost if clarification else 1.0
     phrases: list[list[str]] = []
     about: set[tuple[int, int]] = set()
     if clarification:
         phrases.append(REJECTIONS[int(rng.integers(len(REJECTIONS)))].split())
-    np_words, np_about = _noun_phrase(rng, person, target, boost)
-    use_deictic = rng.random() < min(1.0, person.p_deictic * (1.3 if clarification else 1.0))
+    np_words, np_about = _noun_phrase(rng, person, target, boost, cfg)
+    use_deictic = rng.random() < min(1.0, person.p_deictic * (cfg.clarification_deictic_boost if clarification else 1.0))
     has_attr = bool(np_about)
     first: list[str] = []
     if rng.random() < person.p_filler:
@@ -119,7 +120,7 @@ def describe(rng: np.random.Generator, person: Person, target: dict, clarificati
         about |= {(len(phrases) - 1, base + i) for i in np_about}
         deictic_idx = None
         if use_deictic:
-            if rng.random() < 0.5:  # "... the red block this one" without a pause
+            if rng.random() < cfg.p_deictic_same_phrase:  # "... the red block this one" without a pause
                 base = len(phrases[-1])
                 phrases[-1] += deictic_phrase
             else:
