@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from fusion.calibration import CalibrationConfig
 from fusion.config import MODELS, FilterConfig

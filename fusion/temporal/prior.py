@@ -29,6 +29,10 @@ from fusion.temporal.features import EVENT_TYPES, TimingFeatures
 from fusion.temporal.gmm import TemporalGMM
 
 MAX_BACKGROUND_SAMPLES = 4000
+# A lag dimension enters an event type's prior only if it is observed at least
+# this often among both the intentional and the accidental training vectors;
+# otherwise that modality is left out of the prior (marginalised) for that type.
+MIN_DIM_OBSERVATIONS = 10
 
 
 class TemporalPriorWarning(UserWarning):
@@ -74,8 +78,18 @@ class TPModel:
         self.gmms_: dict[str, TemporalGMM] = {}
         self.background_: dict[str, TemporalGMM] = {}
         self.n_samples_: dict[str, tuple[int, int]] = {}
+        self.dims_: dict[str, np.ndarray] = {}
         for name, (xi, xa) in training_samples(train, feats).items():
             self.n_samples_[name] = (len(xi), len(xa))
+            dims = np.flatnonzero((np.isfinite(xi).sum(axis=0) >= MIN_DIM_OBSERVATIONS)
+                                  & (np.isfinite(xa).sum(axis=0) >= MIN_DIM_OBSERVATIONS))
+            if not dims.size:
+                warnings.warn(f"temporal prior for {name!r} events not fitted (no modality observed "
+                              f"{MIN_DIM_OBSERVATIONS} times); they are not scored", TemporalPriorWarning, stacklevel=2)
+                continue
+            xi, xa = xi[:, dims], xa[:, dims]
+            xi = xi[np.isfinite(xi).any(axis=1)]
+            xa = xa[np.isfinite(xa).any(axis=1)]
             if len(xa) > MAX_BACKGROUND_SAMPLES:
                 xa = xa[np.sort(rng.choice(len(xa), MAX_BACKGROUND_SAMPLES, replace=False))]
             try:
@@ -87,6 +101,7 @@ class TPModel:
                 continue
             self.gmms_[name] = g
             self.background_[name] = q
+            self.dims_[name] = dims
         return self
 
     def _gmm(self) -> TemporalGMM:
@@ -100,7 +115,7 @@ class TPModel:
         """log g/q for lag vectors X (..., 3); 0 where every entry is missing."""
         g = gmm if gmm is not None else self.gmms_[name]
         q = self.background_[name]
-        flat = X.reshape(-1, 3)
+        flat = X.reshape(-1, 3)[:, self.dims_[name]]
         out = np.zeros(len(flat))
         seen = np.isfinite(flat).any(axis=1)
         if seen.any():
@@ -149,7 +164,7 @@ class TPModel:
                 sel = sel_r[feat.etype[sel_r] == e]
                 if not sel.size:
                     continue
-                x = feat.X[sel, part.target[r]]
+                x = feat.X[sel, part.target[r]][:, self.dims_[name]]
                 x = x[np.isfinite(x).any(axis=1)]
                 if len(x):
                     adapters[name].accumulate(x)

@@ -1,0 +1,88 @@
+"""The temporal prior for the live filter (``BeliefFilter(temporal=...)``).
+
+Computes, row by row, the same events and lag vectors as
+:func:`fusion.temporal.features.timing_features` and scores them with a fitted
+:class:`fusion.temporal.prior.TPModel`; with ``adapt=True`` the GMMs are
+MAP-adapted after each resolved request (call :meth:`resolve`).
+"""
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from fusion.speech import ATTRIBUTE_KINDS, KeywordClassifier
+from fusion.temporal.features import EVENT_TYPES, LiveTimingTracker
+
+
+def _flag(v) -> bool:
+    try:
+        return v not in (None, "") and float(v) == 1.0
+    except (TypeError, ValueError):
+        return False
+
+
+class LiveTemporalScorer:
+    def __init__(self, model, objects, adapt: bool = False):
+        self.model = model
+        self.objects = list(objects)
+        self.adapt = adapt
+        xy = np.array([[float(o["x"]), float(o["y"])] for o in self.objects])
+        cfg = model.config
+        self.tracker = LiveTimingTracker(xy, cfg.tp_window_s, cfg.tp_after_s)
+        attrs = {k: [o[k] for o in self.objects] for k in ATTRIBUTE_KINDS}
+        self.classifier = KeywordClassifier.for_scene(*(attrs[k] for k in ATTRIBUTE_KINDS))
+        self.current = dict(model.gmms_)
+        self.adapters = None
+        if adapt:
+            from fusion.temporal.map_adapt import MapAdapter
+
+            self.adapters = {n: MapAdapter(g, relevance=cfg.relevance, adapt=cfg.adapt) for n, g in model.gmms_.items()}
+        self.reset()
+
+    def reset(self):
+        self.tracker.reset()
+        self._text = None
+        self._scored: Counter = Counter()
+        self._deictic_seen = 0
+        self._events: list[tuple[str, np.ndarray]] = []
+
+    def observe(self, t: float, row, points: dict) -> np.ndarray:
+        text = str(row.get("speech_text") or "")
+        new_attr = False
+        if text != self._text:
+            self._text = text
+            now = self.classifier.attribute_tokens(text)
+            new_attr = sum((now - self._scored).values()) > 0
+            self._scored = now
+        n = self.classifier.deictic_count(text)
+        new_deictic = n > self._deictic_seen
+        self._deictic_seen = max(self._deictic_seen, n)
+        head_ok = np.isfinite(points["head"]).all()
+        flags = {
+            "head": _flag(row.get("head_fixation")) and head_ok,
+            "left": bool(np.isfinite(points["left"]).all()),
+            "right": bool(np.isfinite(points["right"]).all()),
+        }
+        ready = self.tracker.observe(t, flags, points, _flag(row.get("speaking")), new_deictic, new_attr)
+        ll = np.zeros(len(self.objects))
+        for etype, X in ready:
+            name = EVENT_TYPES[etype]
+            self._events.append((name, X))
+            if name in self.current:
+                ll += self.model.event_loglik(name, X[None], self.current[name])[0]
+        return ll
+
+    def resolve(self, target_id: str) -> None:
+        """The request is resolved: learn (if adapting) from its intentional lags."""
+        if self.adapters is not None:
+            slot = [o["object_id"] for o in self.objects].index(target_id)
+            changed = False
+            for name, X in self._events:
+                x = X[slot][self.model.dims_[name]] if name in self.adapters else X[slot]
+                if name in self.adapters and np.isfinite(x).any():
+                    self.adapters[name].accumulate(x[None])
+                    changed = True
+            if changed:
+                self.current = {n: a.adapted() for n, a in self.adapters.items()}
+        self._events = []

@@ -1,0 +1,100 @@
+"""The live BeliefFilter, fed one row at a time, agrees with the batched replay
+(and the live temporal tracker with the batch lag vectors) on simulated requests."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from fusion.calibration import Calibration, CalibrationConfig
+from fusion.belief_filter import BeliefFilter
+from fusion.config import FilterConfig
+from fusion.evaluation.folds import prepare
+from fusion.model import BFModel
+from fusion.replay import replay
+from fusion.simulator.config import SimulationConfig
+from fusion.simulator.simulate import simulate
+from fusion.temporal.features import EVENT_TYPES
+from fusion.temporal.live import LiveTemporalScorer
+from fusion.temporal.prior import TemporalPriorWarning, TPModel
+
+
+def _fit_tp(train, feats):
+    # Five small participants leave some event types with too few samples for a
+    # prior; that is reported by a warning and those types are not scored, which
+    # both the live and the batched paths must then agree on.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        tp = TPModel(FilterConfig()).fit(train, feats)
+    assert tp.gmms_, "at least one event type must be scored for this test to mean anything"
+    return tp
+
+
+@pytest.fixture(scope="module")
+def small():
+    ds, truth = simulate(SimulationConfig(participants=5, requests=8), seed=3)
+    prep = prepare(ds, FilterConfig())
+    return ds, prep
+
+
+def _rows(ds, pid, r):
+    k = [i for i in ds.requests.of_participant(pid)][r]
+    tab = ds.request_rows(k)
+    return [tab.row(i) for i in range(len(tab))]
+
+
+def _calibration(ds, pid):
+    return Calibration(CalibrationConfig()).fit(ds.calibration_of(pid), pid)
+
+
+@pytest.mark.parametrize("with_tp", [False, True])
+def test_live_filter_matches_batched_replay(small, with_tp):
+    ds, prep = small
+    held = 0
+    train = [p for i, p in enumerate(prep.parts) if i != held]
+    part = prep.parts[held]
+    if with_tp:
+        tp = _fit_tp(train, [f for i, f in enumerate(prep.feats) if i != held])
+        model = tp.bf_
+        batch = model.batch([part]).with_disc(tp.tp_evidence(part, prep.feats[held]))
+    else:
+        model = BFModel(FilterConfig()).fit(train)
+        batch = model.batch([part])
+    _, beliefs = replay(batch, threshold=2.0, record_beliefs=True)
+    pid = part.participant_id
+    objs = [ds.objects_of(pid).row(i) for i in range(part.n_objects)]
+    live = BeliefFilter(objs, model, _calibration(ds, pid),
+                        temporal=LiveTemporalScorer(tp, objs) if with_tp else None)
+    for r in range(len(part.target)):
+        live.reset()
+        a = part.offsets[r]
+        for j, row in enumerate(_rows(ds, pid, r)):
+            b = live.step(row)
+            np.testing.assert_allclose(b, beliefs[a + j], atol=1e-9)
+
+
+def test_live_tracker_matches_batch_lag_vectors(small):
+    ds, prep = small
+    held = 1
+    tp = _fit_tp([p for i, p in enumerate(prep.parts) if i != held],
+                 [f for i, f in enumerate(prep.feats) if i != held])
+    part, feat = prep.parts[held], prep.feats[held]
+    pid = part.participant_id
+    objs = [ds.objects_of(pid).row(i) for i in range(part.n_objects)]
+    scorer = LiveTemporalScorer(tp, objs)
+    calib = _calibration(ds, pid)
+    bf = BeliefFilter(objs, tp.bf_, calib)
+    n_events = 0
+    for r in range(len(part.target)):
+        scorer.reset()
+        want = [(EVENT_TYPES[e], X) for e, X in zip(feat.etype[feat.of_request(r)], feat.X[feat.of_request(r)])]
+        for row in _rows(ds, pid, r):
+            scorer.observe(float(row["t"]), row, bf._points(row))
+        got = scorer._events
+        assert len(got) == len(want)
+        # same multiset of (type, lag matrix)
+        key = lambda e: (e[0], tuple(np.nan_to_num(e[1], nan=99).round(9).ravel()))  # noqa: E731
+        assert sorted(map(key, got)) == sorted(map(key, want))
+        n_events += len(want)
+    assert n_events > 5
