@@ -1,0 +1,153 @@
+"""``mrfetch render DATASET --participant P --request R [--out DIR]``: the preview
+of one request's first decision, for inspection.
+
+The decision (when, which object, with which beliefs) comes from a hook in
+DECISIONS, chosen with ``--decision``.  ``wizard`` (built in) takes the first
+row at which the recording's ``wizard_guess_id`` becomes non-empty or changes,
+and the wizard's guess there, without beliefs.  The fusion filter registers
+itself as ``filter`` (``DECISIONS["filter"] = fn``); when it is there it is the
+default.
+
+Writes ``P_rR_first_person.png``, ``P_rR_overview.png`` and a clip
+``P_rR_clip.mp4`` (or ``.gif``) of the planned pick into DIR (default
+``renders/``), and prints their paths.
+"""
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The robot's first decision in a request: at row ``row`` (index within the
+    request's rows) it guesses ``guess_id``; ``beliefs`` maps object ids to
+    probabilities (empty when the source has none)."""
+
+    row: int
+    guess_id: str
+    beliefs: dict = field(default_factory=dict)
+    source: str = ""
+
+
+def wizard_first_decision(dataset, k: int) -> Decision:
+    """The first row of request ``k`` where ``wizard_guess_id`` becomes non-empty or changes."""
+    rows = dataset.request_rows(k)
+    guesses = rows["wizard_guess_id"]
+    for i, g in enumerate(guesses):
+        if g and (i == 0 or g != guesses[i - 1]):
+            return Decision(i, str(g), {}, "wizard")
+    pid, rid = dataset.requests.participant_id[k], int(dataset.requests.request_id[k])
+    raise ValueError(f"request {rid} of participant {pid} has no wizard guess to render")
+
+
+# name -> callable(dataset, request index) -> Decision
+DECISIONS: dict[str, Callable] = {"wizard": wizard_first_decision}
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must look like 640x480, got {text!r}") from None
+    if w < 8 or h < 8:
+        raise argparse.ArgumentTypeError(f"size {text!r} is too small")
+    return w, h
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", help="dataset folder (mrfetch-dataset/1)")
+    parser.add_argument("--participant", required=True, help="participant id")
+    parser.add_argument("--request", required=True, type=int, help="request id")
+    parser.add_argument("--out", default="renders", help="output folder (default: renders/)")
+    parser.add_argument("--decision", default=None,
+                        help="decision source: one of DECISIONS (default: 'filter' if registered, else 'wizard')")
+    parser.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
+    parser.add_argument("--frames", type=int, default=30, help="frames of the clip (0: no clip)")
+    parser.add_argument("--renderer", default="tiny", choices=("tiny", "egl", "auto"))
+    parser.add_argument("--seed", type=int, default=0, help="planner seed")
+
+
+def _find_request(dataset, pid: str, rid: int) -> int:
+    idx = dataset.requests.of_participant(pid)
+    if len(idx) == 0:
+        raise ValueError(f"no participant {pid!r} in {dataset.source or 'the dataset'}; "
+                         f"participants: {', '.join(dataset.participants)}")
+    for k in idx:
+        if int(dataset.requests.request_id[k]) == rid:
+            return int(k)
+    have = ", ".join(str(int(dataset.requests.request_id[k])) for k in idx)
+    raise ValueError(f"participant {pid!r} has no request {rid}; requests: {have}")
+
+
+def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = None, size=(640, 480),
+                   frames: int = 30, renderer: str = "tiny", seed: int = 0) -> dict:
+    """Renders the first decision of one request; returns ``{"decision", "plan_error", "files"}``."""
+    from planner import World
+    from planner import clip as clip_mod
+    from planner import preview as pv
+
+    name = decision or ("filter" if "filter" in DECISIONS else "wizard")
+    if name not in DECISIONS:
+        raise ValueError(f"unknown decision source {name!r}; choose from {', '.join(DECISIONS)}")
+    k = _find_request(dataset, pid, rid)
+    dec = DECISIONS[name](dataset, k)
+    row = dataset.request_rows(k).row(dec.row)
+    objects = dataset.objects_of(pid)
+    out = Path(out)
+    files = []
+    with World([objects.row(i) for i in range(len(objects))]) as world:
+        plan, plan_error = None, ""
+        try:
+            from planner.plan import plan_pick
+
+            plan = plan_pick(world, dec.guess_id, seed=seed)
+        except ImportError as exc:  # the planner is optional for a preview
+            plan_error = f"planner unavailable ({exc})"
+        except RuntimeError as exc:  # PlanningError: no plan, the preview shows none
+            plan_error = str(exc)
+        try:
+            head = pv.head_pose_from_row(row)
+            pv._check_head_pose(head)
+        except (KeyError, TypeError, ValueError):
+            head = None  # tracking lost at that row: nominal head pose
+        common = dict(guess_id=dec.guess_id, target_id=str(row["target_id"]) or None, beliefs=dec.beliefs or None,
+                      speech_text=str(row.get("speech_text", "")), head_pose=head, size=size, renderer=renderer)
+        stem = f"{pid}_r{rid}"
+        for camera in pv.CAMERAS:
+            img = pv.render_preview(world, plan=plan, camera=camera, **common)
+            files.append(pv.save_png(out / f"{stem}_{camera}.png", img))
+        if plan is not None and frames > 0:
+            files.append(clip_mod.render_clip(world, plan, out / f"{stem}_clip.mp4", frames=frames, **common))
+        pv.release(world)
+    return {"decision": dec, "t": float(row["t"]), "plan_error": plan_error, "files": files}
+
+
+def run(args: argparse.Namespace) -> int:
+    from fusion.data.io import read_dataset
+    from fusion.data.schema import DatasetError
+
+    try:
+        dataset = read_dataset(args.dataset)
+    except DatasetError as exc:
+        print(f"mrfetch render: {args.dataset} is not a valid dataset:")
+        for line in getattr(exc, "problems", [str(exc)])[:20]:
+            print(f"  {line}")
+        return 2
+    try:
+        result = render_request(dataset, args.participant, args.request, args.out, decision=args.decision,
+                                size=args.size, frames=args.frames, renderer=args.renderer, seed=args.seed)
+    except (KeyError, ValueError) as exc:
+        print(f"mrfetch render: {exc}")
+        return 2
+    dec = result["decision"]
+    t = result["t"]
+    print(f"{args.participant} request {args.request}: first decision ({dec.source}) at t = "
+          f"{t:.2f} s (row {dec.row}): guess {dec.guess_id}")
+    if result["plan_error"]:
+        print(f"no planned motion: {result['plan_error']}")
+    for f in result["files"]:
+        print(f)
+    return 0
