@@ -210,3 +210,52 @@ def test_calibration_to_the_paper_recording():
             assert len(set(cal["point_id"][sel])) == 14
             t = cal["t"][sel & (cal["point_id"] == "c00")]
             assert t[0] == 0.0 and t[-1] < 1.95 and len(t) == 117
+
+
+def test_default_dataset_is_cached_and_written_atomically(tmp_path, monkeypatch):
+    import fusion.default_data as dd
+    import fusion.simulator.simulate as sim
+
+    monkeypatch.setenv("MRFETCH_CACHE", str(tmp_path / "cache"))
+    calls = []
+    real = sim.simulate_to
+
+    def tiny(folder, config, seed, **kw):  # the default config, shrunk to keep the test fast
+        calls.append(folder)
+        return real(folder, config.with_(participants=1, requests=2), seed, **kw)
+
+    monkeypatch.setattr(sim, "simulate_to", tiny)
+    first = dd.default_dataset()
+    assert first.parent == tmp_path / "cache" and (first / "datapoints.csv").is_file()
+    before = (first / "datapoints.csv").stat().st_mtime_ns
+    assert dd.default_dataset() == first and len(calls) == 1  # re-used, not regenerated
+    assert (first / "datapoints.csv").stat().st_mtime_ns == before
+    assert read_dataset(first).meta["sampling"] == "event"
+
+    def interrupted(folder, config, seed, **kw):
+        (folder / "objects.csv").write_text("half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sim, "simulate_to", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        dd.default_dataset("60")
+    assert sorted(p.name for p in (tmp_path / "cache").iterdir()) == [first.name]  # nothing half-written
+    with pytest.raises(ValueError, match="kind"):
+        dd.default_dataset("fast")
+
+
+def test_docs_list_every_parameter_with_its_default():
+    import dataclasses
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "simulator.md").read_text()
+    cfg = SimulationConfig()
+    groups = [cfg] + [getattr(cfg, f.name) for f in dataclasses.fields(cfg)
+                      if dataclasses.is_dataclass(getattr(cfg, f.name))]
+    missing = []
+    for group in groups:
+        for f in dataclasses.fields(group):
+            value = getattr(group, f.name)
+            if not dataclasses.is_dataclass(value) and f"| `{f.name}` | `{value!r}` |" not in text:
+                missing.append(f"{type(group).__name__}.{f.name}={value!r}")
+    assert not missing, missing
