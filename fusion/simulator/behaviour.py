@@ -477,18 +477,22 @@ def simulate_request(seed: np.random.SeedSequence, person: Person, objects: list
     rest = {s: rest_pose(rp, s, cfg) for s in ("left", "right")}
     # pattern instances point at the events that serve them
     for i, e in enumerate(head):
-        for inst in e.links:
+        for k, inst in enumerate(e.links):
             inst["head_event"] = i
+            inst["head_owner"] = k == 0  # its planned onset made the fixation; later ones were merged in
     n_head = len(head)
     offset = n_head
     for s in ("left", "right"):
         for i, e in enumerate(pointing[s]):
-            for inst in e.links:
+            for k, inst in enumerate(e.links):
                 inst["point_event"] = offset + i
+                inst["point_owner"] = k == 0
         offset += len(pointing[s])
     for inst in instances:
         ev = head[inst["head_event"]] if inst["head_event"] >= 0 else None
         inst["head_lag"] = round(inst["speech_time"] - ev.onset, 4) if ev else None
+        inst.setdefault("head_owner", False)
+        inst.setdefault("point_owner", False)
         if inst["point_event"] >= 0:
             side_events = pointing[inst["hand"]]
             k = inst["point_event"] - n_head - (len(pointing["left"]) if inst["hand"] == "right" else 0)

@@ -85,8 +85,8 @@ class HeadConfig:
     # where distractor fixations go (normalised weights); 'guess' only while a
     # wrong guess is displayed, 'previous' only from the second request on
     distractor_weights: tuple[tuple[str, float], ...] = (
-        ("twin", 0.22), ("same_colour", 0.22), ("robot", 0.12), ("previous", 0.08),
-        ("guess", 0.16), ("other", 0.20),
+        ("twin", 0.15), ("same_colour", 0.22), ("robot", 0.12), ("previous", 0.08),
+        ("guess", 0.16), ("other", 0.27),
     )
     robot_point: tuple[float, float, float] = (0.6, 0.0, 0.4)  # a glance at the robot, in the air
     initial_aim: tuple[float, float, float] = (-0.05, 0.0, 0.0)  # where the head points before its first fixation
