@@ -106,11 +106,8 @@ def render_clip(world, plan, path, *, frames: int = 30, fps: float = DEFAULT_FPS
                 renderer: str = "tiny", style: pv.Style = pv.DEFAULT_STYLE) -> Path:
     """Renders ``frames`` frames of the arm along ``plan`` and writes them to ``path``
     (see :func:`write_clip`); returns the file written (``.gif`` if MP4 was not possible).
-
-    ``guess_id`` defaults to the plan's ``object_id`` when it has one.
+    Markers and overlays as in :func:`planner.preview.render_preview`.
     """
-    if guess_id is None:
-        guess_id = getattr(plan, "object_id", None)
     images = [img for _, img in clip_frames(world, plan, frames=frames, camera=camera, head_pose=head_pose,
                                             size=size, guess_id=guess_id, target_id=target_id, beliefs=beliefs,
                                             speech_text=speech_text, renderer=renderer, style=style)]
