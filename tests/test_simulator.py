@@ -259,3 +259,64 @@ def test_docs_list_every_parameter_with_its_default():
             if not dataclasses.is_dataclass(value) and f"| `{f.name}` | `{value!r}` |" not in text:
                 missing.append(f"{type(group).__name__}.{f.name}={value!r}")
     assert not missing, missing
+
+
+def _words(n, rng):
+    from fusion.simulator.speech import Word
+
+    t = np.cumsum(rng.uniform(0.2, 0.5, n))
+    vocab = ["red", "blue", "small", "this", "give", "me", "the", "block"]
+    return [Word(vocab[i % len(vocab)], float(a), float(a) + 0.15, "other", False, 0, 0) for i, a in enumerate(t)]
+
+
+def test_recogniser_deletes_substitutes_and_revises(rng):
+    from fusion.simulator.config import SpeechConfig
+    from fusion.simulator.speech import Recogniser
+
+    words = _words(3000, rng)
+    rec = Recogniser(np.random.default_rng(1), SpeechConfig(p_delete=0.1, p_substitute=0.2, p_revise=1.0))
+    rec.hear(words)
+    deleted = np.isnan(rec.word_update)
+    # binomial(3000, 0.1): 5 standard deviations
+    assert abs(deleted.mean() - 0.1) < 5 * np.sqrt(0.1 * 0.9 / 3000)
+    shown = [w for w, d in zip(words, deleted) if not d]
+    final = rec.texts[-1].split()
+    assert len(final) == len(shown) == len(rec.times)
+    # with p_revise = 1 every substitution but possibly the last word is fixed later
+    assert final[:-1] == [w.text for w in shown][:-1]
+    first_seen = [rec.texts[k].split()[k] for k in range(len(rec.texts))]
+    wrong_first = np.mean([a != w.text for a, w in zip(first_seen, shown)])
+    assert abs(wrong_first - 0.2) < 5 * np.sqrt(0.2 * 0.8 / len(shown))
+    lo, hi = SpeechConfig().latency
+    ends = np.array([w.end for w in shown])
+    times = np.array(rec.times)
+    assert np.all(np.diff(times) > 0) and np.all(times - ends >= lo - 1e-3)
+    # latency adds up only when updates queue behind each other
+    assert np.median(times - ends) < hi
+    never = Recogniser(np.random.default_rng(1), SpeechConfig(p_delete=0.0, p_substitute=0.2, p_revise=0.0))
+    never.hear(words)
+    kept_wrong = np.mean([a != w.text for a, w in zip(never.texts[-1].split(), words)])
+    assert abs(kept_wrong - 0.2) < 5 * np.sqrt(0.2 * 0.8 / len(words))
+
+
+def test_rows_follow_the_spec(event_run):
+    ds, truth = event_run
+    dp = ds.datapoints
+    for k in range(len(ds.requests)):
+        rows = ds.request_rows(k)
+        t = rows["t"]
+        assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+        pid = ds.requests.participant_id[k]
+        scene = set(ds.objects_of(pid)["object_id"])
+        assert set(rows["wizard_guess_id"]) - {""} <= scene and set(rows["target_id"]) <= scene
+        assert rows["wizard_guess_id"][-1] == rows["target_id"][0]  # ends on the right guess
+        assert rows["speech_text"][0] == "" and "yes" in rows["speech_text"][-1].split()  # confirmed
+    for text in set(dp["speech_text"]) - {""}:
+        assert text == text.lower() and text == " ".join(text.split())
+    for prefix, flag in (("head_", "head_fixation"), ("left_", "left_pointing"), ("right_", "right_pointing")):
+        cols = [c for c in dp.columns if c.startswith(prefix) and c != flag]
+        lost = dp[flag] == -1
+        assert lost.any() and (~lost).any()
+        for c in cols:
+            assert np.array_equal(np.isnan(dp[c]), lost), c
+    assert set(np.unique(dp["speaking"])) == {0, 1}
