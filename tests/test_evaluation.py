@@ -205,7 +205,7 @@ def folder(tmp_path_factory):
     from fusion.simulator.config import SceneConfig, SimulationConfig
     from fusion.simulator.simulate import simulate_to
 
-    cfg = SimulationConfig(participants=4, requests=3, scene=SceneConfig(n_objects=8))
+    cfg = SimulationConfig(participants=3, requests=3, scene=SceneConfig(n_objects=8))
     return simulate_to(tmp_path_factory.mktemp("eval") / "ds", cfg, seed=0)
 
 

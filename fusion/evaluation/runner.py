@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import warnings
 from typing import Callable
 
@@ -26,9 +27,21 @@ LOCAL_SCHEDULER = "local"
 FoldResults = dict
 
 
+# Warning capture and the BLAS limit are process-wide state: folds run by several
+# threads of one process (a multi-threaded dask worker) take turns.
+_PROCESS_STATE = threading.Lock()
+
+
 def _fold_task(prepared: Prepared, held: int, models, config: FilterConfig, thresholds, seed: int,
                busy_time_for: Callable | None):
     """One fold, in whatever process runs it: (held, results, recorded warnings)."""
+    if threading.current_thread() is threading.main_thread():
+        return _fold(prepared, held, models, config, thresholds, seed, busy_time_for)
+    with _PROCESS_STATE:
+        return _fold(prepared, held, models, config, thresholds, seed, busy_time_for)
+
+
+def _fold(prepared, held, models, config, thresholds, seed, busy_time_for):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         # The GMMs' EM works on 3x3 matrices: BLAS threads only add overhead there
@@ -130,6 +143,9 @@ def _run_dask(prepared, held_out, args, jobs, scheduler, results, records, bar) 
     else:
         client = Client(scheduler)
     try:
+        if sum(client.ncores().values()) == 1:
+            warnings.warn(f"the dask cluster at {client.scheduler.address} has a single worker thread, so joblib "
+                          "runs the folds in this process instead (same results)", UserWarning, stacklevel=3)
         # scatter: the prepared data go to the workers once, not once per fold.
         with parallel_config(backend="dask", scatter=[prepared], wait_for_workers_timeout=60):
             par = Parallel(n_jobs=-1, return_as="generator_unordered")
