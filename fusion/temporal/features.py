@@ -3,7 +3,10 @@
 Events (docs/model.md):
   * head fixation intervals: maximal runs of rows with head_fixation = 1 and the
     head observed; pointing intervals per hand: runs with ``*_pointing`` = 1 and
-    the hand tracked.  An interval's onset is the t of its first row.
+    the hand tracked.  A run is also split where the mapped point jumps by more
+    than ``jump_m`` between consecutive rows: event-sampled recordings need not
+    hold a row between two back-to-back fixations, and a jump of the aimed point
+    is a new fixation.  An interval's onset is the t of its first row.
   * speech events: the onset (first rising edge of ``speaking``), and each row at
     which new attribute or deictic words first appear in the hypothesis (words
     recognised together form one event).
@@ -23,6 +26,9 @@ import numpy as np
 
 EVENT_TYPES = ("onset", "deictic", "attribute")
 TIMING_MODALITIES = ("head", "left", "right")
+# A jump of the aimed point this large starts a new interval.  Head only: finger
+# rays are noisier, and pointing has its own on/off flag at both edges anyway.
+JUMP_M = {"head": 0.06, "left": np.inf, "right": np.inf}
 
 
 @dataclass
@@ -40,11 +46,26 @@ class TimingFeatures:
         return np.flatnonzero(self.request == r)
 
 
-def _runs(flag: np.ndarray, a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
-    """Start and end (exclusive) row indices of runs of True in flag[a:b]."""
-    f = flag[a:b].astype(np.int8)
-    d = np.diff(np.r_[0, f, 0])
-    return np.flatnonzero(d == 1) + a, np.flatnonzero(d == -1) + a
+def _runs(flag: np.ndarray, points: np.ndarray, a: int, b: int, jump_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) row indices of runs of True in flag[a:b], split
+    where consecutive points differ by more than jump_m."""
+    f = flag[a:b]
+    new = f.copy()
+    if len(f) > 1:
+        step = np.linalg.norm(np.diff(points[a:b], axis=0), axis=1)
+        cont = f[1:] & f[:-1] & ~(step > jump_m)
+        new[1:] = f[1:] & ~cont
+    starts = np.flatnonzero(new)
+    # a run ends at the next start or at the first row whose flag is off
+    off = np.flatnonzero(~f)
+    nxt_start = np.r_[starts[1:], len(f)]
+    if off.size:
+        idx = np.searchsorted(off, starts)
+        nxt_off = np.where(idx < off.size, off[np.minimum(idx, off.size - 1)], len(f))
+    else:
+        nxt_off = np.full(len(starts), len(f))
+    ends = np.minimum(nxt_start, nxt_off)
+    return starts + a, ends + a
 
 
 def speech_events(part, r: int) -> list[tuple[int, int]]:
@@ -64,9 +85,10 @@ def speech_events(part, r: int) -> list[tuple[int, int]]:
     return out
 
 
-def timing_features(part, window_s: float = 3.0, after_s: float = 1.0) -> TimingFeatures:
+def timing_features(part, window_s: float = 3.0, after_s: float = 1.0, jump_m: dict | None = None) -> TimingFeatures:
     """The lag vectors of every speech event of a participant (vectorised per event)."""
     N = part.n_objects
+    jump_m = JUMP_M if jump_m is None else jump_m
     flags = {"head": part.fixation, "left": part.pointing["left"], "right": part.pointing["right"]}
     csum = {}
     for m in TIMING_MODALITIES:
@@ -78,7 +100,7 @@ def timing_features(part, window_s: float = 3.0, after_s: float = 1.0) -> Timing
         if b == a:
             continue
         t = part.t[a:b]
-        runs = {m: _runs(flags[m], a, b) for m in TIMING_MODALITIES}
+        runs = {m: _runs(flags[m], part.points[m], a, b, jump_m[m]) for m in TIMING_MODALITIES}
         for etype, k in speech_events(part, r):
             ts = part.t[k]
             j = np.searchsorted(t, ts + after_s, side="left")
@@ -118,15 +140,17 @@ class LiveTimingTracker:
     windows close at this row.
     """
 
-    def __init__(self, objects_xy: np.ndarray, window_s: float = 3.0, after_s: float = 1.0):
+    def __init__(self, objects_xy: np.ndarray, window_s: float = 3.0, after_s: float = 1.0, jump_m: dict | None = None):
         self.objects_xy = np.asarray(objects_xy, float)
         self.window_s = window_s
         self.after_s = after_s
+        self.jump_m = JUMP_M if jump_m is None else jump_m
         self.reset()
 
     def reset(self):
         # per modality: list of [onset, sum_xy (2,), count, open]
         self.runs = {m: [] for m in TIMING_MODALITIES}
+        self.last_point = {m: None for m in TIMING_MODALITIES}
         self.pending: list[tuple[int, float]] = []
         self.spoke = False
 
@@ -134,11 +158,16 @@ class LiveTimingTracker:
         for m in TIMING_MODALITIES:
             runs = self.runs[m]
             on = bool(flags[m])
+            prev = self.last_point[m]
+            self.last_point[m] = np.array(points[m], float)
             if on:
-                if runs and runs[-1][3]:
+                jumped = prev is not None and np.linalg.norm(self.last_point[m] - prev) > self.jump_m[m]
+                if runs and runs[-1][3] and not jumped:
                     runs[-1][1] = runs[-1][1] + points[m]
                     runs[-1][2] += 1
                 else:
+                    if runs:
+                        runs[-1][3] = False
                     runs.append([t, np.array(points[m], float), 1, True])
             elif runs and runs[-1][3]:
                 runs[-1][3] = False

@@ -79,6 +79,7 @@ class TPModel:
         self.background_: dict[str, TemporalGMM] = {}
         self.n_samples_: dict[str, tuple[int, int]] = {}
         self.dims_: dict[str, np.ndarray] = {}
+        self.observed_counts_: dict[str, list[int]] = {}
         for name, (xi, xa) in training_samples(train, feats).items():
             self.n_samples_[name] = (len(xi), len(xa))
             dims = np.flatnonzero((np.isfinite(xi).sum(axis=0) >= MIN_DIM_OBSERVATIONS)
@@ -102,6 +103,7 @@ class TPModel:
             self.gmms_[name] = g
             self.background_[name] = q
             self.dims_[name] = dims
+            self.observed_counts_[name] = np.isfinite(xi).sum(axis=0).tolist()
         return self
 
     def _gmm(self) -> TemporalGMM:

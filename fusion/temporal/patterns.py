@@ -1,0 +1,197 @@
+"""Temporal patterns (the paper's Q1) and person dependence (Q3).
+
+``population_priors`` fits the temporal priors on every participant;
+``describe_patterns`` turns the densest GMM regions into readable patterns;
+``person_report`` MAP-adapts the priors to each person with all of their
+requests and compares the adapted means with the population's;
+``plot_timeline`` draws one request like the paper's Figure 3.
+
+Lags of word events are measured at the time a word first appears in the
+recogniser's hypothesis.  To state them relative to when the word was spoken,
+the report subtracts the recognition delay estimated from the data itself: the
+median time from speech onset (voice activity, no recogniser involved) to the
+first recognised word, over all requests.  The filter itself needs no such
+correction (a constant delay shifts a GMM's means and nothing else).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fusion.config import FilterConfig
+from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, speech_events
+from fusion.temporal.prior import TPModel
+
+MODALITY_WORDS = {"head": "head fixation", "left": "left-hand pointing", "right": "right-hand pointing"}
+EVENT_WORDS = {"onset": "speech onset", "deictic": "a deictic word", "attribute": "an attribute word"}
+
+
+def recognition_delay(parts) -> float:
+    """Median delay from speech onset to the first non-empty hypothesis (s)."""
+    d = []
+    for p in parts:
+        for r in range(len(p.target)):
+            a, b = p.offsets[r], p.offsets[r + 1]
+            nonempty = np.flatnonzero(p.speech_text[a:b] != "")
+            if nonempty.size and np.any(p.speaking[a:b]):
+                d.append(p.t[a + nonempty[0]] - p.onset[r])
+    d = np.asarray(d)
+    d = d[d >= 0]
+    return float(np.median(d)) if d.size else 0.0
+
+
+def population_priors(prepared, config: FilterConfig = FilterConfig()) -> TPModel:
+    return TPModel(config).fit(prepared.parts, prepared.feats)
+
+
+@dataclass(frozen=True)
+class Pattern:
+    event: str
+    modality: str
+    lag_s: float  # dT = T_speech - T_modality, relative to when the word was spoken
+    sd_s: float
+    weight: float  # mixture weight of the component
+    component: int
+    n_observed: int  # training vectors observing this modality
+
+    def sentence(self) -> str:
+        when = "before" if self.lag_s >= 0 else "after"
+        return (f"{MODALITY_WORDS[self.modality]} {abs(self.lag_s):.2f} s {when} {EVENT_WORDS[self.event]} "
+                f"(sd {self.sd_s:.2f} s, component weight {self.weight:.2f}, {self.n_observed} observations)")
+
+    def to_dict(self) -> dict:
+        return {"event": self.event, "modality": self.modality, "lag_s": self.lag_s, "sd_s": self.sd_s,
+                "weight": self.weight, "component": self.component, "n_observed": self.n_observed,
+                "text": self.sentence()}
+
+
+def describe_patterns(tp: TPModel, delay: float, gmms=None) -> list[Pattern]:
+    """For each event type and each modality its prior covers, the densest region
+    of that modality's marginal: the component with the highest peak marginal
+    density w_k / sigma_kd, reported by its mean and sd (word lags shifted by
+    ``delay`` to be relative to when the word was spoken)."""
+    gmms = tp.gmms_ if gmms is None else gmms
+    out = []
+    for name in EVENT_TYPES:
+        if name not in gmms:
+            continue
+        g = gmms[name]
+        dims = tp.dims_[name]
+        shift = 0.0 if name == "onset" else delay
+        n_obs = dict(zip(dims.tolist(), tp.observed_counts_[name]))
+        sd = np.sqrt(np.stack([np.diag(c) for c in g.covariances_]))  # (k, d)
+        for j, d in enumerate(dims):
+            k = int(np.argmax(g.weights_ / sd[:, j]))
+            out.append(Pattern(name, TIMING_MODALITIES[d], float(g.means_[k, j]) - shift, float(sd[k, j]),
+                               float(g.weights_[k]), k, int(n_obs.get(int(d), 0))))
+    return out
+
+
+def pattern_lag(patterns: list[Pattern], event: str, modality: str) -> float:
+    for p in patterns:
+        if p.event == event and p.modality == modality:
+            return p.lag_s
+    return float("nan")
+
+
+def person_report(prepared, tp: TPModel, delay: float) -> list[dict]:
+    """Per person: each event type's densest component mean after MAP adaptation
+    to all of that person's requests, against the population's."""
+    from fusion.temporal.map_adapt import MapAdapter
+
+    rows = []
+    population = {(p.event, p.modality): p for p in describe_patterns(tp, delay)}
+    for part, feat in zip(prepared.parts, prepared.feats):
+        adapted = {}
+        n = {}
+        for e, name in enumerate(EVENT_TYPES):
+            if name not in tp.gmms_:
+                continue
+            sel = np.flatnonzero(feat.etype == e)
+            x = feat.X[sel, part.target[feat.request[sel]]][:, tp.dims_[name]] if sel.size else np.zeros((0, 0))
+            x = x[np.isfinite(x).any(axis=1)] if len(x) else x
+            ad = MapAdapter(tp.gmms_[name], relevance=tp.config.relevance, adapt=tp.config.adapt)
+            if len(x):
+                ad.accumulate(x)
+            adapted[name] = ad.adapted()
+            n[name] = len(x)
+        mine = describe_patterns(tp, delay, gmms=adapted)
+        for p in mine:
+            pop = population.get((p.event, p.modality))
+            # same component as the population's densest one, adapted
+            comp = pop.component if pop else p.component
+            mean = adapted[p.event].means_[comp][list(tp.dims_[p.event]).index(TIMING_MODALITIES.index(p.modality))]
+            shift = 0.0 if p.event == "onset" else delay
+            rows.append({"participant_id": part.participant_id, "event": p.event, "modality": p.modality,
+                         "population_lag_s": pop.lag_s if pop else float("nan"),
+                         "adapted_lag_s": float(mean) - shift,
+                         "shift_s": float(mean) - shift - (pop.lag_s if pop else float("nan")),
+                         "n_samples": n[p.event]})
+    return rows
+
+
+def plot_timeline(part, feat, r: int, tp: TPModel, delay: float, path, patterns=None):
+    """A request's events like the paper's Figure 3: a row per modality, intervals
+    on the target dark and others light, speech words on top, pattern windows
+    shaded around the speech events."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    patterns = describe_patterns(tp, delay) if patterns is None else patterns
+    a, b = part.offsets[r], part.offsets[r + 1]
+    t = part.t[a:b]
+    t_end = t[-1] if len(t) else 1.0
+    flags = {"head": part.fixation, "left": part.pointing["left"], "right": part.pointing["right"]}
+    fig, ax = plt.subplots(figsize=(12, 3.6), dpi=110)
+    lanes = {"speech": 3, "head": 2, "left": 1, "right": 0}
+    target_xy = part.objects_xy[part.target[r]]
+    for m in TIMING_MODALITIES:
+        f = flags[m][a:b].astype(np.int8)
+        d = np.diff(np.r_[0, f, 0])
+        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            pts = part.points[m][a + s : a + e]
+            mean = np.nanmean(pts, axis=0)
+            owner = int(np.argmin(((part.objects_xy - mean) ** 2).sum(axis=1)))
+            on_target = owner == part.target[r]
+            t0 = t[s]
+            t1 = t[e] if e < len(t) else t_end
+            ax.add_patch(Rectangle((t0, lanes[m] - 0.35), max(t1 - t0, 0.05), 0.7,
+                                   facecolor="black" if on_target else "white", edgecolor="black", lw=0.8))
+    del target_xy
+    # speech: words at the time they first appear in the hypothesis
+    prev = ""
+    for k in range(a, b):
+        text = part.speech_text[k]
+        if text != prev:
+            new = text[len(prev):].strip() if text.startswith(prev) else text.split()[-1] if text else ""
+            if new:
+                ax.text(part.t[k], lanes["speech"], new, fontsize=7, rotation=30, va="bottom")
+            prev = text
+    if part.speaking[a:b].any():
+        ax.axvline(part.onset[r], color="tab:blue", lw=1, ls="--")
+    by_event = {}
+    for p in patterns:
+        by_event.setdefault(p.event, []).append(p)
+    for etype, k in speech_events(part, r):
+        name = EVENT_TYPES[etype]
+        ts = part.t[k]
+        for p in by_event.get(name, []):
+            shift = 0.0 if name == "onset" else delay
+            centre = ts - shift - p.lag_s
+            ax.add_patch(Rectangle((centre - p.sd_s, lanes[p.modality] - 0.48), 2 * p.sd_s, 0.96,
+                                   facecolor="grey", alpha=0.35, edgecolor="none"))
+    ax.set_yticks([lanes[k] for k in ("right", "left", "head", "speech")],
+                  ["right hand", "left hand", "head", "speech"])
+    ax.set_ylim(-0.7, 3.9)
+    ax.set_xlim(0, t_end)
+    ax.set_xlabel("time since the target was shown (s)")
+    ax.set_title(f"participant {part.participant_id}, request {part.request_ids[r]}: black = on the target, "
+                 "white = elsewhere, grey = expected pattern timing", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
