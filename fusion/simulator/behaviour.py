@@ -215,7 +215,7 @@ def _pointing_duration(rng, cfg) -> float:
     return max(c.pointing_min, float(_lognormal(rng, c.pointing_median, c.pointing_sigma)))
 
 
-def _intended(streams, person, scene, target, sw, cfg, prev_target):
+def _intended(streams, person, scene, target, sw, cfg):
     """Pattern instances and their intended events, time-locked to speech."""
     ri = streams["intent"]
     pc = cfg.patterns
@@ -224,7 +224,7 @@ def _intended(streams, person, scene, target, sw, cfg, prev_target):
     tid = scene.ids[target]
     instances, head, pointing = [], [], {"left": [], "right": []}
 
-    def head_event(pattern, speech_time, lag_key, word, inst):
+    def head_event(speech_time, lag_key, inst):
         lag = person.lags[lag_key] + float(ri.normal(0.0, pc.jitter_sd))
         onset = max(pc.min_onset, speech_time - lag)
         d = _duration(ri, cfg, person)
@@ -239,14 +239,14 @@ def _intended(streams, person, scene, target, sw, cfg, prev_target):
         if ri.random() < p1:
             inst = {"pattern": "P1", "speech_event": "onset", "word": rd["words"][0], "speech_time": w0.start,
                     "round": r, "head_event": -1, "point_event": -1, "hand": ""}
-            head_event("P1", w0.start, "P1_head", rd["words"][0], inst)
+            head_event(w0.start, "P1_head", inst)
             instances.append(inst)
         if rd["deictic_word"] >= 0:
             dw = words[rd["deictic_word"]]
             inst = {"pattern": "P2", "speech_event": "deictic", "word": rd["deictic_word"],
                     "speech_time": dw.start, "round": r, "head_event": -1, "point_event": -1, "hand": ""}
             if ri.random() < pc.p_p2_head:
-                head_event("P2", dw.start, "P2_head", rd["deictic_word"], inst)
+                head_event(dw.start, "P2_head", inst)
             if rd["point"]:
                 other = "left" if person.dominant == "right" else "right"
                 side = person.dominant if ri.random() < person.p_dominant else other
@@ -261,7 +261,7 @@ def _intended(streams, person, scene, target, sw, cfg, prev_target):
                 aw = words[a]
                 inst = {"pattern": "P3", "speech_event": "attribute", "word": a, "speech_time": aw.start,
                         "round": r, "head_event": -1, "point_event": -1, "hand": ""}
-                head_event("P3", aw.start, "P3_head", a, inst)
+                head_event(aw.start, "P3_head", inst)
                 instances.append(inst)
 
     end = sw["end"]
@@ -359,7 +359,7 @@ def _fill_head(rng, person, scene, target, prev_target, intended: list[Event], s
     return allev
 
 
-def _head_flags(rng, events: list[Event], end: float, cfg) -> np.ndarray:
+def _head_flags(rng, events: list[Event], cfg) -> np.ndarray:
     """The tracker's head_fixation intervals: late by a detection delay, a few
     fixations missed, a few spurious flags during movement."""
     hc = cfg.head
@@ -467,10 +467,10 @@ def simulate_request(seed: np.random.SeedSequence, person: Person, objects: list
     target = scene.index[target_id]
     prev = scene.index[prev_target_id] if prev_target_id is not None else None
     sw = _speech_and_wizard(streams, person, scene, target, cfg)
-    instances, head_int, point_int = _intended(streams, person, scene, target, sw, cfg, prev)
+    instances, head_int, point_int = _intended(streams, person, scene, target, sw, cfg)
     rh = streams["head"]
     head = _fill_head(rh, person, scene, target, prev, head_int, sw, cfg)
-    head_flags = _head_flags(rh, head, sw["end"], cfg)
+    head_flags = _head_flags(rh, head, cfg)
     rp = streams["hands"]
     pointing = _accidental(rp, person, scene, target, sw, point_int, cfg)
     pointing_flags = {s: _pointing_flags(rp, pointing[s], cfg) for s in ("left", "right")}
