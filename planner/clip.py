@@ -54,6 +54,7 @@ def clip_frames(world, plan, *, frames: int = 30, camera="overview", head_pose=N
             if hit is not None:
                 pv.draw_polyline(img, cam, np.array([pv._check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
             pv.draw_polyline(img, cam, ee, style.path_rgb, style.path_thickness)
+            pv.draw_marker_outlines(img, cam, world, guess_id, target_id, style)
             pv.draw_overlays(img, world, cam, guess_id=guess_id, target_id=target_id, beliefs=beliefs,
                              speech_text=speech_text, has_plan=False, style=style,
                              caption=f"t = {t - times[0]:.2f} s of {times[-1] - times[0]:.2f} s")

@@ -711,6 +711,33 @@ def draw_polyline(img: np.ndarray, cam: Camera, pts: np.ndarray, rgb, thickness:
             cv2.polylines(img, [arr], False, tuple(int(c) for c in rgb), thickness, cv2.LINE_AA, shift=4)
 
 
+def _circle(centre, radius: float, z: float, n: int = 48) -> np.ndarray:
+    a = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    return np.c_[centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full(n + 1, z)]
+
+
+def draw_marker_outlines(img: np.ndarray, cam: Camera, world, guess_id, target_id, style: Style) -> None:
+    """Thin outlines of the guess cylinder and the target ring drawn over everything, so a
+    ghost arm in front never hides which block is marked (holograms are not occluded)."""
+    if target_id not in (None, ""):
+        pos, _ = world.object_pose(target_id)
+        r = world.geometry_of(target_id).footprint_radius + RING_GAP + RING_WIDTH
+        draw_polyline(img, cam, _circle(pos, r, RING_LIFT), style.ring_rgb, 1)
+    if guess_id not in (None, ""):
+        pos, _ = world.object_pose(guess_id)
+        geo = world.geometry_of(guess_id)
+        r = geo.footprint_radius + CYLINDER_GAP
+        height = geo.height + catalog.STUD_HEIGHT + CYLINDER_EXTRA_HEIGHT
+        for z in (0.0, height):
+            draw_polyline(img, cam, _circle(pos, r, z), style.guess_rgb, 1)
+        d = np.asarray(cam.eye, float)[:2] - pos[:2]
+        if np.linalg.norm(d) > r:
+            side = np.array([-d[1], d[0]]) / np.linalg.norm(d) * r
+            for sgn in (-1.0, 1.0):
+                x, y = pos[:2] + sgn * side
+                draw_polyline(img, cam, np.array([[x, y, 0.0], [x, y, height]]), style.guess_rgb, 1)
+
+
 def _text(img, s: str, org, scale: float, rgb=(255, 255, 255), thick: int = 1) -> None:
     x, y = int(org[0]), int(org[1])
     # A dark outline from offset copies (a thicker stroke would also advance wider in OpenCV).
@@ -843,6 +870,7 @@ def render_preview(world, *, guess_id: str | None, target_id: str | None, plan=N
         draw_polyline(img, cam, np.array([_check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
     if ee is not None and show_path:
         draw_polyline(img, cam, ee, style.path_rgb, style.path_thickness)
+    draw_marker_outlines(img, cam, world, guess_id, target_id, style)
     if show_overlays:
         draw_overlays(img, world, cam, guess_id=guess_id, target_id=target_id, beliefs=beliefs,
                        speech_text=speech_text, has_plan=plan is not None, style=style)
