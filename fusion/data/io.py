@@ -207,8 +207,9 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
         try:
             rows = list(islice(reader, CHUNK_ROWS))
         except csv.Error as e:
+            # The rest of the file cannot be trusted: report, and skip the cross-row checks.
             problems.add(file, reader.line_num, "-", f"malformed CSV: {e}")
-            break
+            return None
         if not rows:
             break
         cur_line = reader.line_num
@@ -418,7 +419,8 @@ def inspect_dataset(folder) -> tuple[Dataset | None, list[str]]:
     folder = Path(folder)
     problems = Problems()
     if not folder.is_dir():
-        problems.add(str(folder), 0, "-", "not a dataset folder (no such directory)")
+        why = "is a file, not a directory" if folder.exists() else "no such directory"
+        problems.add(str(folder), 0, "-", f"not a dataset folder ({why})")
         return None, problems.lines()
     meta = read_meta(folder, problems)
     parsed: dict[str, ParsedTable | None] = {}
