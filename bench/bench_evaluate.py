@@ -1,0 +1,104 @@
+"""Full leave-one-participant-out evaluation (3 models x 2 protocols x all folds)
+on the default simulated dataset, with wall time per phase.
+
+    python bench/bench_evaluate.py               # event-sampled default dataset
+    python bench/bench_evaluate.py --hz60        # the 60 Hz one
+    python bench/bench_evaluate.py --dataset DIR --jobs 2 --baseline-folds 2
+
+Phases: read, prepare (calibration + features, fold-independent), folds (model
+fitting + replay of every held-out participant).  Baseline in the same process:
+``--baseline-folds`` folds run serially (jobs=1), their per-fold time against the
+parallel run's; their results must be identical.  One fold is also split into
+model fitting (fold_batches) and replay to show where the time goes.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from fusion.config import MODELS, FilterConfig
+from fusion.data.io import read_dataset
+from fusion.evaluation.folds import fold_batches, prepare
+from fusion.evaluation.metrics import evaluate_results
+from fusion.evaluation.report import text_report
+from fusion.evaluation.runner import by_threshold, run_folds
+from fusion.replay import replay
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(a[p][m][t].attempts[k], b[p][m][t].attempts[k])
+               for p in a for m in a[p] for t in a[p][m] for k in a[p][m][t].attempts)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", help="dataset folder (default: the default simulated dataset)")
+    ap.add_argument("--hz60", action="store_true", help="use the default 60 Hz dataset")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="workers of the full run (default: cores)")
+    ap.add_argument("--baseline-folds", type=int, default=2, help="folds run serially as the baseline (0: none)")
+    ap.add_argument("--quiet-warnings", action="store_true", help="hide the models' warnings")
+    args = ap.parse_args()
+    if args.quiet_warnings:
+        warnings.simplefilter("ignore")
+
+    t = time.perf_counter()
+    if args.dataset:
+        folder = args.dataset
+    else:
+        from fusion.default_data import default_dataset
+
+        folder = default_dataset("60" if args.hz60 else "event")
+    t_data = time.perf_counter() - t
+    t = time.perf_counter()
+    dataset = read_dataset(folder)
+    t_read = time.perf_counter() - t
+    n_rows = len(dataset.datapoints)
+    t = time.perf_counter()
+    prepared = prepare(dataset, FilterConfig())
+    t_prep = time.perf_counter() - t
+    n = len(prepared.parts)
+    print(f"dataset {folder}: {n} participants, {n_rows} rows; cpu count {os.cpu_count()}, "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"  find/generate dataset {t_data:7.2f} s")
+    print(f"  read                  {t_read:7.2f} s")
+    print(f"  prepare               {t_prep:7.2f} s")
+
+    # Where one fold's time goes (fold 0, this process, single-threaded BLAS as in the runner).
+    with threadpool_limits(1, "blas"):
+        t = time.perf_counter()
+        batches = fold_batches(prepared, 0, MODELS, FilterConfig())
+        t_fit = time.perf_counter() - t
+        t = time.perf_counter()
+        for b in batches.values():
+            replay(b, 0.85)
+        t_replay = time.perf_counter() - t
+    print(f"  one fold: model fitting {t_fit:.2f} s, replay of 3 models {t_replay:.3f} s "
+          f"({100 * t_fit / (t_fit + t_replay):.0f}% fitting)")
+
+    t = time.perf_counter()
+    full = run_folds(prepared, MODELS, jobs=args.jobs, progress=None)
+    t_folds = time.perf_counter() - t
+    ev = evaluate_results(by_threshold(full, 0.85), str(folder), 0.85, MODELS)
+    print(f"  folds (jobs={args.jobs})     {t_folds:7.2f} s  ({t_folds / n:.2f} s per fold)")
+    print(f"  total read+prepare+folds {t_read + t_prep + t_folds:7.2f} s")
+
+    if args.baseline_folds > 0:
+        k = min(args.baseline_folds, n)
+        t = time.perf_counter()
+        base = run_folds(prepared, MODELS, jobs=1, folds=range(k), progress=None)
+        t_base = time.perf_counter() - t
+        sub = {p: full[p] for p in base}
+        print(f"  baseline: {k} folds serially {t_base:.2f} s ({t_base / k:.2f} s per fold); "
+              f"jobs={args.jobs} per-fold speed-up x{(t_base / k) / (t_folds / n):.2f}; "
+              f"identical results: {_same(base, sub)}")
+    print()
+    print(text_report(ev))
+
+
+if __name__ == "__main__":
+    main()
