@@ -301,24 +301,37 @@ def _ghost_urdf() -> Path:
         src = Path(pybullet_data.getDataPath()) / panda.URDF
         text = src.read_text().replace("meshes/visual/", "meshes/collision/")
         text = text.replace("package://", f"{src.parent.as_posix()}/")
-        folder = Path(tempfile.mkdtemp(prefix="mrfetch-preview-"))
-        atexit.register(shutil.rmtree, folder, True)
-        path = folder / "panda_ghost.urdf"
+        path = _tmp_folder() / "panda_ghost.urdf"
         path.write_text(text)
         _TMP["ghost"] = path
     return _TMP["ghost"]
 
 
-def _annulus(r0: float, r1: float, n: int = 48) -> tuple[list, list]:
-    a = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
-    ring = np.stack([np.cos(a), np.sin(a), np.zeros(n)], axis=1)
-    verts = np.empty((2 * n, 3))
-    verts[0::2], verts[1::2] = r0 * ring, r1 * ring
-    idx = []
-    for i in range(n):
-        j = (i + 1) % n
-        idx += [2 * i, 2 * i + 1, 2 * j + 1, 2 * i, 2 * j + 1, 2 * j]
-    return verts.tolist(), idx
+def _tmp_folder() -> Path:
+    if "folder" not in _TMP:
+        folder = Path(tempfile.mkdtemp(prefix="mrfetch-preview-"))
+        atexit.register(shutil.rmtree, folder, True)
+        _TMP["folder"] = folder
+    return _TMP["folder"]
+
+
+def _annulus_obj(r0: float, r1: float, n: int = 48) -> Path:
+    """A flat ring (z = 0, facing +z) as an OBJ file.  A file rather than
+    ``createVisualShape(vertices=...)``, which the EGL renderer cannot draw."""
+    path = _tmp_folder() / f"ring_{r0:.5f}_{r1:.5f}_{n}.obj"
+    if not path.is_file():
+        a = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+        lines = []
+        for ang in a:
+            lines += [f"v {r0 * np.cos(ang):.6f} {r0 * np.sin(ang):.6f} 0",
+                      f"v {r1 * np.cos(ang):.6f} {r1 * np.sin(ang):.6f} 0"]
+        lines.append("vn 0 0 1")
+        for i in range(n):
+            j = (i + 1) % n
+            a0, a1, b0, b1 = 2 * i + 1, 2 * i + 2, 2 * j + 1, 2 * j + 2
+            lines += [f"f {a0}//1 {a1}//1 {b1}//1", f"f {a0}//1 {b1}//1 {b0}//1"]
+        path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 def _disconnect(clients: list[int]) -> None:
@@ -628,9 +641,8 @@ def place_markers(stage: _Stage, world, guess_id, target_id, style: Style) -> No
         r = geo.footprint_radius
         if kind == "ring":
             def make(r=r):
-                verts, idx = _annulus(r + RING_GAP, r + RING_GAP + RING_WIDTH)
-                return p.createVisualShape(p.GEOM_MESH, vertices=verts, indices=idx,
-                                           normals=[[0, 0, 1]] * len(verts),
+                obj = _annulus_obj(r + RING_GAP, r + RING_GAP + RING_WIDTH)
+                return p.createVisualShape(p.GEOM_MESH, fileName=str(obj), meshScale=[1, 1, 1],
                                            rgbaColor=[*(np.array(style.ring_rgb) / 255.0), 1],
                                            physicsClientId=stage.virtual)
             body = stage.marker("ring", (round(r, 5), style.ring_rgb), make)

@@ -11,6 +11,8 @@ Regenerate the golden image (after an intended change of the look):
 from __future__ import annotations
 
 import math
+import os
+import subprocess
 import sys
 from pathlib import Path
 from types import SimpleNamespace
@@ -371,6 +373,36 @@ if __name__ == "__main__":
         _regenerate_golden()
     else:
         print(__doc__)
+
+
+_EGL_SCRIPT = """
+import numpy as np
+from fusion.simulator.scene import make_scene
+from planner import World, preview as pv
+rows = make_scene(np.random.default_rng(0), "p00")
+with World(rows) as w:
+    try:
+        egl = pv.render_preview(w, guess_id="o01", target_id="o00", camera="overview", size=(160, 120),
+                                renderer="egl", show_overlays=False)
+    except RuntimeError as exc:
+        print("NO-EGL", exc)
+        raise SystemExit(0)
+    tiny = pv.render_preview(w, guess_id="o01", target_id="o00", camera="overview", size=(160, 120),
+                             show_overlays=False)
+    print("PSNR", pv.psnr(egl, tiny))
+"""
+
+
+@pytest.mark.skipif(os.environ.get("MRFETCH_TEST_EGL") != "1", reason="set MRFETCH_TEST_EGL=1 to try the EGL plugin")
+def test_egl_renderer_draws_the_same_scene():
+    # In a subprocess: a broken EGL driver can crash the interpreter.
+    res = subprocess.run([sys.executable, "-c", _EGL_SCRIPT], capture_output=True, text=True, timeout=120,
+                         cwd=Path(__file__).parents[1], env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    assert res.returncode == 0, res.stderr[-2000:]
+    if "NO-EGL" in res.stdout:
+        pytest.skip(res.stdout.strip().splitlines()[-1])
+    psnr = float(res.stdout.split("PSNR")[-1].split()[0])
+    assert psnr > 20.0  # same geometry, different lighting model
 
 
 # ----------------------------------------------------------------------------- mrfetch render
