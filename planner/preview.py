@@ -58,6 +58,10 @@ RENDERERS = ("tiny", "egl", "auto")
 DEFAULT_SIZE = (640, 480)  # (width, height)
 FIRST_PERSON_HFOV_DEG = 60.0  # horizontal; a HoloLens 1 shows holograms in only ~30 deg of it
 NEAR, FAR = 0.02, 8.0  # clip planes (m)
+# The virtual content (semi-transparent ghosts and markers) is rendered at half
+# resolution and scaled up: TinyRenderer time goes with pixels, the holograms are
+# soft anyway, and the markers get crisp full-resolution outlines on top.
+VIRTUAL_SCALE = 0.5
 
 # TinyRenderer lighting, passed explicitly so the numpy-drawn table matches it.
 LIGHT_DIRECTION = (0.4, -0.3, 1.0)  # toward the light, world frame
@@ -375,6 +379,7 @@ class _Stage:
         self.ghosts: list[int] = []
         self.markers: dict[tuple, int] = {}
         self.alpha_of: dict[int, float] = {}  # virtual body -> opacity in the current frame
+        self.extent_of: dict[int, tuple | None] = {}
 
     def _connect(self) -> int:
         c = p.connect(p.DIRECT)
@@ -461,24 +466,55 @@ class _Stage:
         for body in [*self.ghosts, *self.markers.values()]:
             p.resetBasePositionAndOrientation(body, _PARKED, (0, 0, 0, 1), physicsClientId=self.virtual)
         self.alpha_of = {}
+        self.extent_of = {}
 
-    def place(self, body: int, pos, orn=(0, 0, 0, 1), alpha: float = 1.0) -> None:
+    def place(self, body: int, pos, orn=(0, 0, 0, 1), alpha: float = 1.0, radius: float | None = None) -> None:
+        """Shows a virtual body; ``radius`` bounds a marker's extent around ``pos`` (None: the
+        body's links' bounding boxes, exact for the ghosts whose visuals are their collision meshes)."""
         p.resetBasePositionAndOrientation(body, [float(v) for v in pos], orn, physicsClientId=self.virtual)
         self.alpha_of[body] = float(alpha)
+        self.extent_of[body] = None if radius is None else (np.asarray(pos, float), float(radius))
+
+    def extent_points(self) -> np.ndarray:
+        """Corners of boxes that contain all shown virtual bodies (world frame)."""
+        boxes = []
+        for body in self.alpha_of:
+            ext = self.extent_of.get(body)
+            if ext is None:
+                for link in range(-1, p.getNumJoints(body, physicsClientId=self.virtual)):
+                    lo, hi = p.getAABB(body, link, physicsClientId=self.virtual)
+                    boxes.append((np.asarray(lo), np.asarray(hi)))
+            else:
+                boxes.append((ext[0] - ext[1], ext[0] + ext[1]))
+        signs = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], dtype=float)
+        return np.concatenate([lo + signs * (hi - lo) for lo, hi in boxes]) if boxes else np.zeros((0, 3))
 
     # -- drawing --------------------------------------------------------------
-    def capture(self, client: int, cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def capture(self, client: int, cam: Camera, window=None, scale: float = 1.0):
+        """RGB, depth buffer and segmentation of the camera's image, or of the pixel
+        rectangle ``window = (u0, v0, u1, v1)`` of it (same depth values as the full image),
+        rendered with ``scale`` times as many pixels per side."""
         view, proj = cam.pybullet_matrices()
+        if window is None:
+            window = (0, 0, cam.width, cam.height)
+        u0, v0, u1, v1 = window
+        width, height = max(1, int(math.ceil((u1 - u0) * scale))), max(1, int(math.ceil((v1 - v0) * scale)))
+        if window != (0, 0, cam.width, cam.height):
+            # Off-axis sub-frustum: scale and shift NDC x, y; z and w (so depth) unchanged.
+            sx, sy = (u1 - u0) / cam.width, (v1 - v0) / cam.height
+            cx, cy = (u0 + u1) / cam.width - 1.0, 1.0 - (v0 + v1) / cam.height
+            t = np.array([[1 / sx, 0, 0, -cx / sx], [0, 1 / sy, 0, -cy / sy], [0, 0, 1, 0], [0, 0, 0, 1]])
+            proj = (t @ cam.projection_matrix()).T.reshape(-1).tolist()
         kw = {}
         if self.renderer == "tiny":
             kw = dict(renderer=p.ER_TINY_RENDERER, lightDirection=list(LIGHT_DIRECTION), shadow=0,
                       lightAmbientCoeff=AMBIENT, lightDiffuseCoeff=DIFFUSE, lightSpecularCoeff=SPECULAR)
         else:
             kw = dict(renderer=p.ER_BULLET_HARDWARE_OPENGL)
-        _, _, rgba, depth, seg = p.getCameraImage(cam.width, cam.height, view, proj, physicsClientId=client, **kw)
-        rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
-        depth = np.asarray(depth, dtype=np.float32).reshape(cam.height, cam.width)
-        seg = np.asarray(seg, dtype=np.int32).reshape(cam.height, cam.width)
+        _, _, rgba, depth, seg = p.getCameraImage(width, height, view, proj, physicsClientId=client, **kw)
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
+        depth = np.asarray(depth, dtype=np.float32).reshape(height, width)
+        seg = np.asarray(seg, dtype=np.int32).reshape(height, width)
         return rgba[..., :3], depth, seg
 
     def close(self) -> None:
@@ -646,7 +682,8 @@ def place_markers(stage: _Stage, world, guess_id, target_id, style: Style) -> No
                                            rgbaColor=[*(np.array(style.ring_rgb) / 255.0), 1],
                                            physicsClientId=stage.virtual)
             body = stage.marker("ring", (round(r, 5), style.ring_rgb), make)
-            stage.place(body, (pos[0], pos[1], RING_LIFT), alpha=style.ring_alpha)
+            stage.place(body, (pos[0], pos[1], RING_LIFT), alpha=style.ring_alpha,
+                        radius=r + RING_GAP + RING_WIDTH)
         else:
             height = geo.height + catalog.STUD_HEIGHT + CYLINDER_EXTRA_HEIGHT
 
@@ -655,7 +692,8 @@ def place_markers(stage: _Stage, world, guess_id, target_id, style: Style) -> No
                                            rgbaColor=[*(np.array(style.guess_rgb) / 255.0), 1],
                                            physicsClientId=stage.virtual)
             body = stage.marker("guess", (round(r, 5), round(height, 5), style.guess_rgb), make)
-            stage.place(body, (pos[0], pos[1], 0.5 * height), alpha=style.guess_alpha)
+            stage.place(body, (pos[0], pos[1], 0.5 * height), alpha=style.guess_alpha,
+                        radius=math.hypot(r + CYLINDER_GAP, 0.5 * height))
 
 
 def place_head(stage: _Stage, head_pose, style: Style) -> np.ndarray | None:
@@ -667,7 +705,7 @@ def place_head(stage: _Stage, head_pose, style: Style) -> np.ndarray | None:
         physicsClientId=stage.virtual))
     quat = p.getQuaternionFromEuler((roll, pitch, yaw), physicsClientId=stage.virtual)
     # getQuaternionFromEuler is extrinsic x-y-z = intrinsic z-y'-x'' (the spec's convention).
-    stage.place(body, xyz, quat, alpha=style.head_alpha)
+    stage.place(body, xyz, quat, alpha=style.head_alpha, radius=float(np.linalg.norm(HEAD_BOX_HALF_EXTENTS)))
     facing = r[:, 0]
     if facing[2] >= -1e-6:
         return None
@@ -678,7 +716,7 @@ def place_head(stage: _Stage, head_pose, style: Style) -> np.ndarray | None:
     disc = stage.marker("head_disc", style.head_ray_rgb, lambda: p.createVisualShape(
         p.GEOM_CYLINDER, radius=HEAD_DISC_RADIUS, length=0.002,
         rgbaColor=[*(np.array(style.head_ray_rgb) / 255.0), 1], physicsClientId=stage.virtual))
-    stage.place(disc, (hit[0], hit[1], 0.001), alpha=0.85)
+    stage.place(disc, (hit[0], hit[1], 0.001), alpha=0.85, radius=HEAD_DISC_RADIUS + 0.002)
     return hit
 
 
@@ -686,7 +724,30 @@ def virtual_layer(stage: _Stage, cam: Camera):
     """The virtual content placed in the stage, rendered: (rgb, depth, alpha) or None when there is none."""
     if not stage.alpha_of:
         return None
-    rgb, depth, seg = stage.capture(stage.virtual, cam)
+    # Render only the rectangle that the virtual bodies can cover (pixels cost the most).
+    uv = project(cam, stage.extent_points())
+    window = None
+    if len(uv) and np.all(np.isfinite(uv)):
+        u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int) - 2, 0)
+        u1, v1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int) + 2, [cam.width, cam.height])
+        if u1 - u0 < 2 or v1 - v0 < 2:
+            return None  # all out of view
+        window = (int(u0), int(v0), int(u1), int(v1))
+    if window is None:
+        window = (0, 0, cam.width, cam.height)
+    u0, v0, u1, v1 = window
+    rgb, depth, seg = stage.capture(stage.virtual, cam, window, VIRTUAL_SCALE)
+    if rgb.shape[:2] != (v1 - v0, u1 - u0):
+        size = (u1 - u0, v1 - v0)
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
+        depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
+        seg = cv2.resize(seg, size, interpolation=cv2.INTER_NEAREST)
+    if (u1 - u0, v1 - v0) != cam.size:
+        full_rgb = np.zeros((cam.height, cam.width, 3), np.uint8)
+        full_depth = np.ones((cam.height, cam.width), np.float32)
+        full_seg = np.full((cam.height, cam.width), -1, np.int32)
+        full_rgb[v0:v1, u0:u1], full_depth[v0:v1, u0:u1], full_seg[v0:v1, u0:u1] = rgb, depth, seg
+        rgb, depth, seg = full_rgb, full_depth, full_seg
     lut = np.zeros(max(stage.alpha_of) + 2, dtype=np.float32)
     for body, a in stage.alpha_of.items():
         lut[body + 1] = a
