@@ -2,9 +2,11 @@
 
 Frames are rendered like :func:`planner.preview.render_preview` (same cameras,
 markers and overlays) with the preview's mirror of the arm set to the plan's
-configuration at evenly spaced times; the world itself is never moved.  The
-virtual markers do not move during a clip, so they are rendered once and
-composited into every frame against that frame's depth.
+configuration at evenly spaced times; the world itself is never moved.  Only the arm
+moves during a clip: the room, table and blocks are rendered once, and each
+frame renders the arm alone in its screen rectangle and merges it by depth; the
+virtual markers are likewise rendered once and composited into every frame
+against that frame's depth.
 
 Written as MP4 (OpenCV's ``mp4v`` codec) when the path ends in ``.mp4`` (the
 default) and OpenCV can write it; otherwise, or when the path ends in ``.gif``,
@@ -47,9 +49,21 @@ def clip_frames(world, plan, *, frames: int = 30, camera="overview", head_pose=N
     t_frames = np.linspace(times[0], times[-1], frames)
     q_frames = pv.configurations_at(plan, t_frames)
     try:
+        # Only the arm moves: render room, table and blocks once, then per frame the
+        # arm alone in its screen rectangle, merged by depth.
+        stage.show_only(robot=False, blocks=True)
+        still, still_depth = pv.scene_image(stage, cam)
+        stage.show_only(robot=True, blocks=False)
         for t, qt in zip(t_frames, q_frames):
             stage.set_robot(qt)
-            img, depth = pv.scene_image(stage, cam)
+            img, depth = still.copy(), still_depth.copy()
+            window = stage.robot_window(cam)
+            if window is not None:
+                u0, v0, u1, v1 = window
+                rgb, d, seg = stage.capture(stage.scene, cam, window)
+                arm = (seg >= 0) & (d < depth[v0:v1, u0:u1])
+                img[v0:v1, u0:u1][arm] = rgb[arm]
+                depth[v0:v1, u0:u1][arm] = d[arm]
             pv.blend_layer(img, depth, layer)
             if hit is not None:
                 pv.draw_polyline(img, cam, np.array([pv._check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
@@ -60,6 +74,7 @@ def clip_frames(world, plan, *, frames: int = 30, camera="overview", head_pose=N
                              caption=f"t = {t - times[0]:.2f} s of {times[-1] - times[0]:.2f} s")
             yield float(t), img
     finally:
+        stage.show_only(robot=True, blocks=True)
         stage.sync(world)  # the mirror follows the world again
 
 

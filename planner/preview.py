@@ -431,6 +431,28 @@ class _Stage:
                                  rgbaColor=list(shapes[0][7]), physicsClientId=self.scene)
         return p.createMultiBody(0.0, -1, vs, physicsClientId=self.scene)
 
+    def show_only(self, robot: bool, blocks: bool) -> None:
+        """Parks the mirror's robot and/or blocks out of view (the clip renders them apart)."""
+        p.resetBasePositionAndOrientation(self.robot, *(self.base if robot else (_PARKED, (0, 0, 0, 1))),
+                                          physicsClientId=self.scene)
+        if not blocks:
+            for body in [*self.blocks.values(), *(b for b in self.obstacles.values() if b is not None)]:
+                p.resetBasePositionAndOrientation(body, _PARKED, (0, 0, 0, 1), physicsClientId=self.scene)
+
+    def robot_window(self, cam: Camera, pad: int = 4):
+        """Pixel rectangle that contains the mirror robot (from its links' bounding boxes), or None."""
+        corners = []
+        signs = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], dtype=float)
+        for link in range(-1, p.getNumJoints(self.robot, physicsClientId=self.scene)):
+            lo, hi = (np.asarray(v) for v in p.getAABB(self.robot, link, physicsClientId=self.scene))
+            corners.append(lo + signs * (hi - lo))
+        uv = project(cam, np.concatenate(corners))
+        if not np.all(np.isfinite(uv)):
+            return (0, 0, cam.width, cam.height)
+        u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int) - pad, 0)
+        u1, v1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int) + pad, [cam.width, cam.height])
+        return None if (u1 - u0 < 2 or v1 - v0 < 2) else (int(u0), int(v0), int(u1), int(v1))
+
     def set_robot(self, q, joints=None) -> None:
         for j, v in zip(joints or self.arm_joints, q):
             p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=self.scene)

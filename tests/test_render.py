@@ -29,7 +29,7 @@ from planner import preview as pv
 from robot_assets import catalog
 
 GOLDEN = Path(__file__).parent / "golden" / "preview_first_person.png"
-GOLDEN_MIN_PSNR_DB = 30.0
+GOLDEN_MIN_PSNR_DB = 35.0  # identical on one machine (inf); margin for other CPUs and builds
 SMALL = (320, 240)
 
 
