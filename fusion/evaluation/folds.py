@@ -35,14 +35,18 @@ class Prepared:
 
 def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
             calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False) -> Prepared:
+    """Per participant: calibration on their own calibration data, keyword changes
+    and lag vectors.  (Serial: a participant costs ~0.3 s, less than shipping the
+    data to a worker process.)"""
     pids = dataset.participants
     it = pids
     if progress:
         from tqdm import tqdm
 
         it = tqdm(pids, desc="calibrate + features", unit="participant", leave=False)
-    parts = [prepare_participant(dataset, pid, calibration_config) for pid in it]
-    feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in parts]
+    with threadpool_limits(limits=1, user_api="blas"):
+        parts = [prepare_participant(dataset, pid, calibration_config) for pid in it]
+        feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in parts]
     return Prepared(parts, feats)
 
 

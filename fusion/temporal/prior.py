@@ -28,7 +28,7 @@ from fusion.prepare import ParticipantRequests
 from fusion.temporal.features import EVENT_TYPES, TimingFeatures
 from fusion.temporal.gmm import TemporalGMM
 
-MAX_BACKGROUND_SAMPLES = 4000
+MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
 # A lag dimension enters an event type's prior only if it is observed at least
 # this often among both the intentional and the accidental training vectors;
 # otherwise that modality is left out of the prior (marginalised) for that type.
@@ -65,10 +65,15 @@ def training_samples(parts, feats) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 class TPModel:
     """BF plus the temporal prior; ``adapt=True`` at evidence time gives BF+TP+OA."""
 
-    def __init__(self, config: FilterConfig = FilterConfig(), n_components_range=(1, 2, 3, 4), random_state: int = 0):
+    def __init__(self, config: FilterConfig = FilterConfig(), n_components_range=(1, 2, 3), random_state: int = 0,
+                 tol: float = 1e-3, max_iter: int = 100):
+        # EM stops as scikit-learn's GaussianMixture does by default (tol 1e-3 on the
+        # mean log-likelihood, at most 100 iterations): a fold fits 18 mixtures.
         self.config = config
         self.n_components_range = n_components_range
         self.random_state = random_state
+        self.tol = tol
+        self.max_iter = max_iter
 
     def fit(self, train: list[ParticipantRequests], feats: list[TimingFeatures]) -> "TPModel":
         if len(train) != len(feats):
@@ -107,7 +112,8 @@ class TPModel:
         return self
 
     def _gmm(self) -> TemporalGMM:
-        return TemporalGMM(self.n_components_range, random_state=self.random_state)
+        return TemporalGMM(self.n_components_range, random_state=self.random_state, tol=self.tol,
+                           max_iter=self.max_iter)
 
     @property
     def config_(self) -> FilterConfig:
