@@ -44,6 +44,8 @@ def run(args) -> int:
     print("Patterns (densest GMM regions; word lags relative to when the word was spoken):")
     for p in pats:
         print(f"  - {p.sentence()}")
+    if not pats:
+        print("  (none: no speech-event type had enough training vectors for a prior; see the warnings above)")
     pid = args.participant or prep.participants[0]
     if pid not in prep.participants:
         print(f"mrfetch patterns: no participant {pid!r} in {args.dataset}", file=sys.stderr)
