@@ -32,7 +32,7 @@ def clip_frames(world, plan, *, frames: int = 30, camera="overview", head_pose=N
     """Yields ``(t, image)`` for ``frames`` evenly spaced times from the plan's first to last time."""
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
-    q, times = pv._plan_arrays(plan)
+    q, times = pv.plan_arrays(plan)
     for name, oid in (("guess_id", guess_id), ("target_id", target_id)):
         if oid not in (None, ""):
             world.body_of(oid)
@@ -66,7 +66,7 @@ def clip_frames(world, plan, *, frames: int = 30, camera="overview", head_pose=N
                 depth[v0:v1, u0:u1][arm] = d[arm]
             pv.blend_layer(img, depth, layer)
             if hit is not None:
-                pv.draw_polyline(img, cam, np.array([pv._check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
+                pv.draw_polyline(img, cam, np.array([pv.check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
             pv.draw_polyline(img, cam, ee, style.path_rgb, style.path_thickness)
             pv.draw_marker_outlines(img, cam, world, guess_id, target_id, style)
             pv.draw_overlays(img, world, cam, guess_id=guess_id, target_id=target_id, beliefs=beliefs,

@@ -182,7 +182,8 @@ def head_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def _check_head_pose(head_pose) -> tuple[np.ndarray, float, float, float]:
+def check_head_pose(head_pose) -> tuple[np.ndarray, float, float, float]:
+    """``(xyz (3,), roll, pitch, yaw)`` as floats; ValueError when malformed or NaN."""
     try:
         xyz, roll, pitch, yaw = head_pose
         xyz = np.asarray(xyz, dtype=float).reshape(3)
@@ -210,7 +211,7 @@ def nominal_head_pose(look_at: Sequence[float] = (0.0, 0.0, 0.0)):
 def first_person_camera(head_pose, size: Sequence[int] = DEFAULT_SIZE,
                         hfov_deg: float = FIRST_PERSON_HFOV_DEG) -> Camera:
     """The headset's view: eye at the head centre, along the facing ray, up from the roll."""
-    xyz, roll, pitch, yaw = _check_head_pose(head_pose)
+    xyz, roll, pitch, yaw = check_head_pose(head_pose)
     w, h = int(size[0]), int(size[1])
     r = head_rotation(roll, pitch, yaw)
     fov_y = 2.0 * math.degrees(math.atan(math.tan(math.radians(hfov_deg) / 2.0) * h / w))
@@ -637,7 +638,7 @@ def _backdrop(stage: _Stage, cam: Camera) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- plans
 
-def _plan_arrays(plan) -> tuple[np.ndarray, np.ndarray]:
+def plan_arrays(plan) -> tuple[np.ndarray, np.ndarray]:
     try:
         q = np.asarray(plan.waypoints, dtype=float)
         t = np.asarray(plan.times, dtype=float)
@@ -668,7 +669,7 @@ def path_fractions(n_ghosts: int) -> np.ndarray:
 def configurations_along(plan, fractions, ee_path: np.ndarray | None = None) -> np.ndarray:
     """Arm configurations (n, 7) at fractions of the end-effector path length of a
     plan (joint-space interpolation between its waypoints)."""
-    q, _ = _plan_arrays(plan)
+    q, _ = plan_arrays(plan)
     ee = np.asarray(plan.ee_path if ee_path is None else ee_path, dtype=float)
     s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(ee, axis=0), axis=1))]
     if s[-1] <= 0.0:  # the hand does not move: spread by waypoint index
@@ -681,7 +682,7 @@ def configurations_along(plan, fractions, ee_path: np.ndarray | None = None) -> 
 
 def configurations_at(plan, t) -> np.ndarray:
     """Arm configurations (n, 7) at times ``t`` of a plan (linear between waypoints)."""
-    q, times = _plan_arrays(plan)
+    q, times = plan_arrays(plan)
     t = np.atleast_1d(np.asarray(t, float))
     if len(q) == 1:
         return np.repeat(q, len(t), axis=0)
@@ -720,7 +721,7 @@ def place_markers(stage: _Stage, world, guess_id, target_id, style: Style) -> No
 
 def place_head(stage: _Stage, head_pose, style: Style) -> np.ndarray | None:
     """Head box at the head pose; returns where the facing ray meets the table (or None)."""
-    xyz, roll, pitch, yaw = _check_head_pose(head_pose)
+    xyz, roll, pitch, yaw = check_head_pose(head_pose)
     r = head_rotation(roll, pitch, yaw)
     body = stage.marker("head", style.head_rgb, lambda: p.createVisualShape(
         p.GEOM_BOX, halfExtents=list(HEAD_BOX_HALF_EXTENTS), rgbaColor=[*(np.array(style.head_rgb) / 255.0), 1],
@@ -947,7 +948,7 @@ def render_preview(world, *, guess_id: str | None, target_id: str | None, plan=N
     place_markers(stage, world, guess_id, target_id, style)
     ee = None
     if plan is not None:
-        q, _ = _plan_arrays(plan)
+        q, _ = plan_arrays(plan)
         ee = plan_ee_path(stage, plan, q)
         ghosts = configurations_along(plan, path_fractions(n_ghosts), ee)
         lo, hi = style.ghost_alpha
@@ -962,7 +963,7 @@ def render_preview(world, *, guess_id: str | None, target_id: str | None, plan=N
         hit = place_head(stage, head_pose, style)
     blend_layer(img, depth, virtual_layer(stage, cam))
     if hit is not None:
-        draw_polyline(img, cam, np.array([_check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
+        draw_polyline(img, cam, np.array([check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
     if ee is not None and show_path:
         draw_polyline(img, cam, ee, style.path_rgb, style.path_thickness)
     draw_marker_outlines(img, cam, world, guess_id, target_id, style)

@@ -110,7 +110,7 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
             plan_error = str(exc)
         try:
             head = pv.head_pose_from_row(row)
-            pv._check_head_pose(head)
+            pv.check_head_pose(head)
         except (KeyError, TypeError, ValueError):
             head = None  # tracking lost at that row: nominal head pose
         common = dict(guess_id=dec.guess_id, target_id=str(row["target_id"]) or None, beliefs=dec.beliefs or None,
