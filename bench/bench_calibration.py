@@ -2,7 +2,7 @@
 SVR.predict (one per output coordinate) as the baseline, plus fit and
 leave-one-point-out time of one participant.
 
-    PYTHONPATH=. python bench/bench_calibration.py [--rows 100000] [--dataset FOLDER]
+    PYTHONPATH=. python bench/bench_calibration.py [--rows 100000] [--dataset FOLDER] [--gamma G] [--all-rows]
 
 Without --dataset, a synthetic 60 Hz calibration of one person (14 points,
 1.95 s each, head angles and finger directions distorted by a bias) is used.
@@ -61,6 +61,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", type=int, default=100_000)
     ap.add_argument("--dataset", help="use the first participant's calibration of this dataset folder")
+    ap.add_argument("--gamma", type=float, default=CalibrationConfig().gamma)
+    ap.add_argument("--all-rows", action="store_true", help="also time max_train_per_point=None")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     if args.dataset:
@@ -71,12 +73,12 @@ def main() -> None:
     else:
         table = synthetic_calibration(rng)
     for inputs in ("paper", "rich"):
-        for max_per_point in (25, None):
-            config = CalibrationConfig(inputs=inputs, max_train_per_point=max_per_point)
+        for max_per_point in (25, None) if args.all_rows else (25,):
+            config = CalibrationConfig(inputs=inputs, gamma=args.gamma, max_train_per_point=max_per_point)
             fit_s = best_of(lambda: Calibration(config).fit(table, "p00"))
             cal = Calibration(config).fit(table, "p00")
             loo_s = best_of(lambda: loo_report(table, config), repeat=1)
-            print(f"inputs={inputs} max_train_per_point={max_per_point}: fit {fit_s * 1e3:.0f} ms, "
+            print(f"inputs={inputs} gamma={config.gamma:g} max_train_per_point={max_per_point}: fit {fit_s * 1e3:.0f} ms, "
                   f"leave-one-point-out {loo_s:.2f} s (3 modalities x 14 refits)")
             for m in MODALITIES:
                 # 100k query rows drawn from the calibration rows plus jitter.

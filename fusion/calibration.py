@@ -21,7 +21,7 @@ from __future__ import annotations
 import functools
 import math
 import warnings
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
@@ -429,7 +429,3 @@ def loo_report(calibration, config: CalibrationConfig = CalibrationConfig(), par
         )
     return report
 
-
-def config_fields() -> tuple[str, ...]:
-    """Names of CalibrationConfig's hyperparameters (for CLIs and reports)."""
-    return tuple(f.name for f in fields(CalibrationConfig))
