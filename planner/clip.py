@@ -67,6 +67,8 @@ def clip_frames(world, plan, *, frames: int = 30, camera="overview", head_pose=N
             pv.blend_layer(img, depth, layer)
             if hit is not None:
                 pv.draw_polyline(img, cam, np.array([pv.check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
+            if head_pose is not None and not pv.is_first_person(camera):
+                pv.draw_head_outline(img, cam, head_pose, style)
             pv.draw_polyline(img, cam, ee, style.path_rgb, style.path_thickness)
             pv.draw_marker_outlines(img, cam, world, guess_id, target_id, style)
             pv.draw_overlays(img, world, cam, guess_id=guess_id, target_id=target_id, beliefs=beliefs,

@@ -744,7 +744,8 @@ def place_head(stage: _Stage, head_pose, style: Style) -> np.ndarray | None:
 
 
 def virtual_layer(stage: _Stage, cam: Camera):
-    """The virtual content placed in the stage, rendered: (rgb, depth, alpha) or None when there is none."""
+    """The virtual content placed in the stage, rendered: (colour (H, W, 3) float, depth buffer,
+    opacity) at the camera's full size, or None when there is none."""
     if not stage.alpha_of:
         return None
     # Render only the rectangle that the virtual bodies can cover (pixels cost the most).
@@ -760,21 +761,25 @@ def virtual_layer(stage: _Stage, cam: Camera):
         window = (0, 0, cam.width, cam.height)
     u0, v0, u1, v1 = window
     rgb, depth, seg = stage.capture(stage.virtual, cam, window, VIRTUAL_SCALE)
-    if rgb.shape[:2] != (v1 - v0, u1 - u0):
-        size = (u1 - u0, v1 - v0)
-        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_LINEAR)
-        depth = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
-        seg = cv2.resize(seg, size, interpolation=cv2.INTER_NEAREST)
-    if (u1 - u0, v1 - v0) != cam.size:
-        full_rgb = np.zeros((cam.height, cam.width, 3), np.uint8)
-        full_depth = np.ones((cam.height, cam.width), np.float32)
-        full_seg = np.full((cam.height, cam.width), -1, np.int32)
-        full_rgb[v0:v1, u0:u1], full_depth[v0:v1, u0:u1], full_seg[v0:v1, u0:u1] = rgb, depth, seg
-        rgb, depth, seg = full_rgb, full_depth, full_seg
     lut = np.zeros(max(stage.alpha_of) + 2, dtype=np.float32)
     for body, a in stage.alpha_of.items():
         lut[body + 1] = a
-    return rgb, depth, lut[np.clip(seg + 1, 0, len(lut) - 1)]
+    alpha = lut[np.clip(seg + 1, 0, len(lut) - 1)]
+    pre = rgb.astype(np.float32) * alpha[..., None]  # premultiplied: no halo when scaled
+    size = (u1 - u0, v1 - v0)
+    if rgb.shape[:2] != (size[1], size[0]):
+        pre = cv2.resize(pre, size, interpolation=cv2.INTER_LINEAR)
+        alpha = cv2.resize(alpha, size, interpolation=cv2.INTER_LINEAR)
+        # Nearest depth, after a min filter so the soft edge pixels keep the body's depth.
+        depth = cv2.resize(cv2.erode(depth, np.ones((3, 3), np.uint8)), size, interpolation=cv2.INTER_NEAREST)
+    colour = pre / np.maximum(alpha, 1e-6)[..., None]
+    if size != cam.size:
+        full_colour = np.zeros((cam.height, cam.width, 3), np.float32)
+        full_depth = np.ones((cam.height, cam.width), np.float32)
+        full_alpha = np.zeros((cam.height, cam.width), np.float32)
+        full_colour[v0:v1, u0:u1], full_depth[v0:v1, u0:u1], full_alpha[v0:v1, u0:u1] = colour, depth, alpha
+        colour, depth, alpha = full_colour, full_depth, full_alpha
+    return colour, depth, alpha
 
 
 def blend_layer(img: np.ndarray, scene_depth: np.ndarray, layer) -> None:
@@ -785,7 +790,7 @@ def blend_layer(img: np.ndarray, scene_depth: np.ndarray, layer) -> None:
     alpha = np.where(depth < scene_depth, alpha, 0.0)
     where = np.nonzero(alpha)  # blend only the covered pixels (often a small part of the image)
     a = alpha[where][:, None]
-    img[where] = (img[where] * (1.0 - a) + rgb[where] * a + 0.5).astype(np.uint8)
+    img[where] = np.clip(img[where] * (1.0 - a) + rgb[where] * a + 0.5, 0, 255).astype(np.uint8)
 
 
 def draw_polyline(img: np.ndarray, cam: Camera, pts: np.ndarray, rgb, thickness: int) -> None:
@@ -810,6 +815,20 @@ def draw_polyline(img: np.ndarray, cam: Camera, pts: np.ndarray, rgb, thickness:
 def _circle(centre, radius: float, z: float, n: int = 48) -> np.ndarray:
     a = np.linspace(0.0, 2.0 * np.pi, n + 1)
     return np.c_[centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full(n + 1, z)]
+
+
+def draw_head_outline(img: np.ndarray, cam: Camera, head_pose, style: Style) -> None:
+    """The head box's edges at full resolution (its half-resolution fill alone looks jagged)."""
+    xyz, roll, pitch, yaw = check_head_pose(head_pose)
+    r = head_rotation(roll, pitch, yaw)
+    half = np.asarray(HEAD_BOX_HALF_EXTENTS)
+    signs = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], dtype=float) * 2.0 - 1.0
+    corners = xyz + (signs * half) @ r.T
+    for i in range(8):
+        for bit in (1, 2, 4):
+            j = i | bit
+            if j != i:
+                draw_polyline(img, cam, corners[[i, j]], style.head_rgb, 1)
 
 
 def draw_marker_outlines(img: np.ndarray, cam: Camera, world, guess_id, target_id, style: Style) -> None:
@@ -964,6 +983,8 @@ def render_preview(world, *, guess_id: str | None, target_id: str | None, plan=N
     blend_layer(img, depth, virtual_layer(stage, cam))
     if hit is not None:
         draw_polyline(img, cam, np.array([check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
+    if head_pose is not None and not is_first_person(camera):
+        draw_head_outline(img, cam, head_pose, style)
     if ee is not None and show_path:
         draw_polyline(img, cam, ee, style.path_rgb, style.path_thickness)
     draw_marker_outlines(img, cam, world, guess_id, target_id, style)
