@@ -204,16 +204,17 @@ def test_transient_is_excluded(rng):
     clean = make_calibration(np.random.default_rng(1), **DISTORTED)
     dirty = make_calibration(np.random.default_rng(1), transient=garbage, **DISTORTED)
     lagging = make_calibration(np.random.default_rng(1), lagging=True, **DISTORTED)
+    fits = [Calibration().fit(t) for t in (clean, dirty, lagging)]
+    unskipped = Calibration(CalibrationConfig(skip_s=0.0)).fit(lagging)
     for m in MODALITIES:
         rows = rows_after(clean, m)
-        a = Calibration().fit(clean).predict(m, rows)
+        a = fits[0].predict(m, rows)
         # Only the first 700 ms differ, so the fits must be identical.
-        for other in (dirty, lagging):
-            np.testing.assert_allclose(Calibration().fit(other).predict(m, rows), a, atol=1e-12)
+        for other in fits[1:]:
+            np.testing.assert_allclose(other.predict(m, rows), a, atol=1e-12)
         # ...and a person still aiming at the previous point would have hurt,
         # had the transient been used.
-        c = Calibration(CalibrationConfig(skip_s=0.0)).fit(lagging).predict(m, rows)
-        assert mean_error_cm(c, rows) > mean_error_cm(a, rows) + 0.5, m
+        assert mean_error_cm(unskipped.predict(m, rows), rows) > mean_error_cm(a, rows) + 0.5, m
 
 
 def test_tracking_loss_skipped_in_fit_and_nan_in_predict(rng):
