@@ -1,0 +1,567 @@
+"""The closed loop of the study, replayed: the filter commits, the robot plans the
+pick and shows it in mixed reality, the participant answers.
+
+A participant's recorded requests are walked row by row in simulated time
+(docs/demo.md).  After each row the filter may commit (voluntary decision,
+belief >= threshold); at the last row of a request it is forced to.  At a commit
+at time t the robot plans the pick of the guessed block (``plan_pick`` from home)
+and renders the preview (the virtual robot plays the motion); the participant
+answers at the end of the preview, t + planning time + motion duration, with the
+recording's target as the truth.
+
+- Right: the pick is executed in physics (``planner.execute``), the block handed
+  over; the blocks are then put back and the arm returns home for the next request.
+- Wrong: the object is excluded *at the commit* (exactly as the batched replay of
+  the evaluation, fusion/replay.py, does) and rows keep being fused while the
+  preview plays; no new voluntary decision before the answer.  docs/demo.md says
+  why the exclusion is applied at the commit.
+
+When a request ends (its recording is over: the target is known), the online
+adaptation learns from it (``LiveTemporalScorer.resolve``), as the evaluation's
+BF+TP+OA does; the rows after a right guess are still fed to the filter (without
+decisions) so that the adaptation sees the same events as the evaluation.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import pickle
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fusion.calibration import Calibration, CalibrationConfig
+from fusion.config import MODELS, FilterConfig
+
+CLIPS = ("first", "all", "none")  # which right picks get a clip
+# handed_over: right guess, picked and handed over; pick_failed: right guess but
+# no plan or the physical pick failed; unresolved: no guess was right.
+OUTCOMES = ("handed_over", "pick_failed", "unresolved")
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """Settings of :func:`run_session`.
+
+    seed : seed of the planner (``plan_pick``, ``execute``, ``plan_home``).
+    threshold : voluntary decision threshold; None: the filter's ``config.threshold``.
+    planning_time_s : robot time counted for planning a pick; None (default): the
+        measured wall time of ``plan_pick``.  A number makes the simulated timeline
+        independent of the machine's speed.
+    size : image size (width, height) of the previews and the clip.
+    overview : also render an overview PNG (the wizard's view) per attempt.
+    clip : "first" (a clip of the first right pick), "all" (one per right pick) or "none".
+    clip_frames : frames per clip.
+    execute : run right picks in physics (otherwise they are only planned and shown).
+    renderer : "tiny", "egl" or "auto" (planner.preview).
+    n_ghosts : ghost arms drawn along the planned path in a preview.
+    """
+
+    seed: int = 0
+    threshold: float | None = None
+    planning_time_s: float | None = None
+    size: tuple[int, int] = (640, 480)
+    overview: bool = True
+    clip: str = "first"
+    clip_frames: int = 30
+    execute: bool = True
+    renderer: str = "tiny"
+    n_ghosts: int = 4
+
+    def __post_init__(self):
+        if self.clip not in CLIPS:
+            raise ValueError(f"SessionConfig.clip must be one of {CLIPS}, got {self.clip!r}")
+        if self.threshold is not None and not 0.0 < self.threshold <= 1.0:
+            raise ValueError(f"SessionConfig.threshold must be in (0, 1], got {self.threshold!r}")
+        if self.planning_time_s is not None and not self.planning_time_s >= 0.0:
+            raise ValueError(f"SessionConfig.planning_time_s must be >= 0, got {self.planning_time_s!r}")
+        if self.clip_frames < 1:
+            raise ValueError(f"SessionConfig.clip_frames must be >= 1, got {self.clip_frames!r}")
+        if self.seed < 0:
+            raise ValueError(f"SessionConfig.seed must be >= 0, got {self.seed!r}")
+
+
+@dataclass
+class Attempt:
+    """One guess: when (request time ``t``, row index ``row``), what, how sure, how
+    it went, and what the robot spent on it.
+
+    robot_start_t is when the robot began planning (later than ``t`` only for a
+    forced guess while a preview was still playing); answer_t = robot_start_t +
+    planning_time_s + duration_s is when the participant answered.
+    """
+
+    object_id: str
+    t: float
+    row: int
+    belief: float
+    voluntary: bool
+    correct: bool
+    planning_time_s: float
+    duration_s: float
+    joint_path_length_rad: float
+    ee_path_length_m: float
+    preview_png: str
+    overview_png: str = ""
+    plan_npz: str = ""
+    plan_error: str = ""
+    planner: str = ""
+    decision_time_s: float = 0.0  # from speech onset, clipped at 0
+    robot_start_t: float = 0.0
+    answer_t: float = 0.0
+    beliefs: dict = field(default_factory=dict)  # the top beliefs at the commit
+
+    @property
+    def robot_time_s(self) -> float:
+        return self.planning_time_s + self.duration_s
+
+
+@dataclass
+class RequestResult:
+    participant_id: str
+    request_id: int
+    target_id: str
+    outcome: str
+    attempts: list[Attempt]
+    onset_s: float
+    end_t: float  # t of the request's last row
+    execution: dict | None = None  # planner.ExecutionResult fields of the right pick
+    return_home: dict | None = None  # plan_home cost after the handover
+    clip: str = ""
+    wall_s: float = 0.0
+
+    @property
+    def n_wrong(self) -> int:
+        return sum(not a.correct for a in self.attempts)
+
+    @property
+    def resolved(self) -> bool:
+        return any(a.correct for a in self.attempts)
+
+    @property
+    def execution_s(self) -> float:
+        return float(self.execution["sim_time_s"]) if self.execution else 0.0
+
+    @property
+    def robot_time_s(self) -> float:
+        """Planning + preview motion of every attempt, plus the physical pick and handover."""
+        return sum(a.robot_time_s for a in self.attempts) + self.execution_s
+
+    @property
+    def wrong_robot_time_s(self) -> float:
+        return sum(a.robot_time_s for a in self.attempts if not a.correct)
+
+    @property
+    def wrong_ee_path_length_m(self) -> float:
+        return sum(a.ee_path_length_m for a in self.attempts if not a.correct)
+
+    def to_dict(self) -> dict:
+        d = {
+            "participant_id": self.participant_id,
+            "request_id": int(self.request_id),
+            "target_id": self.target_id,
+            "outcome": self.outcome,
+            "attempts": [asdict(a) for a in self.attempts],
+            "n_attempts": len(self.attempts),
+            "n_wrong": self.n_wrong,
+            "onset_s": self.onset_s,
+            "end_t": self.end_t,
+            "decision_time_s": self.attempts[-1].decision_time_s if self.attempts else None,
+            "robot_time_s": self.robot_time_s,
+            "wrong_robot_time_s": self.wrong_robot_time_s,
+            "wrong_ee_path_length_m": self.wrong_ee_path_length_m,
+            "execution_s": self.execution_s,
+            "execution": self.execution,
+            "return_home": self.return_home,
+            "clip": self.clip,
+            "wall_s": self.wall_s,
+        }
+        return d
+
+
+@dataclass
+class SessionResult:
+    participant_id: str
+    model: str
+    requests: list[RequestResult]
+    out: Path
+    config: SessionConfig
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def clips(self) -> list[str]:
+        return [r.clip for r in self.requests if r.clip]
+
+
+# ----------------------------------------------------------------------------- models
+
+def check_model(model: str) -> str:
+    if model not in MODELS:
+        raise ValueError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
+    return model
+
+
+def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config: FilterConfig = FilterConfig(),
+               calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
+               progress: Callable[[str], None] | None = None):
+    """The live filter of ``model`` for ``participant_id``, fitted leave-one-participant-out.
+
+    Everything learned (the spatial spreads, the speech model, the temporal priors)
+    is fitted on the dataset's *other* participants, as the evaluation's fold for
+    that person; the person's own calibration data map their head and hands.
+    ``seed`` is the TPModel's random_state (as ``mrfetch evaluate --seed``).
+    With ``cache`` the fitted model is kept on disk under the mrfetch cache folder
+    (``$MRFETCH_CACHE``) and reused for a dataset read from a folder (docs/demo.md).
+    Returns a :class:`fusion.belief_filter.BeliefFilter` (its ``temporal`` is the
+    live temporal scorer for BF+TP and BF+TP+OA).
+    """
+    from fusion.belief_filter import BeliefFilter
+    from fusion.temporal.live import LiveTemporalScorer
+
+    check_model(model)
+    pids = list(dataset.participants)
+    if participant_id not in pids:
+        raise ValueError(f"no participant {participant_id!r} in the dataset; participants: {', '.join(pids)}")
+    if len(pids) < 2:
+        raise ValueError("leave-one-participant-out needs at least two participants in the dataset")
+    say = progress or (lambda s: None)
+    kind = "bf" if model == "bf" else "tp"
+    path = _cache_path(dataset, participant_id, kind, config, calibration_config, seed) if cache else None
+    fitted = _load(path)
+    if fitted is not None:
+        say(f"models fitted on the other participants loaded from the cache ({path.name})")
+    else:
+        fitted = _fit_lopo(dataset, participant_id, kind, config, calibration_config, seed, say)
+        _store(path, fitted)
+    objs = _objects(dataset, participant_id)
+    calibration = Calibration(calibration_config).fit(dataset.calibration_of(participant_id), participant_id)
+    if kind == "bf":
+        return BeliefFilter(objs, fitted, calibration, config)
+    temporal = LiveTemporalScorer(fitted, objs, adapt=(model == "bf+tp+oa"))
+    return BeliefFilter(objs, fitted.bf_, calibration, config, temporal=temporal)
+
+
+def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
+    """BFModel (kind "bf") or TPModel ("tp") fitted on every participant but ``pid``."""
+    from fusion.model import BFModel
+    from fusion.prepare import prepare_participant
+
+    t0 = time.perf_counter()
+    train = [prepare_participant(dataset, p, calibration_config) for p in dataset.participants if p != pid]
+    say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
+    if kind == "bf":
+        return BFModel(config).fit(train)
+    from fusion.temporal.features import timing_features
+    from fusion.temporal.prior import TPModel
+
+    t1 = time.perf_counter()
+    feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in train]
+    tp = TPModel(config, random_state=seed).fit(train, feats)
+    say(f"fitted the temporal priors in {time.perf_counter() - t1:.1f} s")
+    return tp
+
+
+# A fitted model is reused only for the same dataset files, participant, model
+# kind, seed and configuration, and the same fusion source code: any change to
+# one of them is a different file name, so a stale model is never loaded.
+_NOT_FITTING = ("simulator", "evaluation")  # fusion subpackages a fitted model does not depend on
+
+
+def _code_hash() -> str:
+    import fusion
+
+    h = hashlib.sha256()
+    root = Path(fusion.__file__).parent
+    for f in sorted(root.rglob("*.py")):
+        if f.relative_to(root).parts[0] in _NOT_FITTING:
+            continue
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_path(dataset, pid, kind, config, calibration_config, seed) -> Path | None:
+    from fusion.default_data import cache_dir
+
+    folder = Path(dataset.source) if dataset.source else None
+    if folder is None or not folder.is_dir():
+        return None  # an in-memory dataset has no identity to key on
+    files = [(f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in sorted(folder.iterdir()) if f.is_file()]
+    key = json.dumps({"folder": str(folder.resolve()), "files": files, "pid": pid, "kind": kind, "seed": seed,
+                      "config": asdict(config), "calibration": asdict(calibration_config), "code": _code_hash()},
+                     sort_keys=True, default=str)
+    return cache_dir() / "demo-models" / f"{pid}-{kind}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.pkl"
+
+
+def _load(path: Path | None):
+    if path is None or not path.is_file():
+        return None
+    try:
+        with path.open("rb") as fh:
+            return pickle.load(fh)
+    except Exception as exc:  # a damaged or incompatible file: refit (and overwrite it)
+        warnings.warn(f"ignoring the cached model {path} ({exc}); refitting", UserWarning, stacklevel=3)
+        return None
+
+
+def _store(path: Path | None, fitted) -> None:
+    if path is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    with tmp.open("wb") as fh:
+        pickle.dump(fitted, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)  # atomic: a reader never sees half a file
+
+
+def _objects(dataset, pid: str) -> list[dict]:
+    tab = dataset.objects_of(pid)
+    return [tab.row(i) for i in range(len(tab))]
+
+
+# ----------------------------------------------------------------------------- requests
+
+def select_requests(dataset, participant_id: str, requests=3) -> list[int]:
+    """Dataset request indices of ``participant_id``: the first ``requests`` (int),
+    the given request ids (a sequence), or all of them (None), in the order performed."""
+    idx = [int(k) for k in dataset.requests.of_participant(participant_id)]
+    if not idx:
+        raise ValueError(f"participant {participant_id!r} has no requests")
+    if requests is None:
+        return idx
+    if isinstance(requests, (int, np.integer)):
+        if requests < 1:
+            raise ValueError(f"requests must be >= 1, got {requests}")
+        return idx[: int(requests)]
+    by_id = {int(dataset.requests.request_id[k]): k for k in idx}
+    missing = [r for r in requests if int(r) not in by_id]
+    if missing:
+        raise ValueError(f"participant {participant_id!r} has no request(s) {missing}; requests: {sorted(by_id)}")
+    return [by_id[int(r)] for r in requests]
+
+
+def _onset(rows: list[dict]) -> float:
+    """Speech onset (first rising edge of ``speaking``), as fusion.prepare.speech_onsets."""
+    from fusion.prepare import speech_onsets
+
+    t = np.array([float(r["t"]) for r in rows])
+    speaking = np.array([r.get("speaking") not in (None, "") and float(r["speaking"]) == 1.0 for r in rows])
+    return float(speech_onsets(speaking, t, np.array([0, len(rows)]))[0])
+
+
+def _head_pose(row):
+    from planner import preview as pv
+
+    try:
+        pose = pv.head_pose_from_row(row)
+        pv.check_head_pose(pose)
+    except (KeyError, TypeError, ValueError):
+        return None  # tracking lost at that row: the preview uses the nominal head
+    return pose
+
+
+# ----------------------------------------------------------------------------- session
+
+class _Robot:
+    """The robot side of a session: one world for the scene, plans, previews, picks."""
+
+    def __init__(self, world, out: Path, config: SessionConfig):
+        self.world, self.out, self.config = world, out, config
+
+    def attempt(self, stem: str, oid: str, target: str, row: dict, beliefs: dict):
+        """Plans the pick of ``oid`` from home and renders its preview; returns
+        (plan or None, planning time, cost dict, files dict)."""
+        from planner import PlanningError, plan_pick
+        from planner import preview as pv
+
+        cfg, world = self.config, self.world
+        t0 = time.perf_counter()
+        plan, error = None, ""
+        try:
+            plan = plan_pick(world, oid, seed=cfg.seed)
+        except PlanningError as exc:
+            error = str(exc)
+        measured = plan.planning_time_s if plan is not None else time.perf_counter() - t0
+        planning = measured if cfg.planning_time_s is None else cfg.planning_time_s
+        cost = {
+            "planning_time_s": float(planning),
+            "duration_s": float(plan.duration_s) if plan is not None else 0.0,
+            "joint_path_length_rad": float(plan.joint_path_length_rad) if plan is not None else 0.0,
+            "ee_path_length_m": float(plan.ee_path_length_m) if plan is not None else 0.0,
+            "plan_error": error,
+            "planner": plan.planner if plan is not None else "",
+        }
+        head = _head_pose(row)
+        common = dict(guess_id=oid, target_id=target, plan=plan, beliefs=beliefs,
+                      speech_text=str(row.get("speech_text") or ""), head_pose=head, size=cfg.size,
+                      renderer=cfg.renderer, n_ghosts=cfg.n_ghosts)
+        files = {"preview_png": str(pv.save_png(self.out / f"{stem}_first_person.png",
+                                                pv.render_preview(world, camera="first_person", **common)))}
+        if cfg.overview:
+            files["overview_png"] = str(pv.save_png(self.out / f"{stem}_overview.png",
+                                                    pv.render_preview(world, camera="overview", **common)))
+        if plan is not None:
+            npz = self.out / f"{stem}_plan.npz"
+            np.savez_compressed(npz, waypoints=plan.waypoints, times=plan.times, ee_path=plan.ee_path)
+            files["plan_npz"] = str(npz)
+        return plan, cost, files
+
+    def clip(self, stem: str, plan, target: str, row: dict, beliefs: dict) -> str:
+        from planner import clip as clip_mod
+
+        cfg = self.config
+        path = clip_mod.render_clip(self.world, plan, self.out / f"{stem}_clip.mp4", frames=cfg.clip_frames,
+                                    camera="overview", head_pose=_head_pose(row), size=cfg.size,
+                                    guess_id=plan.object_id, target_id=target, beliefs=beliefs,
+                                    speech_text=str(row.get("speech_text") or ""), renderer=cfg.renderer)
+        return str(path)
+
+    def pick(self, plan) -> tuple[dict, dict | None]:
+        """Executes a right pick in physics, then puts the blocks back and the arm home."""
+        from planner import PlanningError, execute, panda, plan_home
+
+        world, seed = self.world, self.config.seed
+        res = execute(world, plan, seed=seed)
+        home = None
+        try:
+            h = plan_home(world, world.arm_configuration(), seed=seed)
+            home = {k: h[k] for k in ("planner", "planning_time_s", "duration_s", "joint_path_length_rad",
+                                      "ee_path_length_m")}
+        except PlanningError as exc:  # reported; the arm is put home regardless (a reset, as between trials)
+            home = {"error": str(exc)}
+        world.reset_objects()
+        world.set_arm(world.home, fingers=panda.FINGER_OPEN)
+        return asdict(res), home
+
+
+def _top_beliefs(ids, b, n: int = 5) -> dict:
+    order = np.argsort(-b, kind="stable")[:n]
+    return {ids[i]: float(b[i]) for i in order if b[i] > 0}
+
+
+def run_request(filt, robot: _Robot, rows: list[dict], *, participant_id: str, request_id: int,
+                threshold: float, config: SessionConfig, clip: bool) -> RequestResult:
+    """One request through the closed loop (see the module docstring)."""
+    t_wall = time.perf_counter()
+    if not rows:
+        raise ValueError(f"request {request_id} of {participant_id} has no rows")
+    target = str(rows[0]["target_id"])
+    if any(str(r["target_id"]) != target for r in rows):
+        raise ValueError(f"request {request_id} of {participant_id}: target_id changes within the request")
+    onset = _onset(rows)
+    filt.reset()
+    if target not in filt.object_ids_:
+        raise ValueError(f"request {request_id} of {participant_id}: target {target!r} is not in the scene")
+    attempts: list[Attempt] = []
+    plans: list = []
+    blocked_until = -math.inf  # no voluntary decision before the previous answer
+    robot_free = -math.inf  # when the robot finished the previous attempt's preview
+    resolved = False
+    last = len(rows) - 1
+
+    def commit(k, row, oid, belief, voluntary, b):
+        nonlocal robot_free
+        t = float(row["t"])
+        top = _top_beliefs(filt.object_ids_, b)
+        stem = f"{participant_id}_r{request_id}_a{len(attempts) + 1}"
+        plan, cost, files = robot.attempt(stem, oid, target, row, top)
+        start = max(t, robot_free)
+        a = Attempt(object_id=oid, t=t, row=k, belief=float(belief), voluntary=voluntary, correct=(oid == target),
+                    planning_time_s=cost["planning_time_s"], duration_s=cost["duration_s"],
+                    joint_path_length_rad=cost["joint_path_length_rad"], ee_path_length_m=cost["ee_path_length_m"],
+                    preview_png=files["preview_png"], overview_png=files.get("overview_png", ""),
+                    plan_npz=files.get("plan_npz", ""), plan_error=cost["plan_error"], planner=cost["planner"],
+                    decision_time_s=max(0.0, t - onset), robot_start_t=start, beliefs=top)
+        a.answer_t = start + a.robot_time_s
+        robot_free = a.answer_t
+        attempts.append(a)
+        plans.append(plan)
+        return a
+
+    for k, row in enumerate(rows):
+        b = filt.step(row)
+        if resolved:
+            continue  # the recording runs on: the temporal scorer sees the whole request (OA)
+        t = float(row["t"])
+        if t >= blocked_until:
+            d = filt.decision(threshold)
+            if d is not None:
+                a = commit(k, row, d[0], d[1], True, b)
+                if a.correct:
+                    resolved = True
+                    continue
+                filt.exclude(a.object_id)  # at the commit, as fusion/replay.py
+                blocked_until = t + a.robot_time_s
+        if k == last and not resolved and filt.active_.any():
+            b = filt.belief
+            p = np.where(filt.active_, b, -1.0)
+            i = int(np.argmax(p))
+            a = commit(k, row, filt.object_ids_[i], p[i], False, b)
+            if a.correct:
+                resolved = True
+            else:
+                filt.exclude(a.object_id)
+
+    result = RequestResult(participant_id, int(request_id), target, "unresolved", attempts, onset,
+                           float(rows[-1]["t"]))
+    if resolved:
+        a, plan = attempts[-1], plans[-1]
+        if plan is None:
+            result.outcome = "pick_failed"
+        else:
+            if clip:
+                result.clip = robot.clip(f"{participant_id}_r{request_id}", plan, target, rows[a.row], a.beliefs)
+            if config.execute:
+                result.execution, result.return_home = robot.pick(plan)
+                result.outcome = "handed_over" if result.execution["success"] else "pick_failed"
+            else:
+                result.outcome = "handed_over"
+    temporal = getattr(filt, "temporal", None)
+    if temporal is not None and hasattr(temporal, "resolve"):
+        temporal.resolve(target)  # online adaptation (a no-op without OA)
+    result.wall_s = time.perf_counter() - t_wall
+    return result
+
+
+def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
+                config: SessionConfig = SessionConfig(), model: str = "",
+                on_request: Callable[[RequestResult], None] | None = None) -> SessionResult:
+    """Runs ``participant_id``'s requests (see :func:`select_requests`) through the
+    closed loop with ``belief_filter`` (a fitted BeliefFilter, e.g. from
+    :func:`fit_filter`), writing previews, plans and clips into ``out``.
+    ``on_request`` is called with each finished request (progress)."""
+    from planner import World
+    from planner import preview as pv
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ks = select_requests(dataset, participant_id, requests)
+    threshold = config.threshold if config.threshold is not None else belief_filter.config.threshold
+    results = []
+    t0 = time.perf_counter()
+    with World(_objects(dataset, participant_id)) as world:
+        robot = _Robot(world, out, config)
+        try:
+            for k in ks:
+                tab = dataset.request_rows(k)
+                rows = [tab.row(i) for i in range(len(tab))]
+                clip = config.clip == "all" or (config.clip == "first" and not any(r.clip for r in results))
+                res = run_request(belief_filter, robot, rows, participant_id=participant_id,
+                                  request_id=int(dataset.requests.request_id[k]), threshold=threshold,
+                                  config=config, clip=clip)
+                results.append(res)
+                if on_request is not None:
+                    on_request(res)
+        finally:
+            pv.release(world)
+    if config.clip != "none" and not any(r.clip for r in results):
+        warnings.warn(f"no request of {participant_id} was resolved by a plannable guess: the session has no clip",
+                      UserWarning, stacklevel=2)
+    meta = {"threshold": threshold, "wall_s": time.perf_counter() - t0, "config": asdict(config)}
+    return SessionResult(participant_id, model, results, out, config, meta)

@@ -1,0 +1,132 @@
+"""``mrfetch demo``: the closed-loop demo (docs/demo.md).
+
+Replays a participant's requests through the filter, and at each commit plans the
+pick, renders the mixed-reality preview and takes the participant's answer from
+the recording.  With no arguments: the default simulated data, its first
+participant, 3 requests, BF+TP+OA, seed 0.  Writes per attempt a first-person and
+an overview PNG (and the plan as .npz), a clip of the first right pick, and
+summary.json / summary.md into --out (default renders/demo); prints a table per
+request.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from fusion.config import MODELS
+
+DEFAULT_OUT = Path("renders") / "demo"
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"the seed must be >= 0, got {v}")
+    return v
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", metavar="DIR",
+                        help="dataset folder (mrfetch-dataset/1); default: the default simulated data "
+                             "(30 participants x 20 requests, seed 0), generated on first use")
+    parser.add_argument("--participant", metavar="ID", help="participant id (default: the dataset's first)")
+    parser.add_argument("--requests", type=_positive, default=3, metavar="N",
+                        help="the participant's first N requests (default 3)")
+    parser.add_argument("--model", choices=MODELS, default="bf+tp+oa", help="fusion model (default bf+tp+oa)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                        help=f"session folder (default {DEFAULT_OUT})")
+    parser.add_argument("--seed", type=_seed, default=0,
+                        help="seed of the planner and of the temporal priors' fit (default 0)")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="voluntary decision threshold (default: the filter's, 0.85)")
+    parser.add_argument("--clip", choices=("first", "all", "none"), default="first",
+                        help="clip of the first right pick (default), of every right pick, or none")
+    parser.add_argument("--no-overview", action="store_true", help="only the first-person PNG per attempt")
+    parser.add_argument("--no-execute", action="store_true", help="do not run right picks in physics")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="refit the models instead of reusing the ones cached for this dataset and participant")
+
+
+def _error(msg: str) -> int:
+    print(f"mrfetch demo: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def run(args: argparse.Namespace) -> int:
+    t0 = time.perf_counter()
+    from fusion.config import FilterConfig
+    from fusion.data import DatasetError
+    from fusion.data.io import read_dataset
+
+    from demo import summary
+    from demo.session import SessionConfig, fit_filter, run_session, select_requests
+
+    if args.threshold is not None and not 0.0 < args.threshold <= 1.0:
+        return _error(f"--threshold must be in (0, 1], got {args.threshold}")
+    if args.dataset is None:
+        from fusion.default_data import default_dataset
+
+        folder = default_dataset("event")
+    else:
+        folder = Path(args.dataset)
+    try:
+        dataset = read_dataset(folder)
+    except DatasetError as exc:
+        print(f"mrfetch demo: {folder} is not a valid dataset:", file=sys.stderr)
+        for line in exc.problems[:20]:
+            print(f"  {line}", file=sys.stderr)
+        return 2
+    pid = args.participant or dataset.participants[0]
+    if pid not in dataset.participants:
+        return _error(f"no participant {pid!r} in {folder}; participants: {', '.join(dataset.participants)}")
+    try:
+        select_requests(dataset, pid, args.requests)
+    except ValueError as exc:
+        return _error(str(exc))
+    print(f"mrfetch demo: {pid} of {folder} ({len(dataset.participants)} participants), model {args.model}, "
+          f"{args.requests} request(s), seed {args.seed}; read in {time.perf_counter() - t0:.1f} s", flush=True)
+    config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
+    try:
+        filt = fit_filter(dataset, pid, args.model, config=config, seed=args.seed, cache=not args.no_cache,
+                          progress=lambda s: print(f"  {s}", flush=True))
+    except ValueError as exc:
+        return _error(str(exc))
+    print(f"  models ready after {time.perf_counter() - t0:.1f} s (fitted on the other "
+          f"{len(dataset.participants) - 1} participants)\n", flush=True)
+    objects = {row["object_id"]: row for row in (dataset.objects_of(pid).row(i)
+                                                 for i in range(len(dataset.objects_of(pid))))}
+    scfg = SessionConfig(seed=args.seed, threshold=args.threshold, clip=args.clip, overview=not args.no_overview,
+                         execute=not args.no_execute)
+
+    def show(req):
+        sys.stdout.write(summary.request_text(req, objects) + f"  ({req.wall_s:.1f} s)\n\n")
+        sys.stdout.flush()
+
+    session = run_session(dataset, pid, filt, args.out, requests=args.requests, config=scfg, model=args.model,
+                          on_request=show)
+    session.meta.update(dataset=str(folder), seed=args.seed, total_wall_s=time.perf_counter() - t0)
+    js, md = summary.write_summary(session, objects)
+    tot = summary.totals(session)
+    print(f"{tot['n_requests']} request(s): {tot['n_attempts']} attempt(s), {tot['n_wrong']} wrong, outcomes "
+          + ", ".join(f"{k} {v}" for k, v in tot["outcomes"].items())
+          + f"; robot time {tot['robot_time_s']:.2f} s")
+    for path in [js, md, *session.clips]:
+        print(f"wrote {path}")
+    print(f"previews: {args.out}/*_first_person.png ({tot['n_previews']})")
+    print(f"time: {time.perf_counter() - t0:.1f} s")
+    return 0

@@ -1,0 +1,156 @@
+"""A session's summary: JSON (machine-readable), Markdown (with the previews
+embedded) and the plain-text table printed per request.
+
+JSON shape (docs/demo.md lists every key)::
+
+    {"session": {...}, "totals": {...},
+     "requests": [{"participant_id", "request_id", "target_id", "outcome",
+                   "attempts": [{"object_id", "t", "belief", "voluntary", "correct",
+                                 "planning_time_s", "duration_s", "joint_path_length_rad",
+                                 "ee_path_length_m", "preview_png", ...}], ...}]}
+
+Paths are written as the session wrote them (inside ``--out``).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+from demo.session import RequestResult, SessionResult
+
+SUMMARY_JSON = "summary.json"
+SUMMARY_MD = "summary.md"
+
+HEADER = ("#", "t (s)", "from onset (s)", "belief", "decision", "guess", "answer", "plan (ms)", "motion (s)",
+          "joint (rad)", "ee (m)")
+
+
+def _describe(objects: dict, oid: str) -> str:
+    o = objects.get(oid)
+    return f"{oid} ({o['colour']} {o['size']} {o['shape']})" if o else oid
+
+
+def attempt_rows(req: RequestResult) -> list[tuple[str, ...]]:
+    rows = []
+    for i, a in enumerate(req.attempts, 1):
+        rows.append((str(i), f"{a.t:.2f}", f"{a.decision_time_s:.2f}", f"{a.belief:.3f}",
+                     "voluntary" if a.voluntary else "forced", a.object_id, "right" if a.correct else "wrong",
+                     f"{1000 * a.planning_time_s:.0f}", f"{a.duration_s:.2f}", f"{a.joint_path_length_rad:.2f}",
+                     f"{a.ee_path_length_m:.3f}" + (f" [{a.plan_error}]" if a.plan_error else "")))
+    return rows
+
+
+def _text_table(header, rows) -> str:
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
+    line = lambda cells: "  ".join(c.rjust(w) if j not in (4, 5, 6) else c.ljust(w)  # noqa: E731
+                                   for j, (c, w) in enumerate(zip(cells, widths)))
+    return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in rows])
+
+
+def outcome_line(req: RequestResult) -> str:
+    parts = [f"outcome: {req.outcome}", f"{len(req.attempts)} attempt(s), {req.n_wrong} wrong",
+             f"robot time {req.robot_time_s:.2f} s (wrong guesses {req.wrong_robot_time_s:.2f} s, "
+             f"{req.wrong_ee_path_length_m:.2f} m)"]
+    if req.execution:
+        parts.append(f"pick {req.execution['reason']} in {req.execution['sim_time_s']:.2f} s")
+    return "; ".join(parts)
+
+
+def request_text(req: RequestResult, objects: dict | None = None) -> str:
+    """The table printed after each request."""
+    objects = objects or {}
+    head = (f"{req.participant_id} request {req.request_id}: target {_describe(objects, req.target_id)}, "
+            f"speech onset {req.onset_s:.2f} s, {req.end_t:.2f} s recorded")
+    return "\n".join([head, _text_table(HEADER, attempt_rows(req)) if req.attempts else "(no guess)",
+                      outcome_line(req)]) + "\n"
+
+
+def totals(session: SessionResult) -> dict:
+    reqs = session.requests
+    n = len(reqs)
+    n_att = sum(len(r.attempts) for r in reqs)
+    mean = (lambda xs: sum(xs) / n) if n else (lambda xs: math.nan)  # noqa: E731
+    return {
+        "n_requests": n,
+        "n_attempts": n_att,
+        "n_wrong": sum(r.n_wrong for r in reqs),
+        "n_previews": sum(1 for r in reqs for a in r.attempts if a.preview_png),
+        "outcomes": {o: sum(r.outcome == o for r in reqs) for o in sorted({r.outcome for r in reqs})},
+        "first_attempt_right": sum(bool(r.attempts) and r.attempts[0].correct for r in reqs),
+        "mean_attempts": mean([len(r.attempts) for r in reqs]),
+        "robot_time_s": sum(r.robot_time_s for r in reqs),
+        "wrong_robot_time_s": sum(r.wrong_robot_time_s for r in reqs),
+        "wrong_ee_path_length_m": sum(r.wrong_ee_path_length_m for r in reqs),
+        "clips": session.clips,
+    }
+
+
+def to_dict(session: SessionResult) -> dict:
+    return {
+        "session": {"participant_id": session.participant_id, "model": session.model, "out": str(session.out),
+                    **session.meta},
+        "totals": totals(session),
+        "requests": [r.to_dict() for r in session.requests],
+    }
+
+
+def _json_default(x):
+    if hasattr(x, "tolist"):
+        return x.tolist()
+    if isinstance(x, Path):
+        return str(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def _finite(obj):
+    """NaN/inf are not JSON: None instead."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+def markdown(session: SessionResult, objects: dict | None = None) -> str:
+    objects = objects or {}
+    doc = to_dict(session)
+    tot = doc["totals"]
+    s = doc["session"]
+    lines = [f"# mrfetch demo: {session.participant_id}, {session.model or 'filter'}", "",
+             f"Dataset `{s.get('dataset', '')}`, threshold {s['threshold']:g}, planner seed "
+             f"{session.config.seed}.  {tot['n_requests']} request(s), {tot['n_attempts']} attempt(s) "
+             f"({tot['n_wrong']} wrong), robot time {tot['robot_time_s']:.2f} s "
+             f"(wrong guesses {tot['wrong_robot_time_s']:.2f} s, {tot['wrong_ee_path_length_m']:.2f} m of "
+             "end-effector path).", ""]
+    base = Path(session.out)
+    rel = lambda p: os.path.relpath(p, base) if p else ""  # noqa: E731
+    for req in session.requests:
+        lines += [f"## Request {req.request_id}: target {_describe(objects, req.target_id)}", "",
+                  "| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+        lines += ["| " + " | ".join(r) + " |" for r in attempt_rows(req)]
+        lines += ["", outcome_line(req) + ".", ""]
+        for i, a in enumerate(req.attempts, 1):
+            cap = f"attempt {i}: {a.object_id} ({'right' if a.correct else 'wrong'})"
+            imgs = f"![{cap}]({rel(a.preview_png)})"
+            if a.overview_png:
+                imgs += f" ![{cap}, overview]({rel(a.overview_png)})"
+            lines += [imgs, ""]
+        if req.clip:
+            lines += [f"Clip of the pick: [{rel(req.clip)}]({rel(req.clip)})", ""]
+    return "\n".join(lines)
+
+
+def write_summary(session: SessionResult, objects: dict | None = None) -> tuple[Path, Path]:
+    """Writes summary.json and summary.md into the session folder; returns their paths.
+    ``session.meta`` goes into the JSON's "session" object."""
+    out = Path(session.out)
+    out.mkdir(parents=True, exist_ok=True)
+    js = out / SUMMARY_JSON
+    js.write_text(json.dumps(_finite(to_dict(session)), indent=2, default=_json_default) + "\n", encoding="utf-8")
+    md = out / SUMMARY_MD
+    md.write_text(markdown(session, objects) + "\n", encoding="utf-8")
+    return js, md
