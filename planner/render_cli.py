@@ -85,7 +85,7 @@ def _find_request(dataset, pid: str, rid: int) -> int:
 def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = None, size=(640, 480),
                    frames: int = 30, renderer: str = "tiny", seed: int = 0) -> dict:
     """Renders the first decision of one request; returns ``{"decision", "plan_error", "files"}``."""
-    from planner import World
+    from planner import PlanningError, World, plan_pick
     from planner import clip as clip_mod
     from planner import preview as pv
 
@@ -101,12 +101,8 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
     with World([objects.row(i) for i in range(len(objects))]) as world:
         plan, plan_error = None, ""
         try:
-            from planner.plan import plan_pick
-
             plan = plan_pick(world, dec.guess_id, seed=seed)
-        except ImportError as exc:  # the planner is optional for a preview
-            plan_error = f"planner unavailable ({exc})"
-        except RuntimeError as exc:  # PlanningError: no plan, the preview shows none
+        except PlanningError as exc:  # no plan: the preview shows no motion
             plan_error = str(exc)
         try:
             head = pv.head_pose_from_row(row)
