@@ -13,6 +13,12 @@ from fusion.evaluation.report import MODEL_NAMES
 from fusion.evaluation.runner import FoldResults, by_threshold
 
 SWEEP_START, SWEEP_STOP, SWEEP_STEP = 0.5, 0.99, 0.01
+# Line style per model, so that models with identical curves stay visible.
+STYLES: dict[str, dict] = {
+    "bf": {"linestyle": "-", "marker": "o", "markersize": 3},
+    "bf+tp": {"linestyle": "--", "marker": "s", "markersize": 4, "mfc": "none"},
+    "bf+tp+oa": {"linestyle": ":", "marker": "^", "markersize": 3},
+}
 
 
 def sweep_thresholds(start: float = SWEEP_START, stop: float = SWEEP_STOP, step: float = SWEEP_STEP) -> list[float]:
@@ -59,7 +65,7 @@ def plot_sweep(table: dict, path, mark: float | None = None, title: str = "") ->
         for m, per in table["models"].items():
             t = np.asarray(per[proto]["time_mean"], dtype=float)
             a = np.asarray(per[proto]["accuracy_mean"], dtype=float)
-            (line,) = ax.plot(t, a, marker=".", label=MODEL_NAMES.get(m, m))
+            (line,) = ax.plot(t, a, label=MODEL_NAMES.get(m, m), **STYLES.get(m, {"marker": "."}))
             for k, th in enumerate(ths):
                 if abs(th * 10 - round(th * 10)) < 1e-6 or k == len(ths) - 1:
                     ax.annotate(f"{th:g}", (t[k], a[k]), textcoords="offset points", xytext=(4, 4),
@@ -72,7 +78,7 @@ def plot_sweep(table: dict, path, mark: float | None = None, title: str = "") ->
         ax.set_xlabel("decision time (s from speech onset)")
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("accuracy (%)")
-    axes[0].legend(loc="lower right")
+    axes[0].legend(loc="best")
     fig.suptitle(title or f"threshold sweep {ths[0]:g}..{ths[-1]:g}" + (f" (circled: {mark:g})" if mark else ""))
     fig.tight_layout()
     fig.savefig(path, format="png")
