@@ -48,41 +48,54 @@ def transition_matrix(dt: float, rate: float, active: np.ndarray) -> np.ndarray:
     return m
 
 
-def predict(log_belief: np.ndarray, dt, rate: float, active: np.ndarray) -> np.ndarray:
-    """Time update over dt seconds: b_i <- decay b_i + (1 - decay) / N_active.
+def _log(x: np.ndarray) -> np.ndarray:
+    """log with log(0) = -inf and no floating-point warning (no errstate context,
+    which costs more than the arithmetic on arrays this small)."""
+    return np.log(x, out=np.full(np.shape(x), NEG_INF), where=x > 0)
 
-    ``dt`` may be a scalar or an array broadcasting against the batch dimensions.
-    Assumes ``log_belief`` is normalised over the active objects.
+
+def predict(log_belief: np.ndarray, dt, rate: float, active: np.ndarray) -> np.ndarray:
+    """Time update over dt seconds: b_i <- decay b_i + (1 - decay) / N_active on the
+    active objects, decay = exp(-rate N_a / (N_a - 1) dt).
+
+    ``dt`` and ``rate`` may be scalars or arrays broadcasting against the batch
+    dimensions.  ``log_belief`` must be normalised over the active objects (as
+    every function here returns it), so exp(log_belief) <= 1 and the mixing is done
+    on probabilities.  Without any jump (dt = 0, rate 0, one active object) the
+    belief is returned exactly.
     """
     active = np.asarray(active, dtype=bool)
     na = active.sum(axis=-1)
-    dt = np.asarray(dt, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        beta = np.where(na > 1, rate * na / np.maximum(na - 1, 1), 0.0)
-        log_decay = -beta * dt  # log of exp(-beta dt)
-        log_jump = np.log(-np.expm1(log_decay)) - np.log(np.maximum(na, 1))
-    out = np.logaddexp(log_belief + log_decay[..., None], log_jump[..., None])
-    # No jump at all (one active object, rate 0 or dt 0): keep the belief exactly.
-    still = np.broadcast_to((log_decay == 0.0)[..., None], out.shape)
-    out = np.where(still, log_belief, out)
-    return np.where(active, out, NEG_INF)
+    beta = np.where(na > 1, np.asarray(rate, dtype=float) * na / np.maximum(na - 1, 1), 0.0)
+    decay = np.exp(-beta * np.asarray(dt, dtype=float))
+    jump = (1.0 - decay) / np.maximum(na, 1)
+    mixed = _log(np.where(active, decay[..., None] * np.exp(log_belief) + jump[..., None], 0.0))
+    still = jump == 0.0
+    if np.any(still):
+        mixed = np.where(still[..., None], np.where(active, log_belief, NEG_INF), mixed)
+    return mixed
 
 
 def update(log_belief: np.ndarray, log_likelihood: np.ndarray) -> np.ndarray:
     """Observation update: normalise(belief * likelihood), in log space.
 
-    If the likelihood is zero for every active object (all -inf), the observation
+    Log-likelihoods are finite or -inf (a likelihood of zero).  If the likelihood
+    is zero for every object that still has belief (all -inf), the observation
     carries no usable information and the belief is returned unchanged (it is
     never NaN).  Excluded objects (-inf belief) stay excluded.
     """
-    post = log_belief + np.where(np.isneginf(log_belief), 0.0, log_likelihood)
+    post = log_belief + log_likelihood
     top = np.max(post, axis=-1, keepdims=True)
-    dead = ~np.isfinite(top)
-    safe_top = np.where(dead, 0.0, top)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lse = safe_top + np.log(np.sum(np.exp(post - safe_top), axis=-1, keepdims=True))
-        normed = post - lse
-    return np.where(dead, log_belief, normed)
+    dead = top == NEG_INF
+    if np.any(dead):
+        keep = np.array(np.broadcast_to(log_belief, post.shape), dtype=float)
+        if post.ndim == 1:
+            return keep
+        ok = ~dead[..., 0]
+        keep[ok] = update(keep[ok], np.broadcast_to(log_likelihood, post.shape)[ok])
+        return keep
+    normed = post - top
+    return normed - np.log(np.exp(normed).sum(axis=-1, keepdims=True))
 
 
 def uniform(active: np.ndarray) -> np.ndarray:

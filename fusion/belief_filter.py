@@ -16,15 +16,7 @@ from fusion.calibration import Calibration
 from fusion.config import FilterConfig
 from fusion.model import BFModel
 from fusion.replay import step as filter_step
-from fusion.spatial import MODALITIES, spatial_loglik
 from fusion.speech import ATTRIBUTE_KINDS, KeywordClassifier
-
-_INPUTS = {
-    "head": ("head_x", "head_y", "head_z", "head_roll", "head_pitch", "head_yaw", "head_fixation"),
-    "left": ("left_tip_x", "left_tip_y", "left_tip_z", "left_dir_x", "left_dir_y", "left_dir_z"),
-    "right": ("right_tip_x", "right_tip_y", "right_tip_z", "right_dir_x", "right_dir_y", "right_dir_z"),
-}
-
 
 def _num(v) -> float:
     if v is None or v == "":
@@ -76,13 +68,11 @@ class BeliefFilter:
         return np.exp(self.log_belief_)
 
     def _points(self, row: Mapping) -> dict[str, np.ndarray]:
-        cols = {c: np.array([_num(row.get(c))]) for m in MODALITIES for c in _INPUTS[m]}
-        pts = {"head": self.calibration.predict("head", cols)[0]}
+        pts = {"head": self.calibration.point_of("head", row)}
         for hand in ("left", "right"):
-            p = self.calibration.predict(hand, cols)[0]
-            if _num(row.get(f"{hand}_pointing")) != 1.0:
-                p = np.array([np.nan, np.nan])
-            pts[hand] = p
+            # a hand that is not pointing is a null gesture
+            on = _num(row.get(f"{hand}_pointing")) == 1.0
+            pts[hand] = self.calibration.point_of(hand, row) if on else np.array([np.nan, np.nan])
         return pts
 
     def step(self, row: Mapping) -> np.ndarray:
@@ -99,9 +89,11 @@ class BeliefFilter:
         head = pts["head"]
         if self.model.config.head_fixations_only and _num(row.get("head_fixation")) != 1.0:
             head = np.array([np.nan, np.nan])
-        ll = spatial_loglik(head[None], self.xy_, self.model.precision_["head"])[0]
-        for hand in ("left", "right"):
-            ll = ll + spatial_loglik(pts[hand][None], self.xy_, self.model.precision_[hand])[0]
+        ll = np.zeros(len(self.xy_))
+        for m, p in (("head", head), ("left", pts["left"]), ("right", pts["right"])):
+            if np.isfinite(p).all():  # an unobserved modality contributes nothing
+                d = p - self.xy_
+                ll -= (d * d) @ self.model.precision_[m]
         disc = self._speech(str(row.get("speech_text") or ""))
         if self.temporal is not None:
             disc = disc + self.temporal.observe(t, row, pts)

@@ -377,6 +377,24 @@ class Calibration:
             out[ok] = self._maps[modality](X[ok])
         return out
 
+    def point_of(self, modality: str, row: Mapping) -> np.ndarray:
+        """The table point (2,) of one datapoints row (a mapping of column -> value,
+        empty or None = missing): the live filter's fast path, same result as
+        :meth:`predict` on that one row (NaN when an input is missing)."""
+        if self.fallback_[modality]:
+            names = GEOMETRY_COLUMNS[modality]
+        else:
+            names = INPUT_COLUMNS[self.config.inputs][modality]
+        x = np.empty((1, len(names)))
+        for j, n in enumerate(names):
+            v = row.get(n)
+            x[0, j] = np.nan if v is None or v == "" else float(v)
+        if not np.isfinite(x).all():
+            return np.full(2, np.nan)
+        if self.fallback_[modality]:
+            return geometric_point(modality, {n: x[:, j] for j, n in enumerate(names)})[0]
+        return self._maps[modality]._blocks(x)[0]
+
     def loo_error_cm(self, calibration) -> dict[str, float]:
         """Leave-one-point-out error per modality in cm under this config (see
         :func:`loo_report`); needs no prior fit.  A modality that falls back to

@@ -133,58 +133,83 @@ def replay(
     """
     R, N = batch.active.shape
     lengths = batch.lengths
-    starts = batch.offsets[:-1]
-    active = batch.active.copy()
+    # Requests sorted by length (longest first): the requests still running at
+    # step k are then a prefix, so every step works on slices.
+    order = np.argsort(-lengths, kind="stable")
+    L = lengths[order]
+    starts = batch.offsets[:-1][order]
+    active = batch.active[order].copy()
+    target = batch.target[order]
+    rate = np.asarray(batch.rate, dtype=float)[order]
     log_b = bayes.uniform(active)
-    rate = np.asarray(batch.rate, dtype=float)
-    done = lengths == 0
+    done = L == 0
     blocked_until = np.full(R, -np.inf)
-    attempts = Attempts()
+    att = {k: [] for k in ("request", "t", "slot", "belief", "voluntary", "correct")}
     beliefs = np.zeros((len(batch.t), N)) if record_beliefs else None
-    max_len = int(lengths.max()) if R else 0
-    rows_r = np.arange(R)
+    max_len = int(L.max()) if R else 0
+    n_live = np.searchsorted(-L, -np.arange(max_len), side="left")  # requests with length > k
     for k in range(max_len):
-        live = (~done) & (k < lengths)
+        m = int(n_live[k])
+        rows = starts[:m] + k
+        live = ~done[:m]
         if not live.any():
-            break
-        idx = np.flatnonzero(live)
-        rows = starts[idx] + k
-        lb = step(log_b[idx], batch.dt[rows], batch.cont[rows], batch.disc[rows], rate[idx], active[idx])
-        log_b[idx] = lb
+            continue
+        lb_old = log_b[:m]
+        act = active[:m]
+        lb = step(lb_old, batch.dt[rows], batch.cont[rows], batch.disc[rows], rate[:m], act)
+        lb = np.where(live[:, None], lb, lb_old)
+        log_b[:m] = lb
         prob = np.exp(lb)
         if record_beliefs:
-            beliefs[rows] = prob
+            beliefs[rows[live]] = prob[live]
         best = np.argmax(prob, axis=1)
-        pbest = prob[np.arange(len(idx)), best]
+        pbest = prob[np.arange(m), best]
         t_now = batch.t[rows]
-        is_last = k == lengths[idx] - 1
-        vol = (pbest >= threshold) & (t_now >= blocked_until[idx])
-        for j in np.flatnonzero(vol | is_last):
-            r = idx[j]
-            if vol[j]:
-                slot = int(best[j])
-                ok = slot == batch.target[r]
-                attempts.add(r, t_now[j], slot, pbest[j], True, ok)
-                if ok:
-                    done[r] = True
-                    continue
-                log_b[r] = bayes.exclude(log_b[r], slot)
-                active[r, slot] = False
+        is_last = L[:m] == k + 1
+        vol = live & (pbest >= threshold) & (t_now >= blocked_until[:m])
+        if vol.any():
+            j = np.flatnonzero(vol)
+            ok = best[j] == target[j]
+            _log(att, j, t_now[j], best[j], pbest[j], True, ok)
+            done[j[ok]] = True
+            wrong = j[~ok]
+            if wrong.size:
+                active[wrong, best[wrong]] = False
+                log_b[wrong] = bayes.update(np.where(active[wrong], log_b[wrong], -np.inf),
+                                            np.zeros((wrong.size, N)))
                 if busy_time is not None:
-                    blocked_until[r] = t_now[j] + float(busy_time(r, slot))
-            if is_last[j] and not done[r]:
-                p = np.exp(log_b[r])
-                if not active[r].any():
-                    done[r] = True
-                    continue
-                p = np.where(active[r], p, -1.0)
-                slot = int(np.argmax(p))
-                attempts.add(r, t_now[j], slot, p[slot], False, slot == batch.target[r])
-                done[r] = True
-    arr = attempts.arrays()
-    result = _summarise(arr, batch, R, np.exp(log_b))
-    del rows_r
+                    for r in wrong:
+                        blocked_until[r] = t_now[r] + float(busy_time(int(order[r]), int(best[r])))
+        forced = np.flatnonzero(live & is_last & ~done[:m])
+        if forced.size:
+            has = active[forced].any(axis=1)
+            f = forced[has]
+            p = np.where(active[f], np.exp(log_b[f]), -1.0)
+            slot = np.argmax(p, axis=1)
+            _log(att, f, t_now[f], slot, p[np.arange(f.size), slot], False, slot == target[f])
+            done[forced] = True
+    arr = {
+        "request": order[np.asarray(att["request"], dtype=np.int64)] if att["request"] else np.zeros(0, np.int64),
+        "t": np.asarray(att["t"], dtype=float),
+        "slot": np.asarray(att["slot"], dtype=np.int64),
+        "belief": np.asarray(att["belief"], dtype=float),
+        "voluntary": np.asarray(att["voluntary"], dtype=bool),
+        "correct": np.asarray(att["correct"], dtype=bool),
+    }
+    final = np.empty((R, N))
+    final[order] = np.exp(log_b)
+    result = _summarise(arr, batch, R, final)
     return (result, beliefs) if record_beliefs else result
+
+
+def _log(att, r, t, slot, belief, voluntary, correct):
+    n = len(r)
+    att["request"].extend(np.asarray(r).tolist())
+    att["t"].extend(np.asarray(t).tolist())
+    att["slot"].extend(np.asarray(slot).tolist())
+    att["belief"].extend(np.asarray(belief).tolist())
+    att["voluntary"].extend([voluntary] * n)
+    att["correct"].extend(np.asarray(correct).tolist())
 
 
 def _summarise(arr, batch: ReplayBatch, R: int, final_belief) -> ReplayResult:

@@ -1,0 +1,91 @@
+"""Filter throughput: the batched replay against a per-row reference built on
+filterpy.discrete_bayes.update, on the default simulated dataset (16 objects, all
+modalities), plus the latency of the live BeliefFilter.step.
+
+    PYTHONPATH=. python bench/bench_filter.py [DATASET]
+
+Prints datapoints/s of both, their ratio, and the median step latency.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from filterpy.discrete_bayes import update as fp_update
+from threadpoolctl import threadpool_limits
+
+from fusion import bayes
+from fusion.calibration import Calibration
+from fusion.belief_filter import BeliefFilter
+from fusion.data.io import read_dataset
+from fusion.default_data import default_dataset
+from fusion.evaluation.folds import prepare
+from fusion.model import BFModel
+from fusion.replay import replay
+
+
+def reference(batch, threshold):
+    """Per-row loop: dense transitions and filterpy's update (the protocol of fusion.replay)."""
+    for r in range(len(batch)):
+        active = batch.active[r].copy()
+        b = active / active.sum()
+        for k in range(batch.offsets[r], batch.offsets[r + 1]):
+            P = bayes.transition_matrix(batch.dt[k] / 2, batch.rate[r], active)
+            for ll in (batch.cont[k], batch.disc[k]):
+                b = P @ b
+                lik = np.exp(ll)
+                if (lik * b).sum() > 0:
+                    b = fp_update(lik, b)
+            i = int(np.argmax(b))
+            if b[i] >= threshold:
+                if i == batch.target[r]:
+                    break
+                active[i] = False
+                b = b * active
+                b = b / b.sum()
+
+
+def main(argv):
+    path = argv[1] if len(argv) > 1 else default_dataset("event")
+    ds = read_dataset(path)
+    with threadpool_limits(1):
+        prep = prepare(ds)
+        model = BFModel().fit(prep.parts)
+        t0 = time.perf_counter()
+        batch = model.batch(prep.parts)
+        t_evidence = time.perf_counter() - t0
+        n = len(batch.t)
+        times = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            replay(batch, 0.85)
+            times.append(time.perf_counter() - t0)
+        t_batch = min(times)
+        t0 = time.perf_counter()
+        reference(batch, 0.85)
+        t_ref = time.perf_counter() - t0
+        # live step latency on one participant's requests
+        pid = prep.parts[0].participant_id
+        objs = [ds.objects_of(pid).row(i) for i in range(prep.parts[0].n_objects)]
+        live = BeliefFilter(objs, model, Calibration().fit(ds.calibration_of(pid), pid))
+        lat = []
+        for k in ds.requests.of_participant(pid)[:5]:
+            rows = ds.request_rows(k)
+            live.reset()
+            for i in range(len(rows)):
+                row = rows.row(i)
+                t0 = time.perf_counter()
+                live.step(row)
+                lat.append(time.perf_counter() - t0)
+    print(f"dataset {path}: {n} datapoints, {len(batch)} requests, {batch.active.shape[1]} objects per scene")
+    print(f"evidence (head, hands, speech) for all rows: {t_evidence:.2f} s ({n / t_evidence:,.0f} rows/s)")
+    print(f"batched replay:   {t_batch * 1e3:8.1f} ms  {n / t_batch:12,.0f} datapoints/s")
+    print(f"filterpy per-row: {t_ref * 1e3:8.1f} ms  {n / t_ref:12,.0f} datapoints/s")
+    print(f"ratio batched / reference: {t_ref / t_batch:.1f}x")
+    print(f"BeliefFilter.step latency: median {np.median(lat) * 1e6:.0f} us, p95 {np.percentile(lat, 95) * 1e6:.0f} us "
+          f"over {len(lat)} rows")
+
+
+if __name__ == "__main__":
+    main(sys.argv)
