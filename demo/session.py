@@ -560,8 +560,5 @@ def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
                     on_request(res)
         finally:
             pv.release(world)
-    if config.clip != "none" and not any(r.clip for r in results):
-        warnings.warn(f"no request of {participant_id} was resolved by a plannable guess: the session has no clip",
-                      UserWarning, stacklevel=2)
     meta = {"threshold": threshold, "wall_s": time.perf_counter() - t0, "config": asdict(config)}
     return SessionResult(participant_id, model, results, out, config, meta)

@@ -127,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
           + f"; robot time {tot['robot_time_s']:.2f} s")
     for path in [js, md, *session.clips]:
         print(f"wrote {path}")
+    if args.clip != "none" and not session.clips:
+        print("no clip: no request was resolved by a right guess that could be planned")
     print(f"previews: {args.out}/*_first_person.png ({tot['n_previews']})")
     print(f"time: {time.perf_counter() - t0:.1f} s")
     return 0

@@ -121,7 +121,7 @@ def markdown(session: SessionResult, objects: dict | None = None) -> str:
     tot = doc["totals"]
     s = doc["session"]
     lines = [f"# mrfetch demo: {session.participant_id}, {session.model or 'filter'}", "",
-             f"Dataset `{s.get('dataset', '')}`, threshold {s['threshold']:g}, planner seed "
+             (f"Dataset `{s['dataset']}`, threshold" if s.get("dataset") else "Threshold") + f" {s['threshold']:g}, planner seed "
              f"{session.config.seed}.  {tot['n_requests']} request(s), {tot['n_attempts']} attempt(s) "
              f"({tot['n_wrong']} wrong), robot time {tot['robot_time_s']:.2f} s "
              f"(wrong guesses {tot['wrong_robot_time_s']:.2f} s, {tot['wrong_ee_path_length_m']:.2f} m of "

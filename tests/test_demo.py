@@ -1,0 +1,321 @@
+"""The closed-loop demo (demo/session.py) and the robot's cost of guesses
+(demo/robot_cost.py).
+
+The end-to-end case is constructed so that the first guess is wrong: a stub
+temporal scorer adds strong evidence for the target's twin (same colour, shape
+and size) at the request's first row, so the filter commits to the twin at once.
+Checks: the twin is excluded and never guessed again, a second plan and preview
+follow, the files agree with the summary, the session's decisions equal the
+batched replay of the evaluation given the same busy times (the same exclusion
+and blocking rule), and the cost model blocks decisions as stated.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demo import robot_cost
+from demo.session import SessionConfig, fit_filter, run_session
+from demo.summary import SUMMARY_JSON, write_summary
+from fusion.config import FilterConfig
+from fusion.prepare import prepare_participant
+from fusion.replay import ReplayBatch, replay
+from fusion.simulator.config import SimulationConfig
+from fusion.simulator.simulate import simulate
+
+NUDGE = 40.0  # log-likelihood added for the twin: belief ~1 after one row
+ATTEMPT_KEYS = {"object_id", "t", "belief", "voluntary", "correct", "planning_time_s", "duration_s",
+                "joint_path_length_rad", "ee_path_length_m", "preview_png"}
+SMALL = dict(size=(240, 180), clip_frames=3, planning_time_s=0.05)  # fast, and a machine-independent timeline
+
+
+class Nudge:
+    """A stand-in temporal scorer: adds NUDGE for object slots at given rows of the
+    ``which``-th request it sees ({row index: slot}); records resolve() calls."""
+
+    def __init__(self, n: int, at: dict[int, int], which: int = 0):
+        self.n, self.at, self.which = n, dict(at), which
+        self.seen = -1
+        self.resolved: list[str] = []
+
+    def reset(self):
+        self.seen += 1
+        self._row = 0
+
+    def observe(self, t, row, points):
+        ll = np.zeros(self.n)
+        if self.seen == self.which and self._row in self.at:
+            ll[self.at[self._row]] = NUDGE
+        self._row += 1
+        return ll
+
+    def resolve(self, target_id):
+        self.resolved.append(target_id)
+
+
+def _twin(objects: list[dict], target: str) -> str:
+    t = next(o for o in objects if o["object_id"] == target)
+    twins = [o["object_id"] for o in objects if o["object_id"] != target
+             and all(o[k] == t[k] for k in ("colour", "shape", "size"))]
+    assert twins, "the simulator gives every block a twin"
+    return twins[0]
+
+
+@pytest.fixture(scope="module")
+def small():
+    ds, _ = simulate(SimulationConfig(participants=3, requests=2), seed=1)
+    return ds
+
+
+@pytest.fixture(scope="module")
+def session(small, tmp_path_factory):
+    """The participant's two requests.  In the first, the twin is nudged at row 0
+    (first guess wrong) and the target at row 1, while the robot is still busy
+    with the first preview: the second, right guess must wait for the answer."""
+    ds = small
+    pid = ds.participants[0]
+    filt = fit_filter(ds, pid, "bf")
+    objs = filt.objects
+    k0 = int(ds.requests.of_participant(pid)[0])
+    target = str(ds.request_rows(k0)["target_id"][0])
+    twin = _twin(objs, target)
+    ids = [o["object_id"] for o in objs]
+    filt.temporal = Nudge(len(objs), {0: ids.index(twin), 1: ids.index(target)})
+    out = tmp_path_factory.mktemp("demo")
+    res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
+    return ds, pid, filt, res, target, twin
+
+
+def test_wrong_first_guess_is_excluded_and_a_second_plan_follows(session):
+    ds, pid, filt, res, target, twin = session
+    req = res.requests[0]
+    assert req.target_id == target
+    first, rest = req.attempts[0], req.attempts[1:]
+    assert first.object_id == twin and not first.correct and first.voluntary and first.row == 0
+    assert rest, "after the wrong guess disambiguation must go on"
+    assert twin not in [a.object_id for a in rest]
+    # While the preview plays no voluntary decision: the next one waits for the answer.
+    answer = first.t + first.planning_time_s + first.duration_s
+    assert first.answer_t == pytest.approx(answer)
+    k0 = int(ds.requests.of_participant(pid)[0])
+    rows_t = ds.request_rows(k0)["t"]
+    assert rows_t[1] < answer, "the target's nudge must come while the first preview plays"
+    second = rest[0]
+    assert second.object_id == target and second.correct and second.voluntary
+    assert second.row == int(np.argmax(rows_t >= answer))  # the first row at or after the answer
+    # Two plans, two previews, each a real file; plans saved beside them.
+    assert len(req.attempts) >= 2
+    for a in req.attempts:
+        for f in (a.preview_png, a.plan_npz):
+            assert f and Path(f).is_file() and Path(f).stat().st_size > 0
+        assert a.duration_s > 0 and a.planning_time_s == SMALL["planning_time_s"]
+    # Every attempt but the last is wrong, and the outcome follows the last one.
+    assert all(not a.correct for a in req.attempts[:-1])
+    assert req.outcome == ("handed_over" if req.attempts[-1].correct else "unresolved")
+    if req.attempts[-1].correct:
+        assert req.execution["success"] and req.clip
+    # The adaptation hook is told every request's target once the request is over.
+    assert filt.temporal.resolved == [r.target_id for r in res.requests]
+
+
+def test_summary_counts_and_shape_match_the_attempts(session, tmp_path):
+    ds, pid, filt, res, target, twin = session
+    js, md = write_summary(res)
+    doc = json.loads(js.read_text())
+    assert set(doc) >= {"requests", "session", "totals"}
+    assert len(doc["requests"]) == len(res.requests) == 2
+    n_att = n_wrong = 0
+    for rd, req in zip(doc["requests"], res.requests):
+        assert set(rd) >= {"participant_id", "request_id", "target_id", "outcome", "attempts"}
+        assert rd["participant_id"] == pid and rd["target_id"] == req.target_id and rd["outcome"] == req.outcome
+        assert rd["n_attempts"] == len(rd["attempts"]) == len(req.attempts)
+        assert rd["n_wrong"] == sum(not a["correct"] for a in rd["attempts"])
+        n_att += len(rd["attempts"])
+        n_wrong += rd["n_wrong"]
+        for a in rd["attempts"]:
+            assert set(a) >= ATTEMPT_KEYS
+            assert isinstance(a["voluntary"], bool) and isinstance(a["correct"], bool)
+            assert a["correct"] == (a["object_id"] == rd["target_id"])
+            assert Path(a["preview_png"]).is_file()
+            # the motion cost agrees with the plan saved beside the preview
+            plan = np.load(a["plan_npz"])
+            ee = np.linalg.norm(np.diff(plan["ee_path"], axis=0), axis=1).sum()
+            assert a["ee_path_length_m"] == pytest.approx(ee, rel=1e-6)
+            assert a["duration_s"] == pytest.approx(plan["times"][-1] - plan["times"][0], abs=1e-9)
+        robot = sum(a["planning_time_s"] + a["duration_s"] for a in rd["attempts"]) + rd["execution_s"]
+        assert rd["robot_time_s"] == pytest.approx(robot)
+        assert rd["decision_time_s"] == pytest.approx(max(0.0, rd["attempts"][-1]["t"] - rd["onset_s"]))
+    tot = doc["totals"]
+    assert (tot["n_attempts"], tot["n_wrong"], tot["n_previews"]) == (n_att, n_wrong, n_att)
+    assert doc["requests"][0]["attempts"][0]["object_id"] == twin
+    text = md.read_text()
+    assert text.count("_first_person.png)") == n_att
+
+
+def test_preview_marks_the_guess_not_the_target(session):
+    """The white guess marker of the first (wrong) preview sits at the twin: the
+    image differs from one rendered without a guess near the twin, not near the target."""
+    from planner import World
+    from planner import preview as pv
+
+    ds, pid, filt, res, target, twin = session
+    a = res.requests[0].attempts[0]
+    row = ds.request_rows(int(ds.requests.of_participant(pid)[0])).row(a.row)
+    head = pv.head_pose_from_row(row)
+    saved = pv.load_png(a.preview_png)
+    with World(filt.objects) as world:
+        kw = dict(target_id=target, plan=None, head_pose=head, size=SMALL["size"], show_overlays=False)
+        with_guess = pv.render_preview(world, guess_id=twin, **kw).astype(int)
+        without = pv.render_preview(world, guess_id=None, **kw).astype(int)
+        cam = pv.make_camera("first_person", head_pose=head, size=SMALL["size"])
+        uv = pv.project(cam, np.array([world.object_pose(o)[0] for o in (twin, target)]))
+        pv.release(world)
+    assert saved.shape == (SMALL["size"][1], SMALL["size"][0], 3) and saved.std() > 5
+    diff = np.abs(with_guess - without).sum(axis=2)
+
+    def near(u, v, r=8):
+        h, w = diff.shape
+        return diff[max(0, int(v) - r):min(h, int(v) + r), max(0, int(u) - r):min(w, int(u) + r)].mean()
+
+    assert near(*uv[0]) > 10 * max(near(*uv[1]), 1.0)
+
+
+def test_session_decisions_equal_the_evaluation_replay_with_the_same_busy_times(session):
+    """The demo's exclusion (at the commit) and blocking rule are the replay's:
+    given the busy time each commit cost, fusion.replay.replay makes the same guesses."""
+    ds, pid, filt, res, target, twin = session
+    part = prepare_participant(ds, pid)
+    batch = filt.model.batch([part])
+    extra = np.zeros_like(batch.disc)
+    extra[part.offsets[0], list(part.object_ids).index(twin)] = NUDGE
+    extra[part.offsets[0] + 1, list(part.object_ids).index(target)] = NUDGE
+    batch = batch.with_disc(extra)
+    busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
+    out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, part.object_ids[s])])
+    got = [(r, a.t, a.object_id, a.voluntary, a.correct) for r, req in enumerate(res.requests) for a in req.attempts]
+    want = [(int(r), float(t), part.object_ids[s], bool(v), bool(c)) for r, t, s, v, c in
+            zip(*(out.attempts[k] for k in ("request", "t", "slot", "voluntary", "correct")))]
+    assert sorted(got) == sorted(want)
+    beliefs = sorted(a.belief for req in res.requests for a in req.attempts)
+    np.testing.assert_allclose(beliefs, np.sort(out.attempts["belief"]), atol=1e-9)
+
+
+def test_demo_plans_cost_what_the_evaluation_cost_model_says(session):
+    ds, pid, filt, res, target, twin = session
+    costs = robot_cost.scene_costs(filt.objects, robot_cost.RobotCostConfig(planning_time_s=0.05),
+                                   execution_of={target})
+    for req in res.requests:
+        for a in req.attempts:
+            c = costs[a.object_id]
+            assert (a.duration_s, a.ee_path_length_m, a.joint_path_length_rad) == pytest.approx(
+                (c.duration_s, c.ee_path_length_m, c.joint_path_length_rad), rel=1e-9)
+            assert a.robot_time_s == pytest.approx(c.busy_s)
+    req = res.requests[0]
+    assert req.execution["success"]  # physics' simulated time equals the estimate without physics
+    assert costs[target].execution_s == pytest.approx(req.execution["sim_time_s"], abs=1e-6)
+
+
+def _batch(t, disc, target=0) -> ReplayBatch:
+    t = np.asarray(t, float)
+    n, N = disc.shape
+    return ReplayBatch(participant_id=np.array(["p"], object), request_id=np.array([0]),
+                       offsets=np.array([0, n]), t=t, dt=np.r_[0.0, np.diff(t)], cont=np.zeros((n, N)),
+                       disc=disc, active=np.ones((1, N), bool), target=np.array([target]), onset=np.array([0.0]),
+                       rate=np.array([1e-9]), object_ids=np.array([[f"o{i}" for i in range(N)]], object))
+
+
+def test_busy_time_blocks_voluntary_decisions_in_the_cost_model():
+    """Wrong guess of o1 at t=0 (robot busy 2.5 s), then o0 reaches the threshold at t=1:
+    without the robot it is taken at t=1; with it, at the first row at or after t=2.5."""
+    t = [0.0, 1.0, 2.0, 3.0, 4.0]
+    disc = np.zeros((5, 3))
+    disc[0, 1] = 10.0  # o1 ~ 1 at row 0 (wrong)
+    disc[1, 0] = 20.0  # o0 (target) dominant from row 1
+    costs = {f"o{i}": robot_cost.PickCost(f"o{i}", 0.5, d, 1.0, ee, 6.0) for i, (d, ee) in
+             enumerate([(1.0, 0.4), (2.0, 0.7), (3.0, 0.9)])}
+    busy = robot_cost.busy_time(costs, ["o0", "o1", "o2"])
+    assert busy(0, 1) == pytest.approx(2.5)
+    plain = replay(_batch(t, disc), 0.85)
+    robot = replay(_batch(t, disc), 0.85, busy_time=busy)
+    assert plain.attempts["t"].tolist() == [0.0, 1.0] and plain.attempts["slot"].tolist() == [1, 0]
+    assert robot.attempts["t"].tolist() == [0.0, 3.0] and robot.attempts["slot"].tolist() == [1, 0]
+    ids = ["o0", "o1", "o2"]
+    rp = robot_cost.request_costs(plain, ids, costs, onset=np.array([0.0]))
+    rr = robot_cost.request_costs(robot, ids, costs, onset=np.array([0.0]))
+    for rc in (rp, rr):
+        assert rc["n_attempts"][0] == 2 and rc["n_wrong"][0] == 1
+        assert rc["wrong_robot_time_s"][0] == pytest.approx(2.5) and rc["wrong_ee_m"][0] == pytest.approx(0.7)
+        assert rc["robot_time_s"][0] == pytest.approx(2.5 + 1.5 + 6.0)
+    # Plain: the second commit came while the first preview still played (t=1 < 2.5),
+    # so the robot starts it at 2.5 and the answer is at 4.0; with the robot: 3 + 1.5.
+    assert rp["overlap"][0] == 1 and rr["overlap"][0] == 0
+    assert rp["answer_time_s"][0] == pytest.approx(4.0) and rr["answer_time_s"][0] == pytest.approx(4.5)
+
+
+def test_forced_final_guess_is_not_blocked():
+    t = [0.0, 1.0, 2.0]
+    disc = np.zeros((3, 2))
+    disc[0, 1] = 10.0  # wrong voluntary guess at t=0; busy until t=100
+    costs = {"o0": robot_cost.PickCost("o0", 0.0, 1.0, 1.0, 0.1, 5.0),
+             "o1": robot_cost.PickCost("o1", 0.0, 100.0, 1.0, 0.1, 5.0)}
+    out = replay(_batch(t, disc), 0.85, busy_time=robot_cost.busy_time(costs, ["o0", "o1"]))
+    assert out.attempts["t"].tolist() == [0.0, 2.0] and out.attempts["voluntary"].tolist() == [True, False]
+    assert out.multi_correct[0]
+
+
+def test_evaluate_with_robot_tables_and_plot(small, tmp_path):
+    from fusion.evaluation.folds import prepare
+
+    prepared = prepare(small, FilterConfig())
+    costs = robot_cost.participant_costs(small, config=robot_cost.RobotCostConfig(planning_time_s=0.05,
+                                                                                  execution=False))
+    busy_for = robot_cost.BusyTimeFor(costs)
+    assert busy_for(prepared, 1)(0, 3) == pytest.approx(costs[prepared.participants[1]]
+                                                        [prepared.parts[1].object_ids[3]].busy_s)
+    res = robot_cost.evaluate_with_robot(small, prepared, ("bf",), FilterConfig(), costs=costs, progress=False)
+    json.dumps(res)  # JSON-ready
+    pm = res["per_model"]["bf"]
+    assert pm["with_robot"]["overlap"]["mean"] == 0.0  # blocking makes overlapping commits impossible
+    for cond in ("plain", "with_robot"):
+        rows = res["per_participant"]["bf"][cond]
+        assert len(rows) == 3
+        assert pm[cond]["attempts"]["mean"] == pytest.approx(np.mean([r["attempts"] for r in rows]))
+        assert pm[cond]["robot_time_s"]["mean"] >= pm[cond]["wrong_robot_time_s"]["mean"]
+    text = robot_cost.format_table(res)
+    assert "robot time on wrong" in text and "bf plain" in text
+    png = robot_cost.plot_robot_costs(res, tmp_path / "robot.png")
+    assert png.stat().st_size > 1000
+
+
+def test_mrfetch_demo_cli(small, tmp_path, capsys):
+    from demo.cli import main
+    from fusion.data.io import write_dataset
+
+    folder = write_dataset(small, tmp_path / "ds")
+    out = tmp_path / "session"
+    rc = main(["demo", "--dataset", str(folder), "--requests", "1", "--model", "bf", "--out", str(out),
+               "--no-cache", "--no-overview", "--no-execute"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    doc = json.loads((out / SUMMARY_JSON).read_text())
+    (req,) = doc["requests"]
+    assert req["participant_id"] == small.participants[0] and req["attempts"]
+    assert f"{small.participants[0]} request {req['request_id']}: target {req['target_id']}" in printed
+    for a in req["attempts"]:
+        assert Path(a["preview_png"]).is_file()
+        assert a["object_id"] in printed
+    assert main(["demo", "--dataset", str(folder), "--participant", "nobody", "--out", str(out)]) == 2
+
+
+def test_session_config_validation():
+    with pytest.raises(ValueError, match="clip"):
+        SessionConfig(clip="some")
+    with pytest.raises(ValueError, match="threshold"):
+        SessionConfig(threshold=1.5)
+    with pytest.raises(ValueError, match="planning_time_s"):
+        robot_cost.RobotCostConfig(planning_time_s=-1.0)
+    assert math.isnan(robot_cost.PickCost("o", 0.1, 0.0, 0.0, 0.0, math.nan, "unreachable").execution_s)
