@@ -118,6 +118,14 @@ def step(log_b, dt, cont, disc, rate, active):
     return bayes.update(log_b, disc)
 
 
+def _scaled(ll: np.ndarray, real: np.ndarray) -> np.ndarray:
+    """exp(ll - max over the row's real objects): likelihoods in (0, 1], the row's
+    best at 1.  A row whose likelihoods are all zero gives all zeros."""
+    top = np.max(np.where(real, ll, -np.inf), axis=1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    return np.exp(np.where(real, ll - top, -np.inf))
+
+
 def replay(
     batch: ReplayBatch,
     threshold: float = 0.85,
@@ -130,6 +138,14 @@ def replay(
     guess of request r (planning plus showing the preview): no new voluntary
     decision is taken before it has passed, though evidence keeps being fused.
     With ``record_beliefs`` the (n_rows, N) beliefs after each row are returned too.
+
+    The recursion is :func:`step`'s, computed as the scaled forward recursion
+    (Rabiner 1989): the likelihoods of every row are exponentiated once, relative
+    to the row's maximum, and the belief is renormalised after every update, so
+    nothing under- or overflows and each step needs no exp or log.  A row whose
+    scaled product vanishes (all likelihoods zero, or below the smallest double)
+    is redone with the log-space :func:`fusion.bayes.update`, so the result
+    equals the log-space filter (tested against it and against filterpy).
     """
     R, N = batch.active.shape
     lengths = batch.lengths
@@ -141,9 +157,14 @@ def replay(
     active = batch.active[order].copy()
     target = batch.target[order]
     rate = np.asarray(batch.rate, dtype=float)[order]
-    log_b = bayes.uniform(active)
+    real_rows = np.repeat(batch.active, lengths, axis=0)
+    Lc = _scaled(batch.cont, real_rows)
+    Ld = _scaled(batch.disc, real_rows)
+    p_all = active / np.maximum(active.sum(axis=1, keepdims=True), 1)
     done = L == 0
     blocked_until = np.full(R, -np.inf)
+    na = active.sum(axis=1)
+    beta = np.where(na > 1, rate * na / np.maximum(na - 1, 1), 0.0)
     att = {k: [] for k in ("request", "t", "slot", "belief", "voluntary", "correct")}
     beliefs = np.zeros((len(batch.t), N)) if record_beliefs else None
     max_len = int(L.max()) if R else 0
@@ -154,16 +175,27 @@ def replay(
         live = ~done[:m]
         if not live.any():
             continue
-        lb_old = log_b[:m]
         act = active[:m]
-        lb = step(lb_old, batch.dt[rows], batch.cont[rows], batch.disc[rows], rate[:m], act)
-        lb = np.where(live[:, None], lb, lb_old)
-        log_b[:m] = lb
-        prob = np.exp(lb)
+        p = p_all[:m]
+        decay = np.exp(-beta[:m] * (0.5 * batch.dt[rows]))[:, None]
+        jump = (1.0 - decay) / np.maximum(na[:m], 1)[:, None]
+        for lik, ll in ((Lc, batch.cont), (Ld, batch.disc)):
+            p = (decay * p + jump) * act
+            q = p * lik[rows]
+            s = q.sum(axis=1, keepdims=True)
+            ok = s[:, 0] > 1e-300
+            p = np.where(ok[:, None], q / np.where(ok, s[:, 0], 1.0)[:, None], p)
+            bad = np.flatnonzero(~ok & live)
+            if bad.size:  # exactness where the scaled product vanished
+                with np.errstate(divide="ignore"):
+                    lp = np.log(p[bad])
+                p[bad] = np.exp(bayes.update(lp, np.where(act[bad], ll[rows[bad]], -np.inf)))
+        p_all[:m] = np.where(live[:, None], p, p_all[:m])
+        p = p_all[:m]
         if record_beliefs:
-            beliefs[rows[live]] = prob[live]
-        best = np.argmax(prob, axis=1)
-        pbest = prob[np.arange(m), best]
+            beliefs[rows[live]] = p[live]
+        best = np.argmax(p, axis=1)
+        pbest = p[np.arange(m), best]
         t_now = batch.t[rows]
         is_last = L[:m] == k + 1
         vol = live & (pbest >= threshold) & (t_now >= blocked_until[:m])
@@ -175,8 +207,10 @@ def replay(
             wrong = j[~ok]
             if wrong.size:
                 active[wrong, best[wrong]] = False
-                log_b[wrong] = bayes.update(np.where(active[wrong], log_b[wrong], -np.inf),
-                                            np.zeros((wrong.size, N)))
+                pw = p_all[wrong] * active[wrong]
+                p_all[wrong] = pw / pw.sum(axis=1, keepdims=True)
+                na[wrong] -= 1
+                beta[wrong] = np.where(na[wrong] > 1, rate[wrong] * na[wrong] / np.maximum(na[wrong] - 1, 1), 0.0)
                 if busy_time is not None:
                     for r in wrong:
                         blocked_until[r] = t_now[r] + float(busy_time(int(order[r]), int(best[r])))
@@ -184,9 +218,9 @@ def replay(
         if forced.size:
             has = active[forced].any(axis=1)
             f = forced[has]
-            p = np.where(active[f], np.exp(log_b[f]), -1.0)
-            slot = np.argmax(p, axis=1)
-            _log(att, f, t_now[f], slot, p[np.arange(f.size), slot], False, slot == target[f])
+            pf = np.where(active[f], p_all[f], -1.0)
+            slot = np.argmax(pf, axis=1)
+            _log(att, f, t_now[f], slot, pf[np.arange(f.size), slot], False, slot == target[f])
             done[forced] = True
     arr = {
         "request": order[np.asarray(att["request"], dtype=np.int64)] if att["request"] else np.zeros(0, np.int64),
@@ -197,7 +231,7 @@ def replay(
         "correct": np.asarray(att["correct"], dtype=bool),
     }
     final = np.empty((R, N))
-    final[order] = np.exp(log_b)
+    final[order] = p_all
     result = _summarise(arr, batch, R, final)
     return (result, beliefs) if record_beliefs else result
 
