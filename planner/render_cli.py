@@ -43,8 +43,17 @@ def wizard_first_decision(dataset, k: int) -> Decision:
     raise ValueError(f"request {rid} of participant {pid} has no wizard guess to render")
 
 
+def filter_first_decision(dataset, k: int) -> Decision:
+    """The fusion filter's (BF+TP+OA) first decision, learned leave-one-participant-out."""
+    from fusion.first_decision import first_decision
+
+    d = first_decision(dataset, k)
+    return Decision(d.row, d.guess_id, d.beliefs, "filter (bf+tp+oa, voluntary)" if d.voluntary
+                    else "filter (bf+tp+oa, forced)")
+
+
 # name -> callable(dataset, request index) -> Decision
-DECISIONS: dict[str, Callable] = {"wizard": wizard_first_decision}
+DECISIONS: dict[str, Callable] = {"wizard": wizard_first_decision, "filter": filter_first_decision}
 
 
 def _size(text: str) -> tuple[int, int]:
