@@ -5,8 +5,8 @@ The decision (when, which object, with which beliefs) comes from a hook in
 DECISIONS, chosen with ``--decision``.  ``wizard`` (built in) takes the first
 row at which the recording's ``wizard_guess_id`` becomes non-empty or changes,
 and the wizard's guess there, without beliefs.  The fusion filter registers
-itself as ``filter`` (``DECISIONS["filter"] = fn``); when it is there it is the
-default.
+itself as ``filter`` (``DECISIONS["filter"] = fn``); it is the default when the
+dataset has at least two participants (it learns leave-one-participant-out).
 
 Writes ``P_rR_first_person.png``, ``P_rR_overview.png`` and a clip
 ``P_rR_clip.mp4`` (or ``.gif``) of the planned pick into DIR (default
@@ -98,7 +98,8 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
     from planner import clip as clip_mod
     from planner import preview as pv
 
-    name = decision or ("filter" if "filter" in DECISIONS else "wizard")
+    # The filter learns leave-one-participant-out, so it needs another participant.
+    name = decision or ("filter" if "filter" in DECISIONS and len(dataset.participants) > 1 else "wizard")
     if name not in DECISIONS:
         raise ValueError(f"unknown decision source {name!r}; choose from {', '.join(DECISIONS)}")
     k = _find_request(dataset, pid, rid)

@@ -422,6 +422,7 @@ def test_render_command_writes_the_first_wizard_decision(tmp_path, capsys):
     guesses = ds.request_rows(0)["wizard_guess_id"]
     assert guesses[dec.row] == dec.guess_id and all(g == "" for g in guesses[: dec.row])
     out = tmp_path / "out"
+    # one participant: the default decision source falls back to the wizard
     rc = main(["render", str(folder), "--participant", pid, "--request", str(rid), "--out", str(out),
                "--size", "160x120", "--frames", "3"])
     assert rc == 0
