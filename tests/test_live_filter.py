@@ -74,6 +74,23 @@ def test_live_filter_matches_batched_replay(small, with_tp):
             np.testing.assert_allclose(b, beliefs[a + j], atol=1e-9)
 
 
+def test_batched_replay_matches_filterpy_reference_on_simulated_requests(small):
+    from test_filter_core import _reference_replay
+
+    ds, prep = small
+    tp = _fit_tp(prep.parts[1:], prep.feats[1:])
+    part = prep.parts[0]
+    batch = tp.bf_.batch([part]).with_disc(tp.tp_evidence(part, prep.feats[0]))
+    res, beliefs = replay(batch, threshold=0.85, record_beliefs=True)
+    ref_b, ref_att = _reference_replay(batch, 0.85)
+    got = sorted(zip(res.attempts["request"].tolist(), res.attempts["t"].tolist(), res.attempts["slot"].tolist()))
+    want = sorted((r, float(batch.t[k]), i) for (r, k, i, v, c) in ref_att)
+    assert got == want and len(got) >= len(part.target)
+    for (r, k, i, v, c) in ref_att:
+        a = batch.offsets[r]
+        np.testing.assert_allclose(beliefs[a : k + 1], ref_b[a : k + 1], atol=1e-9)
+
+
 def test_live_tracker_matches_batch_lag_vectors(small):
     ds, prep = small
     held = 1
