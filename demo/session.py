@@ -529,12 +529,22 @@ def run_request(filt, robot: _Robot, rows: list[dict], *, participant_id: str, r
     return result
 
 
+# What a session writes per participant (and removes from an earlier session in the same folder).
+OUTPUT_PATTERNS = ("{pid}_r*_a*_first_person.png", "{pid}_r*_a*_overview.png", "{pid}_r*_a*_plan.npz",
+                   "{pid}_r*_clip.mp4", "{pid}_r*_clip.gif")
+
+
+def _previous_outputs(out: Path, pid: str) -> list[Path]:
+    return sorted({f for pat in OUTPUT_PATTERNS for f in out.glob(pat.format(pid=pid)) if f.is_file()})
+
+
 def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
                 config: SessionConfig = SessionConfig(), model: str = "",
                 on_request: Callable[[RequestResult], None] | None = None) -> SessionResult:
     """Runs ``participant_id``'s requests (see :func:`select_requests`) through the
     closed loop with ``belief_filter`` (a fitted BeliefFilter, e.g. from
-    :func:`fit_filter`), writing previews, plans and clips into ``out``.
+    :func:`fit_filter`), writing previews, plans and clips into ``out`` (files of an
+    earlier session of the same participant there, OUTPUT_PATTERNS, are removed first).
     ``on_request`` is called with each finished request (progress)."""
     from planner import World
     from planner import preview as pv
@@ -542,6 +552,8 @@ def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ks = select_requests(dataset, participant_id, requests)
+    for stale in _previous_outputs(out, participant_id):
+        stale.unlink()  # a file of an earlier session would disagree with this summary
     threshold = config.threshold if config.threshold is not None else belief_filter.config.threshold
     results = []
     t0 = time.perf_counter()

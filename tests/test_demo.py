@@ -297,6 +297,9 @@ def test_mrfetch_demo_cli(small, tmp_path, capsys):
 
     folder = write_dataset(small, tmp_path / "ds")
     out = tmp_path / "session"
+    stale = out / f"{small.participants[0]}_r9_a1_first_person.png"  # from an earlier, longer session
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"old")
     rc = main(["demo", "--dataset", str(folder), "--requests", "1", "--model", "bf", "--out", str(out),
                "--no-cache", "--no-overview", "--no-execute"])
     assert rc == 0
@@ -308,6 +311,7 @@ def test_mrfetch_demo_cli(small, tmp_path, capsys):
     for a in req["attempts"]:
         assert Path(a["preview_png"]).is_file()
         assert a["object_id"] in printed
+    assert not stale.exists()
     assert main(["demo", "--dataset", str(folder), "--participant", "nobody", "--out", str(out)]) == 2
 
 
