@@ -323,3 +323,35 @@ def test_session_config_validation():
     with pytest.raises(ValueError, match="planning_time_s"):
         robot_cost.RobotCostConfig(planning_time_s=-1.0)
     assert math.isnan(robot_cost.PickCost("o", 0.1, 0.0, 0.0, 0.0, math.nan, "unreachable").execution_s)
+
+
+def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path):
+    """BF+TP+OA: the session's live scorer adapts after each request exactly as the
+    evaluation's batched BF+TP+OA does, so the guesses and beliefs agree."""
+    import warnings
+
+    from fusion.evaluation.folds import fold_batches, prepare
+    from fusion.temporal.prior import TemporalPriorWarning
+
+    ds, _ = simulate(SimulationConfig(participants=4, requests=4), seed=2)
+    pid = ds.participants[0]
+    with warnings.catch_warnings():
+        # Four small participants leave one event type without a prior (reported, not scored) in both paths.
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        filt = fit_filter(ds, pid, "bf+tp+oa")
+        prepared = prepare(ds, FilterConfig())
+        batch = fold_batches(prepared, 0, ("bf+tp+oa",), FilterConfig())["bf+tp+oa"]
+    assert filt.temporal.model.gmms_, "some event type must be scored for this test to mean anything"
+    cfg = SessionConfig(size=(160, 120), planning_time_s=0.05, overview=False, clip="none", execute=False)
+    res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, model="bf+tp+oa")
+    adapted = [n for n, g in filt.temporal.current.items() if g is not filt.temporal.model.gmms_[n]]
+    assert adapted, "the priors must have been adapted after the requests"
+    ids = list(prepared.parts[0].object_ids)
+    busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
+    out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, ids[s])])
+    got = sorted((r, a.t, a.object_id, a.voluntary, a.belief) for r, req in enumerate(res.requests)
+                 for a in req.attempts)
+    want = sorted((int(r), float(t), ids[s], bool(v), float(b)) for r, t, s, v, b in
+                  zip(*(out.attempts[k] for k in ("request", "t", "slot", "voluntary", "belief"))))
+    assert [g[:4] for g in got] == [w[:4] for w in want]
+    np.testing.assert_allclose([g[4] for g in got], [w[4] for w in want], atol=1e-9)
