@@ -261,14 +261,18 @@ def participant_row(result, part, costs: dict[str, PickCost]) -> dict[str, float
 
 def evaluate_with_robot(dataset, prepared, models=MODELS, config: FilterConfig = FilterConfig(), jobs: int = 1, *,
                         robot: RobotCostConfig = RobotCostConfig(), seed: int = 0, costs=None,
-                        progress: bool | None = None) -> dict:
+                        progress: bool | None = None, plain_results=None, backend: str = "loky",
+                        scheduler: str | None = None) -> dict:
     """Leave-one-participant-out evaluation with and without the robot's cost of guesses.
 
     Returns a JSON-ready dict: ``{"models", "threshold", "robot", "n_participants",
     "timing_s", "per_model": {model: {"plain": {metric: {"mean", "se"}},
     "with_robot": {...}}}, "per_participant": {model: {"plain": [row...], "with_robot": [...]}}}``
     with the metrics of METRICS (docs/demo.md).  ``costs`` (from
-    :func:`participant_costs`) can be passed to reuse pick costs.
+    :func:`participant_costs`) can be passed to reuse pick costs, and
+    ``plain_results`` (``run_folds`` output without busy_time, run at
+    ``config.threshold`` among others) to reuse the plain evaluation.
+    ``backend``/``scheduler``: as :func:`fusion.evaluation.runner.run_folds`.
     """
     from fusion.evaluation.folds import check_models
     from fusion.evaluation.metrics import mean_se
@@ -281,7 +285,11 @@ def evaluate_with_robot(dataset, prepared, models=MODELS, config: FilterConfig =
     t1 = time.perf_counter()
     runs = {}
     for name, busy in (("plain", None), ("with_robot", BusyTimeFor(costs))):
-        res = run_folds(prepared, models, config, jobs=jobs, seed=seed, progress=progress, busy_time_for=busy)
+        if name == "plain" and plain_results is not None:
+            res = plain_results
+        else:
+            res = run_folds(prepared, models, config, jobs=jobs, backend=backend, scheduler=scheduler, seed=seed,
+                            progress=progress, busy_time_for=busy)
         runs[name] = by_threshold(res, config.threshold)
     t2 = time.perf_counter()
     parts = {p.participant_id: p for p in prepared.parts}

@@ -285,6 +285,11 @@ def test_evaluate_with_robot_tables_and_plot(small, tmp_path):
         assert len(rows) == 3
         assert pm[cond]["attempts"]["mean"] == pytest.approx(np.mean([r["attempts"] for r in rows]))
         assert pm[cond]["robot_time_s"]["mean"] >= pm[cond]["wrong_robot_time_s"]["mean"]
+    from fusion.evaluation.runner import run_folds
+
+    reused = robot_cost.evaluate_with_robot(small, prepared, ("bf",), FilterConfig(), costs=costs, progress=False,
+                                            plain_results=run_folds(prepared, ("bf",), FilterConfig(), progress=False))
+    assert reused["per_model"]["bf"] == pm
     text = robot_cost.format_table(res)
     assert "robot time on wrong" in text and "bf plain" in text
     png = robot_cost.plot_robot_costs(res, tmp_path / "robot.png")
