@@ -74,6 +74,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="threshold step of the sweep (default 0.01)")
     parser.add_argument("--out", metavar="DIR", type=Path, default=Path("renders"),
                         help="folder for the sweep plot (default renders/)")
+    parser.add_argument("--with-robot", action="store_true",
+                        help="also cost every guess in robot motion (OMPL pick plans in PyBullet): attempts, "
+                             "robot time and end-effector distance on wrong guesses, total robot time per "
+                             "request, against the plain evaluation (plot: OUT DIR/robot_cost.png)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -166,6 +170,19 @@ def _run(args: argparse.Namespace) -> int:
           f"(jobs={args.jobs}, backend={args.backend}, {len(thresholds)} threshold(s))")
     if args.sweep:
         print(f"sweep plot: {png}")
+    if args.with_robot:
+        # Imported only here: the robot (PyBullet, OMPL) is not needed otherwise.
+        from demo.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
+
+        rob = evaluate_with_robot(dataset, prepared, args.models, config, jobs=args.jobs, seed=args.seed,
+                                  progress=progress, plain_results=results, backend=args.backend,
+                                  scheduler=args.scheduler)
+        print("\nAttempts against motion cost (multiple-attempt protocol; plain = guesses cost nothing, "
+              "robot = each guess blocks new decisions while the robot plans and previews it)")
+        print(format_table(rob))
+        args.out.mkdir(parents=True, exist_ok=True)
+        print(f"robot cost plot: {plot_robot_costs(rob, args.out / ROBOT_PNG)}")
+        ev.extra["robot"] = rob
     for path, text in ((args.markdown, markdown_report), (args.json, json_text)):
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
