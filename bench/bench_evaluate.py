@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import pickle
 import time
 import warnings
 
@@ -67,6 +68,9 @@ def main() -> None:
     print(f"  find/generate dataset {t_data:7.2f} s")
     print(f"  read                  {t_read:7.2f} s")
     print(f"  prepare               {t_prep:7.2f} s")
+    t = time.perf_counter()
+    size = len(pickle.dumps(prepared, protocol=pickle.HIGHEST_PROTOCOL))
+    print(f"  pickled prepared data {size / 1e6:7.1f} MB in {time.perf_counter() - t:.2f} s (sent to each worker)")
 
     # Where one fold's time goes (fold 0, this process, single-threaded BLAS as in the runner).
     with threadpool_limits(1, "blas"):

@@ -4,13 +4,17 @@ on a dask.distributed cluster through joblib's dask backend.
 Every fold is a pure function of (prepared, held-out index, models, config,
 thresholds, seed), run with single-threaded BLAS in every mode, so the results do
 not depend on the backend, the number of jobs or the order folds finish in.
-Warnings raised inside a fold (in a worker process they would be lost) are
+Local workers get the prepared data through one pickle file written once per run
+(each worker process loads it once), not a pickle per fold; a dask cluster gets
+them scattered once.  Warnings raised inside a fold (in a worker process they would be lost) are
 recorded there and re-raised here once, naming the folds they came from.
 """
 from __future__ import annotations
 
 import os
+import pickle
 import sys
+import tempfile
 import threading
 import warnings
 from typing import Callable
@@ -50,6 +54,21 @@ def _fold(prepared, held, models, config, thresholds, seed, busy_time_for):
             busy_time = busy_time_for(prepared, held) if busy_time_for is not None else None
             out = run_fold(prepared, held, models, config, thresholds=thresholds, busy_time=busy_time, seed=seed)
     return held, out, [(w.category, str(w.message)) for w in caught]
+
+
+# In a loky worker: the prepared data of the current run, loaded once per worker
+# process from the file the parent pickled them to once (instead of once per fold).
+_WORKER_PREPARED: dict[str, Prepared] = {}
+
+
+def _fold_task_from_file(path: str, held: int, *args):
+    prepared = _WORKER_PREPARED.get(path)
+    if prepared is None:
+        _WORKER_PREPARED.clear()
+        with open(path, "rb") as f:
+            prepared = pickle.load(f)
+        _WORKER_PREPARED[path] = prepared
+    return _fold_task(prepared, held, *args)
 
 
 def _reraise(records: dict[int, list], participants: list[str]) -> None:
@@ -110,8 +129,12 @@ def run_folds(prepared: Prepared, models=MODELS, config: FilterConfig = FilterCo
         elif backend == "loky":
             from joblib import Parallel, delayed
 
-            par = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
-            _collect(par(delayed(_fold_task)(prepared, h, *args) for h in held_out), results, records, bar)
+            with tempfile.TemporaryDirectory(prefix="mrfetch-folds-") as tmp:
+                path = os.path.join(tmp, "prepared.pkl")
+                with open(path, "wb") as f:
+                    pickle.dump(prepared, f, protocol=pickle.HIGHEST_PROTOCOL)
+                par = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
+                _collect(par(delayed(_fold_task_from_file)(path, h, *args) for h in held_out), results, records, bar)
         else:
             _run_dask(prepared, held_out, args, jobs, scheduler, results, records, bar)
     finally:
