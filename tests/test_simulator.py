@@ -320,3 +320,59 @@ def test_rows_follow_the_spec(event_run):
         for c in cols:
             assert np.array_equal(np.isnan(dp[c]), lost), c
     assert set(np.unique(dp["speaking"])) == {0, 1}
+
+
+@pytest.fixture(scope="module")
+def pattern_run():
+    return simulate(SimulationConfig(participants=4, requests=8), seed=4)
+
+
+def test_each_pattern_instance_starts_its_own_interval_at_its_planned_onset(pattern_run):
+    _, truth = pattern_run
+    cfg = SimulationConfig()
+    share_limit = cfg.head.fixation_min + cfg.head.refixation_gap[1] + 2e-3
+    owners = shared = 0
+    for p in truth["participants"].values():
+        for req in p["requests"]:
+            for inst in req["patterns"]:
+                for mod in ("head", "point"):
+                    if inst[f"{mod}_lag"] is None:
+                        continue
+                    planned, real = inst[f"{mod}_lag_planned"], inst[f"{mod}_lag"]
+                    clipped = inst["speech_time"] - real <= cfg.patterns.min_onset + 1e-3
+                    if inst[f"{mod}_owner"]:
+                        owners += 1
+                        assert clipped or real == pytest.approx(planned, abs=1e-3), inst
+                    else:  # shares an interval that started a moment earlier
+                        shared += 1
+                        assert -1e-3 <= real - planned <= share_limit, inst
+    assert owners > 4 * shared  # re-fixation is the rule, sharing the exception
+
+
+def test_flagged_onsets_are_rising_edges_of_the_event_rows(pattern_run):
+    ds, truth = pattern_run
+    lo, hi = SimulationConfig().head.detect_delay
+    edges = checked = 0
+    for k in range(len(ds.requests)):
+        pid, rid = ds.requests.participant_id[k], int(ds.requests.request_id[k])
+        rows = ds.request_rows(k)
+        req = truth["participants"][pid]["requests"][rid]
+        for inst in req["patterns"]:
+            for mod, flag in (("head", "head_fixation"), ("point", f"{inst['hand']}_pointing")):
+                t_flag = inst[f"{mod}_onset_flagged"]
+                if t_flag is None:
+                    continue
+                assert inst[f"{mod}_lag_flagged"] == pytest.approx(inst["speech_time"] - t_flag, abs=1e-3)
+                onset = req["events"][inst[f"{mod}_event"]]["onset"]
+                if mod == "head":
+                    assert lo - 1e-3 <= t_flag - onset <= hi + 1e-3
+                else:
+                    assert t_flag == onset
+                i = int(np.searchsorted(rows["t"], t_flag - 5e-4))
+                assert rows["t"][i] == pytest.approx(t_flag, abs=1e-3)  # a row at every flagged onset
+                if rows[flag][i] == -1 or rows[flag][i - 1] == -1:
+                    continue  # tracking lost
+                checked += 1
+                edges += rows[flag][i] == 1 and rows[flag][i - 1] == 0
+    # a spurious flag just before an onset can hide an edge, rarely
+    assert checked > 100 and edges >= 0.97 * checked

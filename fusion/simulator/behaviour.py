@@ -266,29 +266,43 @@ def _intended(streams, person, scene, target, sw, cfg):
 
     end = sw["end"]
     gap = cfg.head.gap_min
-    # Merge: a planned onset inside the previous intended fixation shares it.
-    head_events = _merge(head, end, gap, cfg.head.fixation_min, "head", tid, tgt_xyz)
-    point_events = {s: _merge(pointing[s], end, 2 * cfg.hands.raise_time, cfg.hands.pointing_min, s, tid, tgt_xyz)
+    hc, nc = cfg.head, cfg.hands
+    # Every planned onset starts its own interval: the person re-fixates (or
+    # re-points) when the speech event comes, ending the ongoing one shortly before.
+    head_events = _refixate(ri, head, end, gap, hc.fixation_min, hc.refixation_gap, "head", tid, tgt_xyz)
+    point_events = {s: _refixate(ri, pointing[s], end, 2 * nc.raise_time, nc.pointing_min, nc.repointing_gap,
+                                 s, tid, tgt_xyz)
                     for s in ("left", "right")}
     if not cfg.timing_link:
         rn = streams["nolink"]
         _place_uniform(rn, head_events, end, gap, pc.min_onset)
         for s in ("left", "right"):
-            _place_uniform(rn, point_events[s], end, 2 * cfg.hands.raise_time, pc.min_onset)
+            _place_uniform(rn, point_events[s], end, 2 * nc.raise_time, pc.min_onset)
     return instances, head_events, point_events
 
 
-def _merge(planned, end, gap, min_dur, modality, tid, xyz):
+def _refixate(rng, planned, end, gap, min_dur, refix_gap, modality, tid, xyz):
+    """Intended intervals from planned (onset, duration, instance) triples.
+
+    A planned onset inside (or within ``gap`` after) the previous intended
+    interval re-fixates: the previous one ends a short movement (``refix_gap``,
+    uniform) before it, so each instance's realised onset is its planned one.
+    Only when that would leave the previous interval shorter than ``min_dur``
+    (two onsets a fraction of a second apart) does one interval serve both."""
     planned = sorted(planned, key=lambda x: x[0])
     events: list[Event] = []
     for onset, d, inst in planned:
         onset = _r(onset)
-        if events and onset < events[-1].end + gap:
-            events[-1].links.append(inst)
-            continue
         e_end = _r(min(onset + d, end - 0.05))
         if e_end - onset < min_dur:
             continue  # no room before the request ends
+        if events and onset < events[-1].end + gap:
+            prev = events[-1]
+            cut = _r(onset - rng.uniform(*refix_gap))
+            if cut - prev.onset < min_dur:
+                prev.links.append(inst)  # too close to re-fixate: one interval serves both
+                continue
+            prev.end = cut
         events.append(Event(modality, onset, e_end, "object", tid, xyz, True, "intended", [inst]))
     return events
 
@@ -359,11 +373,12 @@ def _fill_head(rng, person, scene, target, prev_target, intended: list[Event], s
     return allev
 
 
-def _head_flags(rng, events: list[Event], cfg) -> np.ndarray:
+def _head_flags(rng, events: list[Event], cfg) -> tuple[np.ndarray, list]:
     """The tracker's head_fixation intervals: late by a detection delay, a few
-    fixations missed, a few spurious flags during movement."""
+    fixations missed, a few spurious flags during movement.  Also, per event,
+    the time its flag rises (None when the tracker misses it)."""
     hc = cfg.head
-    flags = []
+    flags, flagged = [], []
     prev_end = 0.0
     for e in events:
         gap = e.onset - prev_end
@@ -373,13 +388,16 @@ def _head_flags(rng, events: list[Event], cfg) -> np.ndarray:
             if gap > d + 0.1:
                 s = prev_end + rng.uniform(0.05, gap - d - 0.05)
                 flags.append((_r(s), _r(s + d)))
+        onset_flag = None
         if rng.random() >= hc.p_missed_fixation:
-            s = e.onset + rng.uniform(*hc.detect_delay)
+            s = _r(e.onset + rng.uniform(*hc.detect_delay))
             if s < e.end:
-                flags.append((_r(s), e.end))
+                flags.append((s, e.end))
+                onset_flag = s
+        flagged.append(onset_flag)
         prev_end = e.end
     flags.sort()
-    return np.array(flags, dtype=float).reshape(-1, 2)
+    return np.array(flags, dtype=float).reshape(-1, 2), flagged
 
 
 def _accidental(rng, person, scene, target, sw, intended: dict, cfg) -> dict:
@@ -423,9 +441,12 @@ def _accidental(rng, person, scene, target, sw, intended: dict, cfg) -> dict:
     return out
 
 
-def _pointing_flags(rng, events: list[Event], cfg) -> np.ndarray:
-    flags = [(e.onset, e.end) for e in events if rng.random() >= cfg.hands.p_missed_pointing]
-    return np.array(flags, dtype=float).reshape(-1, 2)
+def _pointing_flags(rng, events: list[Event], cfg) -> tuple[np.ndarray, list]:
+    """The hand tracker flags pointing without delay but misses some; per
+    event, the flag's onset or None."""
+    seen = [rng.random() >= cfg.hands.p_missed_pointing for _ in events]
+    flags = [(e.onset, e.end) for e, ok in zip(events, seen) if ok]
+    return np.array(flags, dtype=float).reshape(-1, 2), [e.onset if ok else None for e, ok in zip(events, seen)]
 
 
 def loss_intervals(rng, end: float, rate: float, median: float, sigma: float) -> np.ndarray:
@@ -470,10 +491,12 @@ def simulate_request(seed: np.random.SeedSequence, person: Person, objects: list
     instances, head_int, point_int = _intended(streams, person, scene, target, sw, cfg)
     rh = streams["head"]
     head = _fill_head(rh, person, scene, target, prev, head_int, sw, cfg)
-    head_flags = _head_flags(rh, head, cfg)
+    head_flags, head_flagged = _head_flags(rh, head, cfg)
     rp = streams["hands"]
     pointing = _accidental(rp, person, scene, target, sw, point_int, cfg)
-    pointing_flags = {s: _pointing_flags(rp, pointing[s], cfg) for s in ("left", "right")}
+    pointing_flags, point_flagged = {}, {}
+    for s in ("left", "right"):
+        pointing_flags[s], point_flagged[s] = _pointing_flags(rp, pointing[s], cfg)
     rest = {s: rest_pose(rp, s, cfg) for s in ("left", "right")}
     # pattern instances point at the events that serve them
     for i, e in enumerate(head):
@@ -488,17 +511,25 @@ def simulate_request(seed: np.random.SeedSequence, person: Person, objects: list
                 inst["point_event"] = offset + i
                 inst["point_owner"] = k == 0
         offset += len(pointing[s])
+    def lag(inst, t):
+        return None if t is None else round(inst["speech_time"] - t, 4)
+
     for inst in instances:
-        ev = head[inst["head_event"]] if inst["head_event"] >= 0 else None
-        inst["head_lag"] = round(inst["speech_time"] - ev.onset, 4) if ev else None
+        k = inst["head_event"]
+        inst["head_lag"] = lag(inst, head[k].onset) if k >= 0 else None
+        # what a tracker shows: the onset of the flag (late by the detection delay; None if missed)
+        inst["head_onset_flagged"] = head_flagged[k] if k >= 0 else None
+        inst["head_lag_flagged"] = lag(inst, inst["head_onset_flagged"])
         inst.setdefault("head_owner", False)
         inst.setdefault("point_owner", False)
         if inst["point_event"] >= 0:
-            side_events = pointing[inst["hand"]]
-            k = inst["point_event"] - n_head - (len(pointing["left"]) if inst["hand"] == "right" else 0)
-            inst["point_lag"] = round(inst["speech_time"] - side_events[k].onset, 4)
+            side = inst["hand"]
+            k = inst["point_event"] - n_head - (len(pointing["left"]) if side == "right" else 0)
+            inst["point_lag"] = lag(inst, pointing[side][k].onset)
+            inst["point_onset_flagged"] = point_flagged[side][k]
         else:
-            inst["point_lag"] = None
+            inst["point_lag"] = inst["point_onset_flagged"] = None
+        inst["point_lag_flagged"] = lag(inst, inst["point_onset_flagged"])
     rt = streams["tracking"]
     tc = cfg.tracking
     end = sw["end"]

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields, replace
 # Allowed values, as data.
 SAMPLING_EVENT = "event"
 EVENT_TRIGGERS = ("hypothesis", "speaking_onset", "speaking_offset", "wizard", "fixation_onset",
-                  "fixation_offset", "pointing", "tracking")
+                  "fixation_offset", "fixation_gap", "pointing", "tracking")
 PATTERNS = ("P1", "P2", "P3")
 
 
@@ -76,12 +76,13 @@ class PatternConfig:
 
 @dataclass(frozen=True)
 class HeadConfig:
-    fixation_median: float = 1.7  # fixation duration, the same for intended and distractor fixations
+    fixation_median: float = 2.2  # fixation duration, the same for intended and distractor fixations
     fixation_sigma: float = 0.45  # (log)
     fixation_min: float = 0.25  # shortest fixation
-    gap_median: float = 0.6  # head movement between fixations (head_fixation = 0)
+    gap_median: float = 0.8  # head movement between fixations (head_fixation = 0)
     gap_sigma: float = 0.5  # (log)
     gap_min: float = 0.12  # shortest head movement between two fixations
+    refixation_gap: tuple[float, float] = (0.1, 0.2)  # re-fixating the target: the ongoing fixation ends this early
     # where distractor fixations go (normalised weights); 'guess' only while a
     # wrong guess is displayed, 'previous' only from the second request on
     distractor_weights: tuple[tuple[str, float], ...] = (
@@ -108,6 +109,7 @@ class HandConfig:
     pointing_sigma: float = 0.4  # (log)
     pointing_min: float = 0.3  # shortest pointing
     raise_time: float = 0.35  # hand moves from rest to the pointing pose before the flag rises
+    repointing_gap: tuple[float, float] = (0.1, 0.2)  # re-pointing at the target: the ongoing pointing ends this early
     accidental_rate_speaking: float = 0.05  # per second of speaking: gesturing that the tracker calls pointing
     accidental_rate_idle: float = 0.008  # per second otherwise
     reach: float = 0.42  # fingertip distance from the shoulder when pointing
@@ -190,7 +192,8 @@ class CalibrationConfig:
 @dataclass(frozen=True)
 class SamplingConfig:
     # event sampling takes a snapshot of every sensor at each of these events
-    event_triggers: tuple[str, ...] = ("hypothesis", "speaking_onset", "wizard", "fixation_onset", "pointing")
+    event_triggers: tuple[str, ...] = ("hypothesis", "speaking_onset", "wizard", "fixation_onset", "fixation_gap",
+                                       "pointing")
     time_decimals: int = 4  # stored precision of t
     angle_decimals: int = 5  # head_roll, head_pitch, head_yaw
     position_decimals: int = 4  # head_*, *_tip_*, object and calibration-point coordinates

@@ -34,7 +34,21 @@ def event_times(tl: RequestTimeline, cfg: SamplingConfig) -> np.ndarray:
     if "tracking" in trig and len(tl.losses["head"]):
         parts.append(tl.losses["head"].ravel())
     t = np.unique(np.round(np.concatenate(parts), 3))
+    if "fixation_gap" in trig and len(tl.head_flags) > 1:
+        t = np.union1d(t, _hidden_falls(t, tl.head_flags))
     return t[(t >= 0.0) & (t <= tl.duration)]
+
+
+def _hidden_falls(t: np.ndarray, flags: np.ndarray) -> np.ndarray:
+    """Falls of the head_fixation flag followed by a rise with no row in
+    between: without a row there, two fixations (a re-fixation of the same
+    object, or a fixation after a quick head turn) would read as one run."""
+    fall, rise = np.round(flags[:-1, 1], 3), np.round(flags[1:, 0], 3)
+    gap = rise > fall
+    # the first row at or after the fall: the gap is hidden when it is the rise itself (or later)
+    first = np.searchsorted(t, fall, side="left")
+    nxt = np.where(first < len(t), t[np.minimum(first, len(t) - 1)], np.inf)
+    return fall[gap & (nxt >= rise)]
 
 
 def fixed_times(duration: float, hz: float) -> np.ndarray:
