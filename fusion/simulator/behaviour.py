@@ -196,6 +196,7 @@ def _speech_and_wizard(streams, person: Person, scene: _Scene, target: int, cfg:
         "words": words, "phrases": phrases, "rounds": rounds, "end": end,
         "hyp_times": hyp_t[keep], "hyp_texts": [x for x, k in zip(recogniser.texts, keep) if k],
         "wizard_times": np.array(wiz_t), "wizard_ids": wiz_id,
+        "recognised": list(recogniser.word_update),  # per word: first shown in the hypothesis (nan: deleted)
     }
 
 
@@ -515,6 +516,10 @@ def simulate_request(seed: np.random.SeedSequence, person: Person, objects: list
         return None if t is None else round(inst["speech_time"] - t, 4)
 
     for inst in instances:
+        # when the anchor word first shows in the recogniser's hypothesis (what a
+        # recording can time words by); None for the onset (voice activity) or a deleted word
+        rec = sw["recognised"][inst["word"]] if inst["speech_event"] != "onset" else float("nan")
+        inst["speech_recognised"] = None if rec != rec else round(float(rec), 4)
         k = inst["head_event"]
         inst["head_lag"] = lag(inst, head[k].onset) if k >= 0 else None
         # what a tracker shows: the onset of the flag (late by the detection delay; None if missed)

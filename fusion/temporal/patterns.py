@@ -7,10 +7,12 @@ requests and compares the adapted means with the population's;
 ``plot_timeline`` draws one request like the paper's Figure 3.
 
 Lags of word events are measured at the time a word first appears in the
-recogniser's hypothesis.  To state them relative to when the word was spoken,
-the report subtracts the recognition delay estimated from the data itself: the
-median time from speech onset (voice activity, no recogniser involved) to the
-first recognised word, over all requests.  The filter itself needs no such
+recogniser's hypothesis (what a recording shows).  The report also states them
+relative to when the word was spoken, subtracting the recognition delay
+estimated from the data itself: the median time from speech onset (voice
+activity, no recogniser involved) to the first recognised word, over all
+requests.  That estimate is rough (it includes the first word's duration, and
+words differ in length).  The filter itself needs no such
 correction (a constant delay shifts a GMM's means and nothing else).
 """
 from __future__ import annotations
@@ -49,28 +51,60 @@ def population_priors(prepared, config: FilterConfig = FilterConfig()) -> TPMode
 class Pattern:
     event: str
     modality: str
-    lag_s: float  # dT = T_speech - T_modality, relative to when the word was spoken
+    lag_s: float  # dT = T_speech - T_modality; words: relative to when the word was spoken (estimated)
     sd_s: float
     weight: float  # mixture weight of the component
     component: int
     n_observed: int  # training vectors observing this modality
+    delay_s: float = 0.0  # recognition delay added back for word events (lag to recognition = lag_s + delay_s)
+
+    @property
+    def recognised_lag_s(self) -> float:
+        """The lag to when the word first appeared in the hypothesis: what the data shows."""
+        return self.lag_s + self.delay_s
 
     def sentence(self) -> str:
-        when = "before" if self.lag_s >= 0 else "after"
-        return (f"{MODALITY_WORDS[self.modality]} {abs(self.lag_s):.2f} s {when} {EVENT_WORDS[self.event]} "
-                f"(sd {self.sd_s:.2f} s, component weight {self.weight:.2f}, {self.n_observed} observations)")
+        def when(x):
+            return f"{abs(x):.2f} s {'before' if x >= 0 else 'after'}"
+
+        what = f"{MODALITY_WORDS[self.modality]} {when(self.recognised_lag_s)} {EVENT_WORDS[self.event]}"
+        if self.event != "onset":
+            what += f" is recognised (about {when(self.lag_s)} it is spoken)"
+        return what + f" (sd {self.sd_s:.2f} s, component weight {self.weight:.2f}, {self.n_observed} observations)"
 
     def to_dict(self) -> dict:
-        return {"event": self.event, "modality": self.modality, "lag_s": self.lag_s, "sd_s": self.sd_s,
-                "weight": self.weight, "component": self.component, "n_observed": self.n_observed,
-                "text": self.sentence()}
+        return {"event": self.event, "modality": self.modality, "lag_s": self.lag_s,
+                "recognised_lag_s": self.recognised_lag_s, "sd_s": self.sd_s, "weight": self.weight,
+                "component": self.component, "n_observed": self.n_observed, "text": self.sentence()}
+
+
+LAG_GRID = np.linspace(-4.0, 6.0, 4001)  # s, 2.5 ms steps
+
+
+def _marginal_mode(weights, means, sds):
+    """Mode of a 1-D Gaussian mixture (on LAG_GRID), its half width at half
+    maximum expressed as a Gaussian sd, and the component that dominates there."""
+    z = (LAG_GRID[:, None] - means[None, :]) / sds[None, :]
+    comp = weights[None, :] * np.exp(-0.5 * z * z) / (sds[None, :] * np.sqrt(2 * np.pi))
+    dens = comp.sum(axis=1)
+    i = int(np.argmax(dens))
+    above = dens >= dens[i] / 2
+    lo = i
+    while lo > 0 and above[lo - 1]:
+        lo -= 1
+    hi = i
+    while hi < len(dens) - 1 and above[hi + 1]:
+        hi += 1
+    hwhm = 0.5 * (LAG_GRID[hi] - LAG_GRID[lo])
+    return float(LAG_GRID[i]), float(hwhm / np.sqrt(2 * np.log(2))), int(np.argmax(comp[i]))
 
 
 def describe_patterns(tp: TPModel, delay: float, gmms=None) -> list[Pattern]:
-    """For each event type and each modality its prior covers, the densest region
-    of that modality's marginal: the component with the highest peak marginal
-    density w_k / sigma_kd, reported by its mean and sd (word lags shifted by
-    ``delay`` to be relative to when the word was spoken)."""
+    """For each event type and each modality its prior covers, the densest point
+    of that modality's marginal density (the mode of the 1-D mixture), with its
+    width as a Gaussian-equivalent sd and the component that dominates there.
+    Word lags are shifted by ``delay`` to be relative to when the word was
+    spoken (``delay`` 0 keeps them relative to when it was recognised)."""
     gmms = tp.gmms_ if gmms is None else gmms
     out = []
     for name in EVENT_TYPES:
@@ -82,9 +116,9 @@ def describe_patterns(tp: TPModel, delay: float, gmms=None) -> list[Pattern]:
         n_obs = dict(zip(dims.tolist(), tp.observed_counts_[name]))
         sd = np.sqrt(np.stack([np.diag(c) for c in g.covariances_]))  # (k, d)
         for j, d in enumerate(dims):
-            k = int(np.argmax(g.weights_ / sd[:, j]))
-            out.append(Pattern(name, TIMING_MODALITIES[d], float(g.means_[k, j]) - shift, float(sd[k, j]),
-                               float(g.weights_[k]), k, int(n_obs.get(int(d), 0))))
+            mode, width, k = _marginal_mode(g.weights_, g.means_[:, j], sd[:, j])
+            out.append(Pattern(name, TIMING_MODALITIES[d], mode - shift, width, float(g.weights_[k]), k,
+                               int(n_obs.get(int(d), 0)), shift))
     return out
 
 

@@ -1,0 +1,70 @@
+"""The temporal patterns recovered from simulated data match the simulator's truth,
+and `mrfetch patterns` works end to end."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fusion.evaluation.folds import prepare
+from fusion.simulator.config import SimulationConfig
+from fusion.simulator.simulate import simulate
+from fusion.temporal.patterns import describe_patterns, population_priors
+
+
+@pytest.fixture(scope="module")
+def study():
+    ds, truth = simulate(SimulationConfig(), seed=0)  # the default study: 30 x 20, event-sampled
+    prep = prepare(ds)
+    return ds, truth, prep, population_priors(prep)
+
+
+def _truth_lags(truth):
+    """Population mean lag of each pattern as a recording can see it: onsets as the
+    tracker flags them, words at the time the recogniser first shows them."""
+    lags = {}
+    for p in truth["participants"].values():
+        for r in p["requests"]:
+            for inst in r["patterns"]:
+                rec = inst.get("speech_recognised")
+                shift = 0.0 if inst["speech_event"] == "onset" else (None if rec is None else rec - inst["speech_time"])
+                if shift is None:
+                    continue
+                if inst.get("head_lag_flagged") is not None and inst.get("head_owner"):
+                    lags.setdefault((inst["pattern"], "head"), []).append(inst["head_lag_flagged"] + shift)
+                if inst.get("point_lag_flagged") is not None and inst.get("point_owner"):
+                    lags.setdefault((inst["pattern"], inst["hand"]), []).append(inst["point_lag_flagged"] + shift)
+    return {k: float(np.mean(v)) for k, v in lags.items()}
+
+
+def test_recovered_lags_match_the_simulators_truth(study):
+    ds, truth, prep, tp = study
+    truth_lags = _truth_lags(truth)
+    found = {(p.event, p.modality): p.recognised_lag_s for p in describe_patterns(tp, delay=0.0)}
+    checks = {("P1", "head"): ("onset", "head"), ("P2", "head"): ("deictic", "head"),
+              ("P2", "left"): ("deictic", "left"), ("P2", "right"): ("deictic", "right")}
+    for key, where in checks.items():
+        assert abs(found[where] - truth_lags[key]) < 0.1, (key, found[where], truth_lags[key])
+    # P3 (attribute word + head fixation) is not recovered within 0.1 s: in quick
+    # sequences of attribute words the nearest-onset pairing often takes the next
+    # word's fixation (docs/model.md, "Known limitation").  The recovered lag is
+    # still a fixation before the word is recognised.
+    assert 0.0 < found[("attribute", "head")] < truth_lags[("P3", "head")]
+
+
+def test_patterns_command_prints_patterns_and_draws_a_timeline(tmp_path, capsys):
+    from demo.cli import main
+    from fusion.data.io import write_dataset
+
+    ds, _ = simulate(SimulationConfig(participants=6, requests=8), seed=2)
+    folder = write_dataset(ds, tmp_path / "ds")
+    out = tmp_path / "renders"
+    rc = main(["patterns", str(folder), "--out", str(out), "--persons", "--json", str(tmp_path / "p.json")])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "head fixation" in text and "speech onset" in text and "Person dependence" in text
+    doc = json.loads((tmp_path / "p.json").read_text())
+    assert doc["patterns"] and len(doc["persons"]) >= 6
+    png = list(out.glob("timeline_*.png"))
+    assert len(png) == 1 and png[0].stat().st_size > 5000
