@@ -3,6 +3,8 @@ calibration error per modality, in cm, and which modalities fall back to the
 geometric rays."""
 from __future__ import annotations
 
+import sys
+
 import argparse
 import json
 import math
@@ -83,10 +85,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         dataset = read_dataset(args.dataset)
     except DatasetError as e:
-        print(f"mrfetch calibrate: {args.dataset} is not a valid dataset:")
+        print(f"mrfetch calibrate: {args.dataset} is not a valid dataset:", file=sys.stderr)
         for line in e.problems:
-            print(f"  {line}")
-        return 1
+            print(f"  {line}", file=sys.stderr)
+        return 2
     participants = dataset.participants
     if dataset.calibration is None:
         print(f"{args.dataset}: no calibration.csv; every modality of every participant falls back to the "
