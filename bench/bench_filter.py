@@ -14,38 +14,16 @@ import sys
 import time
 
 import numpy as np
-from filterpy.discrete_bayes import update as fp_update
 from threadpoolctl import threadpool_limits
 
-from fusion import bayes
 from fusion.calibration import Calibration
 from fusion.belief_filter import BeliefFilter
 from fusion.data.io import read_dataset
 from fusion.default_data import default_dataset
 from fusion.evaluation.folds import prepare
 from fusion.model import BFModel
+from fusion.reference import reference_replay
 from fusion.replay import replay
-
-
-def reference(batch, threshold):
-    """Per-row loop: dense transitions and filterpy's update (the protocol of fusion.replay)."""
-    for r in range(len(batch)):
-        active = batch.active[r].copy()
-        b = active / active.sum()
-        for k in range(batch.offsets[r], batch.offsets[r + 1]):
-            P = bayes.transition_matrix(batch.dt[k] / 2, batch.rate[r], active)
-            for ll in (batch.cont[k], batch.disc[k]):
-                b = P @ b
-                lik = np.exp(ll)
-                if (lik * b).sum() > 0:
-                    b = fp_update(lik, b)
-            i = int(np.argmax(b))
-            if b[i] >= threshold:
-                if i == batch.target[r]:
-                    break
-                active[i] = False
-                b = b * active
-                b = b / b.sum()
 
 
 def main(argv):
@@ -66,7 +44,7 @@ def main(argv):
             cpus.append(time.process_time() - c0)
         t_batch, c_batch = min(times), min(cpus)
         t0, c0 = time.perf_counter(), time.process_time()
-        reference(batch, 0.85)
+        reference_replay(batch, 0.85)
         t_ref, c_ref = time.perf_counter() - t0, time.process_time() - c0
         # live step latency on one participant's requests
         pid = prep.parts[0].participant_id

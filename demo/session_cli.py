@@ -70,27 +70,17 @@ def _error(msg: str) -> int:
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     from fusion.config import FilterConfig
-    from fusion.data import DatasetError
-    from fusion.data.io import read_dataset
+    from fusion.data.io import read_dataset_for_command
 
     from demo import summary
     from demo.session import SessionConfig, fit_filter, run_session, select_requests
 
     if args.threshold is not None and not 0.0 < args.threshold <= 1.0:
         return _error(f"--threshold must be in (0, 1], got {args.threshold}")
-    if args.dataset is None:
-        from fusion.default_data import default_dataset
-
-        folder = default_dataset("event")
-    else:
-        folder = Path(args.dataset)
-    try:
-        dataset = read_dataset(folder)
-    except DatasetError as exc:
-        print(f"mrfetch demo: {folder} is not a valid dataset:", file=sys.stderr)
-        for line in exc.problems[:20]:
-            print(f"  {line}", file=sys.stderr)
+    dataset = read_dataset_for_command(args.dataset, "demo")
+    if dataset is None:
         return 2
+    folder = Path(dataset.source)
     pid = args.participant or dataset.participants[0]
     if pid not in dataset.participants:
         return _error(f"no participant {pid!r} in {folder}; participants: {', '.join(dataset.participants)}")

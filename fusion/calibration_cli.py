@@ -3,8 +3,6 @@ calibration error per modality, in cm, and which modalities fall back to the
 geometric rays."""
 from __future__ import annotations
 
-import sys
-
 import argparse
 import json
 import math
@@ -73,8 +71,7 @@ def summarise(per_participant: dict[str, dict]) -> dict[str, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fusion.data import DatasetError
-    from fusion.data.io import read_dataset  # imported here: the reader pulls in CSV parsing
+    from fusion.data.io import read_dataset_for_command  # imported here: the reader pulls in CSV parsing
 
     try:
         config = CalibrationConfig(C=args.C, gamma=args.gamma, epsilon=args.epsilon, skip_s=args.skip_s,
@@ -82,12 +79,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"mrfetch calibrate: {e}")
         return 2
-    try:
-        dataset = read_dataset(args.dataset)
-    except DatasetError as e:
-        print(f"mrfetch calibrate: {args.dataset} is not a valid dataset:", file=sys.stderr)
-        for line in e.problems:
-            print(f"  {line}", file=sys.stderr)
+    dataset = read_dataset_for_command(args.dataset, "calibrate")
+    if dataset is None:
         return 2
     participants = dataset.participants
     if dataset.calibration is None:

@@ -132,15 +132,10 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
 
 
 def run(args: argparse.Namespace) -> int:
-    from fusion.data.io import read_dataset
-    from fusion.data.schema import DatasetError
+    from fusion.data.io import read_dataset_for_command
 
-    try:
-        dataset = read_dataset(args.dataset)
-    except DatasetError as exc:
-        print(f"mrfetch render: {args.dataset} is not a valid dataset:")
-        for line in getattr(exc, "problems", [str(exc)])[:20]:
-            print(f"  {line}")
+    dataset = read_dataset_for_command(args.dataset, "render")
+    if dataset is None:
         return 2
     try:
         result = render_request(dataset, args.participant, args.request, args.out, decision=args.decision,

@@ -8,6 +8,7 @@ from filterpy.discrete_bayes import update as fp_update
 
 from fusion import bayes
 from fusion.config import FilterConfig
+from fusion.reference import reference_replay
 from fusion.replay import ReplayBatch, replay
 
 
@@ -127,38 +128,7 @@ def _random_batch(rng, R=6, N=5, max_len=30, zero_rows=True):
     )
 
 
-def _reference_replay(batch: ReplayBatch, threshold: float):
-    """Per-row reference: dense transitions and filterpy's update, the paper's
-    protocol written out plainly."""
-    R, N = batch.active.shape
-    beliefs = np.zeros((len(batch.t), N))
-    attempts = []
-    for r in range(R):
-        active = batch.active[r].copy()
-        b = active / active.sum()
-        for k in range(batch.offsets[r], batch.offsets[r + 1]):
-            P = bayes.transition_matrix(batch.dt[k] / 2, batch.rate[r], active)
-            for lik_log in (batch.cont[k], batch.disc[k]):
-                b = P @ b
-                lik = np.exp(lik_log)
-                if (lik * b).sum() > 0:
-                    b = fp_update(lik, b.copy())
-            beliefs[k] = b
-            last = k == batch.offsets[r + 1] - 1
-            i = int(np.argmax(b))
-            if b[i] >= threshold:
-                attempts.append((r, k, i, True, i == batch.target[r]))
-                if i == batch.target[r]:
-                    break
-                active[i] = False
-                b = b * active
-                b = b / b.sum() if b.sum() > 0 else b
-            if last:
-                if active.any():
-                    j = int(np.argmax(np.where(active, b, -1)))
-                    attempts.append((r, k, j, False, j == batch.target[r]))
-                break
-    return beliefs, attempts
+_reference_replay = reference_replay
 
 
 def test_batched_replay_agrees_with_filterpy_reference(rng):

@@ -12,6 +12,7 @@ from fusion.belief_filter import BeliefFilter
 from fusion.config import FilterConfig
 from fusion.evaluation.folds import prepare
 from fusion.model import BFModel
+from fusion.reference import reference_replay
 from fusion.replay import replay
 from fusion.simulator.config import SimulationConfig
 from fusion.simulator.simulate import simulate
@@ -75,14 +76,12 @@ def test_live_filter_matches_batched_replay(small, with_tp):
 
 
 def test_batched_replay_matches_filterpy_reference_on_simulated_requests(small):
-    from test_filter_core import _reference_replay
-
     ds, prep = small
     tp = _fit_tp(prep.parts[1:], prep.feats[1:])
     part = prep.parts[0]
     batch = tp.bf_.batch([part]).with_disc(tp.tp_evidence(part, prep.feats[0]))
     res, beliefs = replay(batch, threshold=0.85, record_beliefs=True)
-    ref_b, ref_att = _reference_replay(batch, 0.85)
+    ref_b, ref_att = reference_replay(batch, 0.85)
     got = sorted(zip(res.attempts["request"].tolist(), res.attempts["t"].tolist(), res.attempts["slot"].tolist()))
     want = sorted((r, float(batch.t[k]), i) for (r, k, i, v, c) in ref_att)
     assert got == want and len(got) >= len(part.target)

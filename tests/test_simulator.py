@@ -149,7 +149,6 @@ def test_intended_events_are_on_the_target_in_the_signals():
 def test_intended_events_follow_the_person_lags(event_run):
     _, truth = event_run
     for p in truth["participants"].values():
-        lags = p["lags"]
         for req in p["requests"]:
             for inst in req["patterns"]:
                 if inst["head_event"] >= 0 and inst["head_lag"] is not None:

@@ -102,8 +102,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fusion.data import DatasetError
-    from fusion.data.io import read_dataset
+    from fusion.data.io import read_dataset_for_command
     from fusion.evaluation.folds import prepare
     from fusion.evaluation.metrics import evaluate_results
     from fusion.evaluation.report import json_text, markdown_report, text_report
@@ -127,19 +126,10 @@ def _run(args: argparse.Namespace) -> int:
     config = FilterConfig(threshold=args.threshold)
     progress = None if not args.quiet else False
 
-    if args.dataset is None:
-        from fusion.default_data import default_dataset
-
-        folder = default_dataset("event")
-    else:
-        folder = Path(args.dataset)
-    try:
-        dataset = read_dataset(folder)
-    except DatasetError as exc:
-        print(f"mrfetch evaluate: {folder} is not a valid dataset:", file=sys.stderr)
-        for line in exc.problems:
-            print(f"  {line}", file=sys.stderr)
+    dataset = read_dataset_for_command(args.dataset, "evaluate")
+    if dataset is None:
         return 2
+    folder = Path(dataset.source)
     if len(dataset.participants) < 2:
         return _error(f"{folder}: leave-one-participant-out needs at least two participants, "
                       f"found {len(dataset.participants)}")

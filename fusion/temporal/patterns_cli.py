@@ -19,17 +19,13 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from fusion.data import DatasetError
-    from fusion.data.io import read_dataset
+    from fusion.data.io import read_dataset_for_command
     from fusion.evaluation.folds import prepare
     from fusion.temporal.patterns import (describe_patterns, person_report, plot_timeline, population_priors,
                                           recognition_delay)
 
-    try:
-        ds = read_dataset(args.dataset)
-    except DatasetError as exc:
-        for line in exc.problems:
-            print(line, file=sys.stderr)
+    ds = read_dataset_for_command(args.dataset, "patterns")
+    if ds is None:
         return 2
     prep = prepare(ds, progress=sys.stderr.isatty())
     tp = population_priors(prep)
