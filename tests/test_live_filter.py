@@ -104,7 +104,8 @@ def test_live_tracker_matches_batch_lag_vectors(small):
     n_events = 0
     for r in range(len(part.target)):
         scorer.reset()
-        want = [(EVENT_TYPES[e], X) for e, X in zip(feat.etype[feat.of_request(r)], feat.X[feat.of_request(r)])]
+        sel = feat.of_request(r)
+        want = [(EVENT_TYPES[e], X) for e, X in zip(feat.etype[sel], feat.paired(tp.delays_, sel))]
         for row in _rows(ds, pid, r):
             scorer.observe(float(row["t"]), row, bf._points(row))
         got = scorer._events

@@ -43,14 +43,10 @@ def test_recovered_lags_match_the_simulators_truth(study):
     truth_lags = _truth_lags(truth)
     found = {(p.event, p.modality): p.recognised_lag_s for p in describe_patterns(tp, delay=0.0)}
     checks = {("P1", "head"): ("onset", "head"), ("P2", "head"): ("deictic", "head"),
-              ("P2", "left"): ("deictic", "left"), ("P2", "right"): ("deictic", "right")}
+              ("P2", "left"): ("deictic", "left"), ("P2", "right"): ("deictic", "right"),
+              ("P3", "head"): ("attribute", "head")}
     for key, where in checks.items():
         assert abs(found[where] - truth_lags[key]) < 0.1, (key, found[where], truth_lags[key])
-    # P3 (attribute word + head fixation) is not recovered within 0.1 s: in quick
-    # sequences of attribute words the nearest-onset pairing often takes the next
-    # word's fixation (docs/model.md, "Known limitation").  The recovered lag is
-    # still a fixation before the word is recognised.
-    assert 0.0 < found[("attribute", "head")] < truth_lags[("P3", "head")]
 
 
 def test_patterns_command_prints_patterns_and_draws_a_timeline(tmp_path, capsys):

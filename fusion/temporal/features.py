@@ -31,19 +31,45 @@ TIMING_MODALITIES = ("head", "left", "right")
 JUMP_M = {"head": 0.06, "left": np.inf, "right": np.inf}
 
 
+N_CANDIDATES = 4  # intervals per object and modality kept per event (the nearest to T_s)
+
+
 @dataclass
 class TimingFeatures:
     """Per speech event of one participant: request r, type, the row where the
-    score is applied, T_s, and X (E, N, 3) lags (dT_h, dT_l, dT_r) per object."""
+    score is applied, T_s, and X (E, N, 3) lags (dT_h, dT_l, dT_r) per object
+    paired with offset 0.  ``C`` (E, N, 3, K) keeps each object's candidate lags
+    (its intervals in the window, by onset) so that :meth:`paired` can pair them
+    with another offset per event type without recomputing anything."""
 
     request: np.ndarray
     etype: np.ndarray  # index into EVENT_TYPES
     row: np.ndarray  # participant-local row index where the event is scored
     time: np.ndarray
     X: np.ndarray
+    C: np.ndarray | None = None
 
     def of_request(self, r: int) -> np.ndarray:
         return np.flatnonzero(self.request == r)
+
+    def paired(self, delays=None, sel=None) -> np.ndarray:
+        """Lag vectors (E, N, 3) (rows ``sel`` only, if given) with each event of
+        type e paired to the candidate nearest to ``delays[e]``."""
+        if delays is None or self.C is None or not np.any(delays):
+            return self.X if sel is None else self.X[sel]
+        C = self.C if sel is None else self.C[sel]
+        etype = self.etype if sel is None else self.etype[sel]
+        return pair_candidates(C, np.asarray(delays, float)[etype])
+
+
+def pair_candidates(C: np.ndarray, delay: np.ndarray) -> np.ndarray:
+    """For each event (delay per event), the candidate lag nearest to the delay
+    (ties: the earliest onset, i.e. the first candidate); NaN where none."""
+    dist = np.abs(C - delay[:, None, None, None])
+    dist = np.where(np.isnan(dist), np.inf, dist)
+    k = np.argmin(dist, axis=-1)
+    X = np.take_along_axis(C, k[..., None], axis=-1)[..., 0]
+    return X
 
 
 def _runs(flag: np.ndarray, points: np.ndarray, a: int, b: int, jump_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -94,7 +120,7 @@ def timing_features(part, window_s: float = 3.0, after_s: float = 1.0, jump_m: d
     for m in TIMING_MODALITIES:
         p = np.where(flags[m][:, None], part.points[m], 0.0)
         csum[m] = np.vstack([np.zeros((1, 2)), np.cumsum(p, axis=0)])
-    req, ety, rows, times, Xs = [], [], [], [], []
+    req, ety, rows, times, Xs, Cs = [], [], [], [], [], []
     for r in range(len(part.target)):
         a, b = part.offsets[r], part.offsets[r + 1]
         if b == a:
@@ -108,6 +134,7 @@ def timing_features(part, window_s: float = 3.0, after_s: float = 1.0, jump_m: d
                 continue  # the window never closes within this request
             k_score = a + j
             X = np.full((N, 3), np.nan)
+            Cand = np.full((N, 3, N_CANDIDATES), np.nan)
             for mi, m in enumerate(TIMING_MODALITIES):
                 starts, ends = runs[m]
                 onsets = part.t[starts] if starts.size else np.zeros(0)
@@ -122,14 +149,33 @@ def timing_features(part, window_s: float = 3.0, after_s: float = 1.0, jump_m: d
                 for i in np.unique(owner):
                     li = lag[owner == i]
                     X[i, mi] = li[np.argmin(np.abs(li))]
+                    keep = np.sort(np.argsort(np.abs(li), kind="stable")[:N_CANDIDATES])  # nearest, in onset order
+                    Cand[i, mi, : keep.size] = li[keep]
             req.append(r)
             ety.append(etype)
             rows.append(k_score)
             times.append(ts)
             Xs.append(X)
+            Cs.append(Cand)
     X = np.stack(Xs) if Xs else np.zeros((0, N, 3))
+    C = np.stack(Cs) if Cs else np.zeros((0, N, 3, N_CANDIDATES))
     return TimingFeatures(np.array(req, np.int64), np.array(ety, np.int64), np.array(rows, np.int64),
-                          np.array(times, float), X)
+                          np.array(times, float), X, C)
+
+
+def recognition_delay(parts) -> float:
+    """Median delay from speech onset (voice activity) to the first non-empty
+    hypothesis (s): how late the recogniser shows a word, measured without labels."""
+    d = []
+    for p in parts:
+        for r in range(len(p.target)):
+            a, b = p.offsets[r], p.offsets[r + 1]
+            nonempty = np.flatnonzero(p.speech_text[a:b] != "")
+            if nonempty.size and np.any(p.speaking[a:b]):
+                d.append(p.t[a + nonempty[0]] - p.onset[r])
+    d = np.asarray(d)
+    d = d[d >= 0]
+    return float(np.median(d)) if d.size else 0.0
 
 
 class LiveTimingTracker:
@@ -140,11 +186,13 @@ class LiveTimingTracker:
     windows close at this row.
     """
 
-    def __init__(self, objects_xy: np.ndarray, window_s: float = 3.0, after_s: float = 1.0, jump_m: dict | None = None):
+    def __init__(self, objects_xy: np.ndarray, window_s: float = 3.0, after_s: float = 1.0, jump_m: dict | None = None,
+                 delays=None):
         self.objects_xy = np.asarray(objects_xy, float)
         self.window_s = window_s
         self.after_s = after_s
         self.jump_m = JUMP_M if jump_m is None else jump_m
+        self.delays = np.zeros(len(EVENT_TYPES)) if delays is None else np.asarray(delays, float)
         self.reset()
 
     def reset(self):
@@ -184,17 +232,20 @@ class LiveTimingTracker:
         N = len(self.objects_xy)
         for etype, ts in ready:
             X = np.full((N, 3), np.nan)
+            delay = self.delays[etype]
             for mi, m in enumerate(TIMING_MODALITIES):
-                best: dict[int, float] = {}
+                cands: dict[int, list] = {}
                 for onset, sxy, cnt, _ in self.runs[m]:
                     if not (ts - self.window_s <= onset <= ts + self.after_s):
                         continue
                     mean = sxy / cnt
                     i = int(np.argmin(((mean[None, :] - self.objects_xy) ** 2).sum(axis=1)))
-                    lag = ts - onset
-                    if i not in best or abs(lag) < abs(best[i]):
-                        best[i] = lag
-                for i, lag in best.items():
-                    X[i, mi] = lag
+                    cands.setdefault(i, []).append(ts - onset)
+                for i, lags in cands.items():
+                    lags = np.asarray(lags)
+                    # the same candidates and rule as timing_features + pair_candidates
+                    keep = np.sort(np.argsort(np.abs(lags), kind="stable")[:N_CANDIDATES])
+                    c = lags[keep]
+                    X[i, mi] = c[np.argmin(np.abs(c - delay))]
             out.append((etype, X))
         return out

@@ -22,25 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from fusion.config import FilterConfig
-from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, speech_events
+from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, recognition_delay, speech_events  # noqa: F401
 from fusion.temporal.prior import TPModel
 
 MODALITY_WORDS = {"head": "head fixation", "left": "left-hand pointing", "right": "right-hand pointing"}
 EVENT_WORDS = {"onset": "speech onset", "deictic": "a deictic word", "attribute": "an attribute word"}
-
-
-def recognition_delay(parts) -> float:
-    """Median delay from speech onset to the first non-empty hypothesis (s)."""
-    d = []
-    for p in parts:
-        for r in range(len(p.target)):
-            a, b = p.offsets[r], p.offsets[r + 1]
-            nonempty = np.flatnonzero(p.speech_text[a:b] != "")
-            if nonempty.size and np.any(p.speaking[a:b]):
-                d.append(p.t[a + nonempty[0]] - p.onset[r])
-    d = np.asarray(d)
-    d = d[d >= 0]
-    return float(np.median(d)) if d.size else 0.0
 
 
 def population_priors(prepared, config: FilterConfig = FilterConfig()) -> TPModel:
@@ -143,7 +129,8 @@ def person_report(prepared, tp: TPModel, delay: float) -> list[dict]:
             if name not in tp.gmms_:
                 continue
             sel = np.flatnonzero(feat.etype == e)
-            x = feat.X[sel, part.target[feat.request[sel]]][:, tp.dims_[name]] if sel.size else np.zeros((0, 0))
+            x = (feat.paired(tp.delays_, sel)[np.arange(sel.size), part.target[feat.request[sel]]][:, tp.dims_[name]]
+                 if sel.size else np.zeros((0, 0)))
             x = x[np.isfinite(x).any(axis=1)] if len(x) else x
             ad = MapAdapter(tp.gmms_[name], relevance=tp.config.relevance, adapt=tp.config.adapt)
             if len(x):

@@ -25,7 +25,7 @@ import numpy as np
 from fusion.config import FilterConfig
 from fusion.model import BFModel
 from fusion.prepare import ParticipantRequests
-from fusion.temporal.features import EVENT_TYPES, TimingFeatures
+from fusion.temporal.features import EVENT_TYPES, TimingFeatures, recognition_delay
 from fusion.temporal.gmm import TemporalGMM
 
 MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
@@ -39,7 +39,57 @@ class TemporalPriorWarning(UserWarning):
     """An event type had too few training samples for a prior and is not scored."""
 
 
-def training_samples(parts, feats) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+PAIRING_REFINEMENTS = 3  # mode-seeking steps of a word type's pairing offset
+PAIRING_BANDWIDTH_S = 0.1  # kernel width of the mode of the intentional head lags
+
+
+def _mode(x: np.ndarray, bandwidth: float = PAIRING_BANDWIDTH_S) -> float:
+    """Mode of a Gaussian kernel density of x (on a 10 ms grid)."""
+    grid = np.arange(-1.0, 3.0 + 1e-9, 0.01)
+    dens = np.zeros_like(grid)
+    for a in range(0, len(x), 2048):
+        z = (grid[:, None] - x[None, a : a + 2048]) / bandwidth
+        dens += np.exp(-0.5 * z * z).sum(axis=1)
+    return float(grid[np.argmax(dens)])
+
+
+def learn_pairing_delays(parts, feats) -> np.ndarray:
+    """Per event type, the offset at which a speech event is paired with an
+    object's intervals (docs/model.md, "Pairing").  The onset is timed by voice
+    activity: offset 0.  A word is timed when the recogniser shows it, later than
+    it was spoken, and a quick next word's look can then be nearer: its offset
+    starts at the recognition delay measured without labels (speech onset to the
+    first recognised word) and moves to the mode of the target's head lags under
+    the current pairing, a few times (training data only)."""
+    delays = np.zeros(len(EVENT_TYPES))
+    start = recognition_delay(parts)
+    for e, name in enumerate(EVENT_TYPES):
+        if name == "onset":
+            continue
+        d = start
+        for _ in range(PAIRING_REFINEMENTS):
+            h = []
+            for p, f in zip(parts, feats):
+                sel = np.flatnonzero(f.etype == e)
+                if sel.size and f.C is not None:
+                    X = pair_at(f, sel, d)
+                    h.append(X[np.arange(len(sel)), p.target[f.request[sel]], 0])
+            h = np.concatenate(h) if h else np.zeros(0)
+            h = h[np.isfinite(h)]
+            if len(h) < 10:
+                break
+            d = _mode(h)
+        delays[e] = d
+    return delays
+
+
+def pair_at(f: TimingFeatures, sel: np.ndarray, delay: float) -> np.ndarray:
+    from fusion.temporal.features import pair_candidates
+
+    return pair_candidates(f.C[sel], np.full(len(sel), delay))
+
+
+def training_samples(parts, feats, delays=None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Intentional and accidental lag vectors per event type from labelled requests."""
     out = {}
     for e, name in enumerate(EVENT_TYPES):
@@ -49,7 +99,7 @@ def training_samples(parts, feats) -> dict[str, tuple[np.ndarray, np.ndarray]]:
             if not sel.size:
                 continue
             tgt = p.target[f.request[sel]]
-            X = f.X[sel]  # (E, N, 3)
+            X = f.paired(delays, sel)  # (E, N, 3)
             inten.append(X[np.arange(len(sel)), tgt])
             mask = np.ones(X.shape[:2], bool)
             mask[np.arange(len(sel)), tgt] = False
@@ -79,13 +129,14 @@ class TPModel:
         if len(train) != len(feats):
             raise ValueError("TPModel.fit: one TimingFeatures per training participant is needed")
         self.bf_ = BFModel(self.config).fit(train)
+        self.delays_ = learn_pairing_delays(train, feats)
         rng = np.random.default_rng(self.random_state)
         self.gmms_: dict[str, TemporalGMM] = {}
         self.background_: dict[str, TemporalGMM] = {}
         self.n_samples_: dict[str, tuple[int, int]] = {}
         self.dims_: dict[str, np.ndarray] = {}
         self.observed_counts_: dict[str, list[int]] = {}
-        for name, (xi, xa) in training_samples(train, feats).items():
+        for name, (xi, xa) in training_samples(train, feats, self.delays_).items():
             self.n_samples_[name] = (len(xi), len(xa))
             dims = np.flatnonzero((np.isfinite(xi).sum(axis=0) >= MIN_DIM_OBSERVATIONS)
                                   & (np.isfinite(xa).sum(axis=0) >= MIN_DIM_OBSERVATIONS))
@@ -114,6 +165,9 @@ class TPModel:
     def _gmm(self) -> TemporalGMM:
         return TemporalGMM(self.n_components_range, random_state=self.random_state, tol=self.tol,
                            max_iter=self.max_iter)
+
+    def _delays(self):
+        return getattr(self, "delays_", None)
 
     @property
     def config_(self) -> FilterConfig:
@@ -147,7 +201,7 @@ class TPModel:
                     continue
                 sel = np.flatnonzero(feat.etype == e)
                 if sel.size:
-                    np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.X[sel]))
+                    np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.paired(self._delays(), sel)))
             return disc
         from fusion.temporal.map_adapt import MapAdapter
 
@@ -161,7 +215,8 @@ class TPModel:
                     continue
                 sel = sel_r[feat.etype[sel_r] == e]
                 if sel.size:
-                    np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.X[sel], current[name]))
+                    np.add.at(disc, feat.row[sel],
+                              self.event_loglik(name, feat.paired(self._delays(), sel), current[name]))
             if history is not None:
                 history.append(dict(current))
             # The request is resolved: its target is known, learn from its intentional lags.
@@ -172,7 +227,7 @@ class TPModel:
                 sel = sel_r[feat.etype[sel_r] == e]
                 if not sel.size:
                     continue
-                x = feat.X[sel, part.target[r]][:, self.dims_[name]]
+                x = feat.paired(self._delays(), sel)[:, part.target[r]][:, self.dims_[name]]
                 x = x[np.isfinite(x).any(axis=1)]
                 if len(x):
                     adapters[name].accumulate(x)
