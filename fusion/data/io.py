@@ -365,21 +365,11 @@ def read_meta(folder: Path, problems: Problems) -> dict | None:
     if not path.exists():
         problems.add(file, 0, "-", "required file missing")
         return None
-    if not path.is_file():
-        problems.add(file, 0, "-", "not a regular file")
+    text = _read_text(path, problems)  # regular file, readable, UTF-8, one BOM tolerated
+    if text is None:
         return None
     try:
-        data = path.read_bytes()
-    except OSError as e:
-        problems.add(file, 0, "-", f"cannot read: {e.strerror or e}")
-        return None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        problems.add(file, data.count(b"\n", 0, e.start) + 1, "-", f"not valid UTF-8 ({e.reason})")
-        return None
-    try:
-        meta = json.loads(text.lstrip("\ufeff"))
+        meta = json.loads(text)
     except json.JSONDecodeError as e:
         problems.add(file, e.lineno, "-", f"not valid JSON: {e.msg} (column {e.colno})")
         return None
