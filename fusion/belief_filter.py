@@ -103,20 +103,13 @@ class BeliefFilter:
         return self.belief
 
     def _speech(self, text: str) -> np.ndarray:
-        disc = np.zeros(len(self.object_ids_))
         if text == self._text:
-            return disc
+            return np.zeros(len(self.object_ids_))
         self._text = text
         now = self.classifier_.attribute_tokens(text)
-        w = self.config.speech_weight
-        for sign, tokens in ((1.0, now - self._scored), (-1.0, self._scored - now)):
-            for (kind, word), count in tokens.items():
-                lp = self.tables_[kind].get(word)
-                if lp is None:
-                    lp = self.model.unigram_.log_prob(kind, word, self.attributes_[kind])
-                disc += sign * count * w * lp
+        disc = self.model.word_loglik(self.tables_, self.attributes_, now - self._scored, self._scored - now,
+                                      self.config.speech_weight)
         self._scored = now
-        disc[np.isnan(disc)] = -np.inf
         return disc
 
     def exclude(self, object_id: str) -> np.ndarray:

@@ -64,23 +64,30 @@ class BFModel:
         cont[1:] = ll[:-1] * w[1:, None]  # dt is 0 at request starts, so nothing leaks across
         return cont
 
-    def speech_evidence(self, part: ParticipantRequests) -> np.ndarray:
-        """disc[k]: sum of log p(w | x) over attribute words new at row k, minus
-        those retracted by a revised hypothesis."""
-        n, N = len(part.t), part.n_objects
-        disc = np.zeros((n, N))
-        tables = {k: self.unigram_.table(k, part.attributes[k]) for k in part.attributes}
-        w = self.config.speech_weight
-        for k in range(n):
-            for sign, tokens in ((1.0, part.added[k]), (-1.0, part.removed[k])):
-                for (kind, word), count in tokens.items():
-                    lp = tables[kind].get(word)
-                    if lp is None:
-                        lp = self.unigram_.log_prob(kind, word, part.attributes[kind])
-                    disc[k] += sign * count * w * lp
+    def word_loglik(self, tables: dict, attributes: dict, added, removed, weight: float) -> np.ndarray:
+        """(N,) evidence of one hypothesis change: sum of log p(w | x) over the
+        attribute tokens added, minus those a revision retracted (``tables``: the
+        scene's :meth:`UnigramModel.table` per kind)."""
+        out = np.zeros(len(next(iter(attributes.values()))))
+        for sign, tokens in ((1.0, added), (-1.0, removed)):
+            for (kind, word), count in tokens.items():
+                lp = tables[kind].get(word)
+                if lp is None:
+                    lp = self.unigram_.log_prob(kind, word, attributes[kind])
+                out += sign * count * weight * lp
         # A retraction of a word that had probability 0 would be -(-inf): treat the
         # pair as never having happened (the object stays excluded by the add).
-        disc[np.isnan(disc)] = -np.inf
+        out[np.isnan(out)] = -np.inf
+        return out
+
+    def speech_evidence(self, part: ParticipantRequests) -> np.ndarray:
+        """disc[k]: :meth:`word_loglik` of the hypothesis change at row k."""
+        disc = np.zeros((len(part.t), part.n_objects))
+        tables = {k: self.unigram_.table(k, part.attributes[k]) for k in part.attributes}
+        w = self.config.speech_weight
+        for k in range(len(part.t)):
+            if part.added[k] or part.removed[k]:
+                disc[k] = self.word_loglik(tables, part.attributes, part.added[k], part.removed[k], w)
         return disc
 
     def batch(self, parts: list[ParticipantRequests], extra_disc: list[np.ndarray] | None = None) -> ReplayBatch:

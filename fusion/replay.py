@@ -16,7 +16,7 @@ protocol, so one replay serves both.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -62,37 +62,6 @@ class ReplayBatch:
         out = ReplayBatch(**{k: getattr(self, k) for k in self.__dataclass_fields__})
         out.disc = self.disc + extra
         return out
-
-
-@dataclass
-class Attempts:
-    """Every guess made, in order: request index, time, object slot, belief,
-    voluntary or forced, right or wrong."""
-
-    request: list = field(default_factory=list)
-    t: list = field(default_factory=list)
-    slot: list = field(default_factory=list)
-    belief: list = field(default_factory=list)
-    voluntary: list = field(default_factory=list)
-    correct: list = field(default_factory=list)
-
-    def add(self, r, t, slot, belief, voluntary, correct):
-        self.request.append(int(r))
-        self.t.append(float(t))
-        self.slot.append(int(slot))
-        self.belief.append(float(belief))
-        self.voluntary.append(bool(voluntary))
-        self.correct.append(bool(correct))
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {
-            "request": np.asarray(self.request, dtype=np.int64),
-            "t": np.asarray(self.t, dtype=float),
-            "slot": np.asarray(self.slot, dtype=np.int64),
-            "belief": np.asarray(self.belief, dtype=float),
-            "voluntary": np.asarray(self.voluntary, dtype=bool),
-            "correct": np.asarray(self.correct, dtype=bool),
-        }
 
 
 @dataclass

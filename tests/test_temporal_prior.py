@@ -65,6 +65,7 @@ def _tp_with(g, q):
     tp.gmms_ = {"onset": g}
     tp.background_ = {"onset": q}
     tp.dims_ = {"onset": np.array([0, 1, 2])}
+    tp.delays_ = np.zeros(3)  # pair at the nearest onset (hand-built features carry no candidates)
     return tp
 
 

@@ -29,7 +29,7 @@ class LiveTemporalScorer:
         self.adapt = adapt
         xy = np.array([[float(o["x"]), float(o["y"])] for o in self.objects])
         cfg = model.config
-        self.tracker = LiveTimingTracker(xy, cfg.tp_window_s, cfg.tp_after_s, delays=getattr(model, "delays_", None))
+        self.tracker = LiveTimingTracker(xy, cfg.tp_window_s, cfg.tp_after_s, delays=model.delays_)
         attrs = {k: [o[k] for o in self.objects] for k in ATTRIBUTE_KINDS}
         self.classifier = KeywordClassifier.for_scene(*(attrs[k] for k in ATTRIBUTE_KINDS))
         self.current = dict(model.gmms_)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fusion.config import FilterConfig
-from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, recognition_delay, speech_events  # noqa: F401
+from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, speech_events
 from fusion.temporal.prior import TPModel
 
 MODALITY_WORDS = {"head": "head fixation", "left": "left-hand pointing", "right": "right-hand pointing"}

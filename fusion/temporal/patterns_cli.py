@@ -21,8 +21,8 @@ def add_arguments(p):
 def run(args) -> int:
     from fusion.data.io import read_dataset_for_command
     from fusion.evaluation.folds import prepare
-    from fusion.temporal.patterns import (describe_patterns, person_report, plot_timeline, population_priors,
-                                          recognition_delay)
+    from fusion.temporal.features import recognition_delay
+    from fusion.temporal.patterns import describe_patterns, person_report, plot_timeline, population_priors
 
     ds = read_dataset_for_command(args.dataset, "patterns")
     if ds is None:

@@ -25,7 +25,7 @@ import numpy as np
 from fusion.config import FilterConfig
 from fusion.model import BFModel
 from fusion.prepare import ParticipantRequests
-from fusion.temporal.features import EVENT_TYPES, TimingFeatures, recognition_delay
+from fusion.temporal.features import EVENT_TYPES, TimingFeatures, pair_candidates, recognition_delay
 from fusion.temporal.gmm import TemporalGMM
 
 MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
@@ -72,7 +72,7 @@ def learn_pairing_delays(parts, feats) -> np.ndarray:
             for p, f in zip(parts, feats):
                 sel = np.flatnonzero(f.etype == e)
                 if sel.size and f.C is not None:
-                    X = pair_at(f, sel, d)
+                    X = pair_candidates(f.C[sel], np.full(len(sel), d))
                     h.append(X[np.arange(len(sel)), p.target[f.request[sel]], 0])
             h = np.concatenate(h) if h else np.zeros(0)
             h = h[np.isfinite(h)]
@@ -81,12 +81,6 @@ def learn_pairing_delays(parts, feats) -> np.ndarray:
             d = _mode(h)
         delays[e] = d
     return delays
-
-
-def pair_at(f: TimingFeatures, sel: np.ndarray, delay: float) -> np.ndarray:
-    from fusion.temporal.features import pair_candidates
-
-    return pair_candidates(f.C[sel], np.full(len(sel), delay))
 
 
 def training_samples(parts, feats, delays=None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -166,13 +160,6 @@ class TPModel:
         return TemporalGMM(self.n_components_range, random_state=self.random_state, tol=self.tol,
                            max_iter=self.max_iter)
 
-    def _delays(self):
-        return getattr(self, "delays_", None)
-
-    @property
-    def config_(self) -> FilterConfig:
-        return self.config
-
     def event_loglik(self, name: str, X: np.ndarray, gmm: TemporalGMM | None = None) -> np.ndarray:
         """log g/q for lag vectors X (..., 3); 0 where every entry is missing."""
         g = gmm if gmm is not None else self.gmms_[name]
@@ -201,7 +188,7 @@ class TPModel:
                     continue
                 sel = np.flatnonzero(feat.etype == e)
                 if sel.size:
-                    np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.paired(self._delays(), sel)))
+                    np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.paired(self.delays_, sel)))
             return disc
         from fusion.temporal.map_adapt import MapAdapter
 
@@ -216,7 +203,7 @@ class TPModel:
                 sel = sel_r[feat.etype[sel_r] == e]
                 if sel.size:
                     np.add.at(disc, feat.row[sel],
-                              self.event_loglik(name, feat.paired(self._delays(), sel), current[name]))
+                              self.event_loglik(name, feat.paired(self.delays_, sel), current[name]))
             if history is not None:
                 history.append(dict(current))
             # The request is resolved: its target is known, learn from its intentional lags.
@@ -227,7 +214,7 @@ class TPModel:
                 sel = sel_r[feat.etype[sel_r] == e]
                 if not sel.size:
                     continue
-                x = feat.paired(self._delays(), sel)[:, part.target[r]][:, self.dims_[name]]
+                x = feat.paired(self.delays_, sel)[:, part.target[r]][:, self.dims_[name]]
                 x = x[np.isfinite(x).any(axis=1)]
                 if len(x):
                     adapters[name].accumulate(x)
