@@ -338,7 +338,7 @@ def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path):
     from fusion.evaluation.folds import fold_batches, prepare
     from fusion.temporal.prior import TemporalPriorWarning
 
-    ds, _ = simulate(SimulationConfig(participants=4, requests=4), seed=2)
+    ds, _ = simulate(SimulationConfig(participants=4, requests=6), seed=2)
     pid = ds.participants[0]
     with warnings.catch_warnings():
         # Four small participants leave one event type without a prior (reported, not scored) in both paths.

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fusion.data.io import read_dataset, write_dataset
-from fusion.simulator.config import SimulationConfig
+from fusion.simulator.config import SamplingConfig, SceneConfig, SimulationConfig, SpeechConfig
 from fusion.simulator.scene import make_scene
 from fusion.simulator.simulate import TRUTH_FILE, simulate, simulate_to, truth_json
 from robot_assets import catalog
@@ -107,16 +107,21 @@ def test_intended_events_are_on_the_target_in_the_signals():
     ds, truth = simulate(small(participants=3, requests=5, sampling=60), seed=11)
     objects = {(p, o): (x, y, z) for p, o, x, y, z in zip(*(ds.objects[c] for c in
                                                           ("participant_id", "object_id", "x", "y", "z")))}
-    head_err, hand_err, n_point = [], [], 0
+    head_err, hand_err, n_point, n_preview = [], [], 0, 0
     for k in range(len(ds.requests)):
         pid, rid = ds.requests.participant_id[k], int(ds.requests.request_id[k])
         rows = ds.request_rows(k)
         person = truth["participants"][pid]["person"]
         req = truth["participants"][pid]["requests"][rid]
         target = np.array(objects[(pid, req["target_id"])])
+        right_guess = [r["guess_time"] for r in req["rounds"] if r["correct"]]
         for e in req["events"]:
             if not e["intended"]:
-                assert e["object_id"] != req["target_id"]  # distractors are never on the target
+                if e["role"] == "preview":  # watching the robot preview the right guess: the target, after it
+                    assert e["object_id"] == req["target_id"] and e["onset"] >= right_guess[0]
+                    n_preview += 1
+                else:
+                    assert e["object_id"] != req["target_id"]  # other distractors are never on the target
                 continue
             assert e["object_id"] == req["target_id"]
             t = rows["t"]
@@ -139,7 +144,7 @@ def test_intended_events_are_on_the_target_in_the_signals():
                 hand_err += list(np.hypot(*(_undistort(person["hand_bias"][side], person["hand_gain"][side], hit)
                                             - target[:2]).T))
                 n_point += 1
-    assert len(head_err) > 200 and n_point > 0
+    assert len(head_err) > 200 and n_point > 0 and n_preview > 0
     # angular noise and drift of ~0.01-0.02 rad at ~0.8 m: a few centimetres; the
     # nearest other block is >= 0.1 m away
     assert np.median(head_err) < 0.04
@@ -192,6 +197,22 @@ def test_no_timing_link_keeps_events_but_breaks_the_lag():
     # linked: P1 lag within jitter of the person's lag; unlinked: spread over seconds
     assert np.median(np.abs(lag_l)) < 0.2
     assert np.median(np.abs(lag_u)) > 2.0
+    # the looks at the target during the right guess's preview (just before "yes
+    # that is it") follow the guess when linked, and are spread over the request when not
+    def preview_onsets(truth):
+        early, n = 0, 0
+        for p in truth["participants"].values():
+            for r in p["requests"]:
+                shown = min(x["guess_time"] for x in r["rounds"] if x["correct"])
+                ev = [e for e in r["events"] if e["role"] == "preview"]
+                assert all(e["object_id"] == r["target_id"] for e in ev)
+                early += sum(e["onset"] < shown for e in ev)
+                n += len(ev)
+        return early, n
+    early_l, n_l = preview_onsets(linked)
+    early_u, n_u = preview_onsets(unlinked)
+    assert n_l > 10 and early_l == 0
+    assert n_u > 10 and early_u > n_u / 4
 
 
 def test_calibration_to_the_paper_recording():
@@ -375,3 +396,16 @@ def test_flagged_onsets_are_rising_edges_of_the_event_rows(pattern_run):
                 edges += rows[flag][i] == 1 and rows[flag][i - 1] == 0
     # a spurious flag just before an onset can hide an edge, rarely
     assert checked > 100 and edges >= 0.97 * checked
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(participants=0), "participants must be >= 1"),
+    (dict(sampling="fast"), "sampling must be"),
+    (dict(sampling=True), "sampling must be"),
+    (dict(output=SamplingConfig(event_triggers=("hypothesis", "blink"))), "unknown event triggers"),
+    (dict(scene=SceneConfig(copies=1)), "twin"),
+    (dict(speech=SpeechConfig(first_attribute_scale=1.5)), "first_attribute_scale"),
+])
+def test_config_rejects_bad_values_with_their_name(change, message):
+    with pytest.raises(ValueError, match=message):
+        SimulationConfig(**change)

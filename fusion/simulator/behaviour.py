@@ -32,7 +32,8 @@ class Event:
     object_id: str
     aim: tuple[float, float, float]  # intended point (before the person's distortion)
     intended: bool
-    role: str  # "intended", or the distractor's reason: twin, same_colour, robot, previous, guess, other, accidental
+    role: str  # "intended", or the distractor's reason: twin, same_colour, robot, previous, guess, preview, other,
+    # accidental
     links: list = field(default_factory=list)  # pattern instances this event serves: dicts
 
 
@@ -330,17 +331,20 @@ def _place_uniform(rng, events: list[Event], end: float, gap: float, start: floa
     events[:] = placed
 
 
-def _fill_head(rng, person, scene, target, prev_target, intended: list[Event], sw, cfg) -> list[Event]:
-    """Distractor fixations in the time the intended ones leave free."""
+def _fill_head(rng, person, scene, target, prev_target, intended: list[Event], sw, cfg, nolink=None) -> list[Event]:
+    """Distractor fixations in the time the intended ones leave free.  ``nolink``
+    (the null check's generator) unties the preview's looks at the target from
+    the confirmation that follows them."""
     hc = cfg.head
     end = sw["end"]
     weights = dict(hc.distractor_weights)
-    guess_windows = []  # (start, stop, object index) while a wrong guess is displayed
+    guess_windows = []  # (start, stop, object index, role) while a guess is displayed
     wt, wid = sw["wizard_times"], sw["wizard_ids"]
     for k in range(len(wt)):
-        if wid[k] and wid[k] != scene.ids[target]:
+        if wid[k]:
             stop = wt[k + 1] if k + 1 < len(wt) else end
-            guess_windows.append((wt[k], stop, scene.index[wid[k]]))
+            role = "guess" if wid[k] != scene.ids[target] else "preview"  # a right guess is the robot's preview
+            guess_windows.append((wt[k], stop, scene.index[wid[k]], role))
     pools = {"twin": scene.twins(target), "same_colour": scene.same_colour(target),
              "other": [j for j in scene.others(target) if j != prev_target]}
     if prev_target is not None and prev_target != target:
@@ -359,17 +363,27 @@ def _fill_head(rng, person, scene, target, prev_target, intended: list[Event], s
             d = _duration(rng, cfg, person)
             if t + d + hc.gap_min > b:
                 break
-            guess = next((g for s, e, g in guess_windows if s <= t < e), None)
+            shown = next(((g, gr) for s, e, g, gr in guess_windows if s <= t < e), (None, ""))
             w = {k: v for k, v in weights.items()
-                 if (k in pools and pools[k]) or (k == "robot") or (k == "guess" and guess is not None)}
+                 if (k in pools and pools[k]) or (k == "robot") or (k == shown[1])}
             role = _choose_weighted(rng, w)
             if role == "robot":
                 kind, oid, aim = "robot", "", tuple(hc.robot_point)
             else:
-                j = guess if role == "guess" else _pick(rng, pools[role])
+                j = shown[0] if role in ("guess", "preview") else _pick(rng, pools[role])
                 kind, oid, aim = "object", scene.ids[j], tuple(float(v) for v in scene.xyz[j])
             events.append(Event("head", _r(t), _r(t + d), kind, oid, aim, False, role))
             t += d + float(max(hc.gap_min, _lognormal(rng, hc.gap_median, hc.gap_sigma)))
+    if nolink is not None and events:
+        # Null check: a look at the target during the preview, just before "yes
+        # that is it", is a speech-locked look too.  Each one swaps what it looks
+        # at with a distractor fixation drawn uniformly from the request; the
+        # timings, and how often and how long the target is looked at, stay.
+        for i in [k for k, e in enumerate(events) if e.role == "preview"]:
+            j = int(nolink.integers(len(events)))
+            a, b = events[i], events[j]
+            a.kind, a.object_id, a.aim, a.role, b.kind, b.object_id, b.aim, b.role = (
+                b.kind, b.object_id, b.aim, b.role, a.kind, a.object_id, a.aim, a.role)
     allev = sorted(intended + events, key=lambda e: e.onset)
     return allev
 
@@ -491,7 +505,8 @@ def simulate_request(seed: np.random.SeedSequence, person: Person, objects: list
     sw = _speech_and_wizard(streams, person, scene, target, cfg)
     instances, head_int, point_int = _intended(streams, person, scene, target, sw, cfg)
     rh = streams["head"]
-    head = _fill_head(rh, person, scene, target, prev, head_int, sw, cfg)
+    nolink = None if cfg.timing_link else streams["nolink"]
+    head = _fill_head(rh, person, scene, target, prev, head_int, sw, cfg, nolink)
     head_flags, head_flagged = _head_flags(rh, head, cfg)
     rp = streams["hands"]
     pointing = _accidental(rp, person, scene, target, sw, point_int, cfg)

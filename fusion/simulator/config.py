@@ -84,10 +84,11 @@ class HeadConfig:
     gap_min: float = 0.12  # shortest head movement between two fixations
     refixation_gap: tuple[float, float] = (0.1, 0.2)  # re-fixating the target: the ongoing fixation ends this early
     # where distractor fixations go (normalised weights); 'guess' only while a
-    # wrong guess is displayed, 'previous' only from the second request on
+    # wrong guess is displayed, 'preview' (the target) only while a right guess's
+    # preview is shown (3.0: 78% of those fixations), 'previous' from the second request on
     distractor_weights: tuple[tuple[str, float], ...] = (
         ("twin", 0.15), ("same_colour", 0.22), ("robot", 0.12), ("previous", 0.08),
-        ("guess", 0.16), ("other", 0.27),
+        ("guess", 0.16), ("other", 0.27), ("preview", 3.0),
     )
     robot_point: tuple[float, float, float] = (0.6, 0.0, 0.4)  # a glance at the robot, in the air
     initial_aim: tuple[float, float, float] = (-0.05, 0.0, 0.0)  # where the head points before its first fixation
@@ -148,6 +149,7 @@ class SpeechConfig:
     latency: tuple[float, float] = (0.3, 0.8)  # recogniser latency after the word ends, uniform
     p_canonical: float = 0.7  # an attribute is said in its catalogue word, else a synonym (fusion.vocabulary)
     p_deictic_same_phrase: float = 0.5  # "the red block this one" without a pause, else a separate phrase
+    first_attribute_scale: float = 0.3  # P(mention) of each attribute in a request's first utterance is scaled by this
     clarification_attribute_boost: float = 1.6  # P(mention) becomes 1 - (1 - p) ** boost in clarifications
     clarification_deictic_boost: float = 1.3  # P(deictic) is multiplied by this in clarifications
     p_substitute: float = 0.07  # a word is shown as a sound-alike (speech.CONFUSIONS) or a function word
@@ -157,14 +159,14 @@ class SpeechConfig:
 
 @dataclass(frozen=True)
 class WizardConfig:
-    deliberation_median: float = 6.0  # wizard guesses this long after the utterance's last hypothesis
+    deliberation_median: float = 8.5  # wizard guesses this long after the utterance's last hypothesis
     deliberation_sigma: float = 0.45  # (log)
     preview_median: float = 7.5  # a correct guess is confirmed after the robot's preview motion
     preview_sigma: float = 0.25  # (log)
     reject_median: float = 2.8  # a wrong guess is rejected this long after it appears
     reject_sigma: float = 0.35  # (log)
     end_delay: tuple[float, float] = (0.2, 0.6)  # request ends after "yes" is recognised
-    p_base: float = 0.15  # P(correct guess) from speech and head alone
+    p_base: float = 0.3  # P(correct guess) from speech and head alone
     p_per_attribute: float = 0.05  # per attribute mentioned in the round
     p_pointed: float = 0.25  # the person pointed at the target in this round
     p_per_round: float = 0.08  # clarifications help
@@ -230,6 +232,8 @@ class SimulationConfig:
         unknown = set(self.output.event_triggers) - set(EVENT_TRIGGERS)
         if unknown:
             problems.append(f"unknown event triggers {sorted(unknown)}; choose from {EVENT_TRIGGERS}")
+        if not 0.0 <= self.speech.first_attribute_scale <= 1.0:
+            problems.append(f"speech.first_attribute_scale must be in [0, 1], got {self.speech.first_attribute_scale!r}")
         if self.scene.copies < 2:
             problems.append("scene.copies must be >= 2: every block needs a twin")
         if problems:

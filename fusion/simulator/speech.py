@@ -59,11 +59,12 @@ def _spell(rng, value: str, p_canonical: float) -> str:
     return options[1 + int(rng.integers(len(options) - 1))]
 
 
-def _noun_phrase(rng, person: Person, target: dict, boost: float, cfg: SpeechConfig) -> tuple[list[str], set[int]]:
+def _noun_phrase(rng, person: Person, target: dict, boost: float, scale: float,
+                 cfg: SpeechConfig) -> tuple[list[str], set[int]]:
     """'the small red cylinder' / 'the round yellow one' / 'the block'; returns
     words and the indices of words that describe the target."""
     def mention(p):
-        return rng.random() < 1.0 - (1.0 - p) ** boost
+        return rng.random() < 1.0 - (1.0 - scale * p) ** boost
 
     words, about = ["the"], set()
     if mention(person.p_size):
@@ -97,7 +98,8 @@ def describe(rng: np.random.Generator, person: Person, target: dict, clarificati
     about: set[tuple[int, int]] = set()
     if clarification:
         phrases.append(REJECTIONS[int(rng.integers(len(REJECTIONS)))].split())
-    np_words, np_about = _noun_phrase(rng, person, target, boost, cfg)
+    scale = 1.0 if clarification else cfg.first_attribute_scale
+    np_words, np_about = _noun_phrase(rng, person, target, boost, scale, cfg)
     use_deictic = rng.random() < min(1.0, person.p_deictic * (cfg.clarification_deictic_boost if clarification else 1.0))
     has_attr = bool(np_about)
     first: list[str] = []

@@ -29,8 +29,14 @@ MODALITY_WORDS = {"head": "head fixation", "left": "left-hand pointing", "right"
 EVENT_WORDS = {"onset": "speech onset", "deictic": "a deictic word", "attribute": "an attribute word"}
 
 
+# EM starts per mixture.  The description is fitted once, on everyone, so it can
+# afford several; one start can stop in a poor optimum, BIC then picks too few
+# components and a pattern's mode moves by a tenth of a second.
+PATTERN_N_INIT = 5
+
+
 def population_priors(prepared, config: FilterConfig = FilterConfig()) -> TPModel:
-    return TPModel(config).fit(prepared.parts, prepared.feats)
+    return TPModel(config, n_init=PATTERN_N_INIT).fit(prepared.parts, prepared.feats)
 
 
 @dataclass(frozen=True)

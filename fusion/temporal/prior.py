@@ -110,7 +110,7 @@ class TPModel:
     """BF plus the temporal prior; ``adapt=True`` at evidence time gives BF+TP+OA."""
 
     def __init__(self, config: FilterConfig = FilterConfig(), n_components_range=(1, 2, 3), random_state: int = 0,
-                 tol: float = 1e-3, max_iter: int = 100):
+                 tol: float = 1e-3, max_iter: int = 100, n_init: int = 1):
         # EM stops as scikit-learn's GaussianMixture does by default (tol 1e-3 on the
         # mean log-likelihood, at most 100 iterations): a fold fits 18 mixtures.
         self.config = config
@@ -118,6 +118,7 @@ class TPModel:
         self.random_state = random_state
         self.tol = tol
         self.max_iter = max_iter
+        self.n_init = n_init
 
     def fit(self, train: list[ParticipantRequests], feats: list[TimingFeatures]) -> "TPModel":
         if len(train) != len(feats):
@@ -158,7 +159,7 @@ class TPModel:
 
     def _gmm(self) -> TemporalGMM:
         return TemporalGMM(self.n_components_range, random_state=self.random_state, tol=self.tol,
-                           max_iter=self.max_iter)
+                           max_iter=self.max_iter, n_init=self.n_init)
 
     def event_loglik(self, name: str, X: np.ndarray, gmm: TemporalGMM | None = None) -> np.ndarray:
         """log g/q for lag vectors X (..., 3); 0 where every entry is missing."""
