@@ -82,31 +82,11 @@ class PickCost:
 
 # ----------------------------------------------------------------------------- pick costs
 
-def execution_time_s(world, plan, *, seed: int = 0, config=None) -> float:
-    """The simulated time :func:`planner.execute` takes for ``plan``, without physics:
-    the same trajectories and holds, each rounded up to whole physics steps.
-    NaN if the carry to the handover zone cannot be planned."""
-    from planner import ExecuteConfig, PlanningError
-    from planner.execute import _carry_motions  # the carry execute() plans before its physics
-    from planner.world import TIME_STEP
-
-    cfg = config or ExecuteConfig()
-    world.sync_checker()
-    try:
-        carry, descend, ascend, _ = _carry_motions(world, plan, cfg, seed)
-    except PlanningError:
-        return math.nan
-    steps = lambda s: math.ceil(s / TIME_STEP)  # noqa: E731
-    follow = [plan.trajectory.duration, plan.retreat.duration, carry.duration, descend.duration, ascend.duration]
-    hold = [cfg.settle_time, cfg.close_time, cfg.settle_time, cfg.release_time, cfg.settle_time]
-    return (sum(steps(d) for d in follow) + sum(steps(h) for h in hold)) * TIME_STEP
-
-
 def scene_costs(objects, config: RobotCostConfig = RobotCostConfig(), execution_of=None) -> dict[str, PickCost]:
     """PickCost of every object of one scene (objects.csv rows), each planned from home.
     ``execution_of``: the object ids whose execution time is computed (default: all;
     the others get NaN, e.g. objects that are never a target)."""
-    from planner import PlanningError, World, plan_pick
+    from planner import PlanningError, World, execution_time_s, plan_pick
 
     out = {}
     with World(list(objects)) as world:

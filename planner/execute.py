@@ -202,3 +202,21 @@ def execute(world: World, plan: PickPlan, *, seed: int = 0, config: ExecuteConfi
     world.sync_checker()
     return ExecutionResult(reason == "ok", reason, float(lift), (float(pos[0]), float(pos[1])), float(dist),
                            run.t, carry_name, run.track)
+
+
+def execution_time_s(world: World, plan: PickPlan, *, seed: int = 0,
+                     config: ExecuteConfig = ExecuteConfig()) -> float:
+    """The simulated time :func:`execute` takes for ``plan``, without physics: the
+    same trajectories and holds, each rounded up to whole physics steps (so it
+    equals ``ExecutionResult.sim_time_s``).  NaN if the carry to the handover zone
+    cannot be planned."""
+    world.sync_checker()
+    try:
+        carry, descend, ascend, _ = _carry_motions(world, plan, config, seed)
+    except PlanningError:
+        return math.nan
+    steps = lambda s: math.ceil(s / TIME_STEP)  # noqa: E731
+    follow = [plan.trajectory.duration, plan.retreat.duration, carry.duration, descend.duration, ascend.duration]
+    # the holds of execute(), in its order: settle, close, (retreat, carry, descend) settle, release, settle
+    hold = [config.settle_time, config.close_time, config.settle_time, config.release_time, config.settle_time]
+    return (sum(steps(d) for d in follow) + sum(steps(h) for h in hold)) * TIME_STEP
