@@ -16,28 +16,9 @@ import time
 from pathlib import Path
 
 from fusion.config import MODELS
+from fusion.cli_args import positive_arg, seed_arg, threshold_arg
 
 DEFAULT_OUT = Path("renders") / "demo"
-
-
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def _seed(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"the seed must be >= 0, got {v}")
-    return v
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,14 +26,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dataset folder (mrfetch-dataset/1); default: the default simulated data "
                              "(30 participants x 20 requests, seed 0), generated on first use")
     parser.add_argument("--participant", metavar="ID", help="participant id (default: the dataset's first)")
-    parser.add_argument("--requests", type=_positive, default=3, metavar="N",
+    parser.add_argument("--requests", type=positive_arg, default=3, metavar="N",
                         help="the participant's first N requests (default 3)")
     parser.add_argument("--model", choices=MODELS, default="bf+tp+oa", help="fusion model (default bf+tp+oa)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                         help=f"session folder (default {DEFAULT_OUT})")
-    parser.add_argument("--seed", type=_seed, default=0,
+    parser.add_argument("--seed", type=seed_arg, default=0,
                         help="seed of the planner and of the temporal priors' fit (default 0)")
-    parser.add_argument("--threshold", type=float, default=None,
+    parser.add_argument("--threshold", type=threshold_arg, default=None,
                         help="voluntary decision threshold (default: the filter's, 0.85)")
     parser.add_argument("--clip", choices=("first", "all", "none"), default="first",
                         help="clip of the first right pick (default), of every right pick, or none")
@@ -75,8 +56,6 @@ def run(args: argparse.Namespace) -> int:
     from demo import summary
     from demo.session import SessionConfig, fit_filter, run_session, select_requests
 
-    if args.threshold is not None and not 0.0 < args.threshold <= 1.0:
-        return _error(f"--threshold must be in (0, 1], got {args.threshold}")
     dataset = read_dataset_for_command(args.dataset, "demo")
     if dataset is None:
         return 2

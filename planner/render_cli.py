@@ -19,6 +19,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fusion.cli_args import seed_arg
+
 
 @dataclass(frozen=True)
 class Decision:
@@ -76,7 +78,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
     parser.add_argument("--frames", type=int, default=30, help="frames of the clip (0: no clip)")
     parser.add_argument("--renderer", default="tiny", choices=("tiny", "egl", "auto"))
-    parser.add_argument("--seed", type=int, default=0, help="planner seed")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="planner seed")
 
 
 def _find_request(dataset, pid: str, rid: int) -> int:

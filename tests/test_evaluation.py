@@ -349,6 +349,22 @@ def test_cli_bad_models_exit_2(folder, capsys):
     assert "unknown model(s) 'bf+xx'" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "--threshold", "0"], "the threshold must be in (0, 1]"),
+    (["evaluate", "--seed", "-1"], "the seed must be >= 0"),
+    (["demo", "--threshold", "1.5"], "the threshold must be in (0, 1]"),
+    (["demo", "--seed", "x"], "expected a non-negative integer"),
+    (["demo", "--requests", "0"], "expected a positive integer"),
+    (["simulate", "out", "--seed", "-2"], "the seed must be >= 0"),
+    (["render", "d", "--participant", "p", "--request", "0", "--seed", "-1"], "the seed must be >= 0"),
+])
+def test_cli_threshold_and_seed_are_checked_alike_by_every_command(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
 def test_cli_dataset_error_exit_2(folder, tmp_path, capsys):
     bad = tmp_path / "bad"
     shutil.copytree(folder, bad)

@@ -11,6 +11,7 @@ import warnings
 from dataclasses import asdict
 from pathlib import Path
 
+from fusion.cli_args import seed_arg, threshold_arg
 from fusion.config import MODELS, FilterConfig
 from fusion.evaluation.runner import BACKENDS, LOCAL_SCHEDULER
 
@@ -26,16 +27,6 @@ def models_arg(text: str) -> tuple[str, ...]:
     if len(set(models)) != len(models):
         raise argparse.ArgumentTypeError(f"a model is listed twice in {text!r}")
     return tuple(m for m in MODELS if m in models)  # the paper's order
-
-
-def threshold_arg(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
-    if not 0.0 < v <= 1.0:
-        raise argparse.ArgumentTypeError(f"the threshold must be in (0, 1], got {text!r}")
-    return v
 
 
 def jobs_arg(text: str) -> int:
@@ -64,7 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", metavar="ADDRESS",
                         help=f"dask scheduler address, e.g. tcp://host:8786, or {LOCAL_SCHEDULER!r} to start a "
                              "LocalCluster of --jobs workers")
-    parser.add_argument("--seed", type=int, default=0, help="random_state of the GMM fits (default 0)")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="random_state of the GMM fits (default 0)")
     parser.add_argument("--json", metavar="OUT", type=Path, help="also write the results as JSON to OUT")
     parser.add_argument("--markdown", metavar="OUT", type=Path, help="also write the tables as Markdown to OUT")
     parser.add_argument("--sweep", action="store_true",
@@ -112,8 +103,6 @@ def _run(args: argparse.Namespace) -> int:
         return _error(f"--backend dask needs --scheduler ADDRESS (or --scheduler {LOCAL_SCHEDULER})")
     if args.scheduler and args.backend != "dask":
         return _error("--scheduler is only used with --backend dask")
-    if args.seed < 0:
-        return _error(f"--seed must be >= 0, got {args.seed}")
     thresholds = [args.threshold]
     if args.sweep:
         from fusion.evaluation.sweep import sweep_thresholds

@@ -5,6 +5,7 @@ import argparse
 import sys
 import time
 
+from fusion.cli_args import seed_arg
 from fusion.simulator.config import SAMPLING_EVENT, SceneConfig, SimulationConfig
 
 
@@ -25,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("out", metavar="OUT", help="dataset folder to write (created if needed)")
     parser.add_argument("--participants", type=int, default=30, help="number of participants (default 30)")
     parser.add_argument("--requests", type=int, default=20, help="requests per participant (default 20)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0); same seed, same bytes")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="random seed (default 0); same seed, same bytes")
     parser.add_argument("--sampling", type=sampling_arg, default=SAMPLING_EVENT,
                         help="'event' (a row per speech-hypothesis update and sensor change, default) or a rate in Hz")
     parser.add_argument("--no-timing-link", dest="timing_link", action="store_false",
@@ -43,8 +44,6 @@ def run(args: argparse.Namespace) -> int:
         cfg = SimulationConfig(participants=args.participants, requests=args.requests, sampling=args.sampling,
                                timing_link=args.timing_link, calibration=args.calibration,
                                scene=SceneConfig(n_objects=args.objects))
-        if args.seed < 0:
-            raise ValueError(f"--seed must be >= 0, got {args.seed}")
         if args.objects % cfg.scene.copies or not 2 <= args.objects <= 16:
             raise ValueError(f"--objects must be an even number from 2 to 16, got {args.objects}")
     except ValueError as exc:
