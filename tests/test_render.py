@@ -412,7 +412,7 @@ def test_render_command_writes_the_first_wizard_decision(tmp_path, capsys):
     from fusion.data.io import read_dataset, write_dataset
     from fusion.simulator.config import SimulationConfig
     from fusion.simulator.simulate import simulate
-    from planner import render_cli
+    from demo.cli import render as render_cli
 
     dataset, _ = simulate(SimulationConfig(participants=1, requests=1, calibration=False), seed=0)
     folder = write_dataset(dataset, tmp_path / "ds")

@@ -444,23 +444,6 @@ def read_dataset(folder) -> Dataset:
     return dataset
 
 
-def read_dataset_for_command(folder, command: str) -> Dataset | None:
-    """For the ``mrfetch`` commands: the dataset at ``folder`` (the default
-    simulated dataset when ``folder`` is None), or None after printing every
-    problem to stderr as ``mrfetch COMMAND: FOLDER is not a valid dataset:`` and
-    one indented ``FILE:LINE: COLUMN: message`` line each (the caller exits 2)."""
-    if folder is None:
-        from fusion.default_data import default_dataset
-
-        folder = default_dataset("event")
-    dataset, problems = inspect_dataset(folder)
-    if dataset is None:
-        print(f"mrfetch {command}: {folder} is not a valid dataset:", file=sys.stderr)
-        for line in problems:
-            print(f"  {line}", file=sys.stderr)
-    return dataset
-
-
 # ----------------------------------------------------------------------------- writing
 
 def _quote(value: str) -> str:

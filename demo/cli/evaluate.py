@@ -11,32 +11,11 @@ import warnings
 from dataclasses import asdict
 from pathlib import Path
 
-from fusion.cli_args import seed_arg, threshold_arg
+from demo.cli.args import jobs_arg, models_arg, seed_arg, threshold_arg
 from fusion.config import MODELS, FilterConfig
 from fusion.evaluation.runner import BACKENDS, LOCAL_SCHEDULER
 
 SWEEP_PNG = "sweep.png"
-
-
-def models_arg(text: str) -> tuple[str, ...]:
-    models = tuple(m.strip() for m in text.split(",") if m.strip())
-    bad = [m for m in models if m not in MODELS]
-    if bad or not models:
-        raise argparse.ArgumentTypeError(
-            f"unknown model(s) {', '.join(map(repr, bad)) or '(none given)'}; choose from {','.join(MODELS)}")
-    if len(set(models)) != len(models):
-        raise argparse.ArgumentTypeError(f"a model is listed twice in {text!r}")
-    return tuple(m for m in MODELS if m in models)  # the paper's order
-
-
-def jobs_arg(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer or -1, got {text!r}") from None
-    if v == 0 or v < -1:
-        raise argparse.ArgumentTypeError(f"--jobs must be a positive integer or -1 (all cores), got {v}")
-    return v
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -93,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fusion.data.io import read_dataset_for_command
+    from demo.cli.args import read_dataset_arg
     from fusion.evaluation.folds import prepare
     from fusion.evaluation.metrics import evaluate_results
     from fusion.evaluation.report import json_text, markdown_report, text_report
@@ -115,7 +94,7 @@ def _run(args: argparse.Namespace) -> int:
     config = FilterConfig(threshold=args.threshold)
     progress = None if not args.quiet else False
 
-    dataset = read_dataset_for_command(args.dataset, "evaluate")
+    dataset = read_dataset_arg(args.dataset, "evaluate")
     if dataset is None:
         return 2
     folder = Path(dataset.source)

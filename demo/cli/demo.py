@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from fusion.config import MODELS
-from fusion.cli_args import positive_arg, seed_arg, threshold_arg
+from demo.cli.args import positive_arg, seed_arg, threshold_arg
 
 DEFAULT_OUT = Path("renders") / "demo"
 
@@ -51,12 +51,12 @@ def _error(msg: str) -> int:
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     from fusion.config import FilterConfig
-    from fusion.data.io import read_dataset_for_command
+    from demo.cli.args import read_dataset_arg
 
     from demo import summary
     from demo.session import SessionConfig, fit_filter, run_session, select_requests
 
-    dataset = read_dataset_for_command(args.dataset, "demo")
+    dataset = read_dataset_arg(args.dataset, "demo")
     if dataset is None:
         return 2
     folder = Path(dataset.source)

@@ -71,7 +71,7 @@ def summarise(per_participant: dict[str, dict]) -> dict[str, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fusion.data.io import read_dataset_for_command  # imported here: the reader pulls in CSV parsing
+    from demo.cli.args import read_dataset_arg
 
     try:
         config = CalibrationConfig(C=args.C, gamma=args.gamma, epsilon=args.epsilon, skip_s=args.skip_s,
@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         print(f"mrfetch calibrate: {e}")
         return 2
-    dataset = read_dataset_for_command(args.dataset, "calibrate")
+    dataset = read_dataset_arg(args.dataset, "calibrate")
     if dataset is None:
         return 2
     participants = dataset.participants

@@ -12,13 +12,13 @@ import sys
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "validate": ("fusion.data.validate_cli", "check a dataset folder against mrfetch-dataset/1"),
-    "simulate": ("fusion.simulator.cli", "write a simulated dataset of participants"),
-    "calibrate": ("fusion.calibration_cli", "per-participant calibration error (leave-one-point-out)"),
-    "evaluate": ("fusion.evaluation.cli", "leave-one-participant-out evaluation (Tables 1 and 2)"),
-    "patterns": ("fusion.temporal.patterns_cli", "temporal patterns of the GMM priors and a request timeline"),
-    "render": ("planner.render_cli", "render the mixed-reality preview of one request's first decision"),
-    "demo": ("demo.session_cli", "closed-loop demo: replay, commit, plan, preview, feedback"),
+    "validate": ("demo.cli.validate", "check a dataset folder against mrfetch-dataset/1"),
+    "simulate": ("demo.cli.simulate", "write a simulated dataset of participants"),
+    "calibrate": ("demo.cli.calibrate", "per-participant calibration error (leave-one-point-out)"),
+    "evaluate": ("demo.cli.evaluate", "leave-one-participant-out evaluation (Tables 1 and 2)"),
+    "patterns": ("demo.cli.patterns", "temporal patterns of the GMM priors and a request timeline"),
+    "render": ("demo.cli.render", "render the mixed-reality preview of one request's first decision"),
+    "demo": ("demo.cli.demo", "closed-loop demo: replay, commit, plan, preview, feedback"),
 }
 
 

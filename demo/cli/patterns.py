@@ -19,12 +19,12 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from fusion.data.io import read_dataset_for_command
+    from demo.cli.args import read_dataset_arg
     from fusion.evaluation.folds import prepare
     from fusion.temporal.features import recognition_delay
     from fusion.temporal.patterns import describe_patterns, person_report, plot_timeline, population_priors
 
-    ds = read_dataset_for_command(args.dataset, "patterns")
+    ds = read_dataset_arg(args.dataset, "patterns")
     if ds is None:
         return 2
     prep = prepare(ds, progress=sys.stderr.isatty())

@@ -19,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fusion.cli_args import seed_arg
+from demo.cli.args import seed_arg, size_arg
 
 
 @dataclass(frozen=True)
@@ -58,16 +58,6 @@ def filter_first_decision(dataset, k: int) -> Decision:
 DECISIONS: dict[str, Callable] = {"wizard": wizard_first_decision, "filter": filter_first_decision}
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must look like 640x480, got {text!r}") from None
-    if w < 8 or h < 8:
-        raise argparse.ArgumentTypeError(f"size {text!r} is too small")
-    return w, h
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", help="dataset folder (mrfetch-dataset/1)")
     parser.add_argument("--participant", required=True, help="participant id")
@@ -75,7 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="renders", help="output folder (default: renders/)")
     parser.add_argument("--decision", default=None,
                         help="decision source: one of DECISIONS (default: 'filter' if registered, else 'wizard')")
-    parser.add_argument("--size", type=_size, default=(640, 480), help="image size WxH (default 640x480)")
+    parser.add_argument("--size", type=size_arg, default=(640, 480), help="image size WxH (default 640x480)")
     parser.add_argument("--frames", type=int, default=30, help="frames of the clip (0: no clip)")
     parser.add_argument("--renderer", default="tiny", choices=("tiny", "egl", "auto"))
     parser.add_argument("--seed", type=seed_arg, default=0, help="planner seed")
@@ -134,9 +124,9 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
 
 
 def run(args: argparse.Namespace) -> int:
-    from fusion.data.io import read_dataset_for_command
+    from demo.cli.args import read_dataset_arg
 
-    dataset = read_dataset_for_command(args.dataset, "render")
+    dataset = read_dataset_arg(args.dataset, "render")
     if dataset is None:
         return 2
     try:

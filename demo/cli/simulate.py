@@ -5,7 +5,7 @@ import argparse
 import sys
 import time
 
-from fusion.cli_args import seed_arg
+from demo.cli.args import seed_arg
 from fusion.simulator.config import SAMPLING_EVENT, SceneConfig, SimulationConfig
 
 

@@ -1,0 +1,88 @@
+"""The ``mrfetch`` commands' argument types, defined once, and the one way every
+command reads its dataset argument (a folder, or the default data)."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from fusion.config import MODELS
+from fusion.data import Dataset
+from fusion.data.io import inspect_dataset
+from fusion.default_data import default_dataset
+
+
+def threshold_arg(text: str) -> float:
+    """A decision threshold in (0, 1]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
+    if not 0.0 < v <= 1.0:
+        raise argparse.ArgumentTypeError(f"the threshold must be in (0, 1], got {text!r}")
+    return v
+
+
+def _int_at_least(text: str, minimum: int, expected: str, too_small: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if v < minimum:
+        raise argparse.ArgumentTypeError(f"{too_small}, got {v}")
+    return v
+
+
+def seed_arg(text: str) -> int:
+    """A random seed: an integer >= 0."""
+    return _int_at_least(text, 0, "a non-negative integer", "the seed must be >= 0")
+
+
+def positive_arg(text: str) -> int:
+    """An integer >= 1 (a count)."""
+    return _int_at_least(text, 1, "a positive integer", "expected a positive integer")
+
+
+def models_arg(text: str) -> tuple[str, ...]:
+    models = tuple(m.strip() for m in text.split(",") if m.strip())
+    bad = [m for m in models if m not in MODELS]
+    if bad or not models:
+        raise argparse.ArgumentTypeError(
+            f"unknown model(s) {', '.join(map(repr, bad)) or '(none given)'}; choose from {','.join(MODELS)}")
+    if len(set(models)) != len(models):
+        raise argparse.ArgumentTypeError(f"a model is listed twice in {text!r}")
+    return tuple(m for m in MODELS if m in models)  # the paper's order
+
+
+def jobs_arg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer or -1, got {text!r}") from None
+    if v == 0 or v < -1:
+        raise argparse.ArgumentTypeError(f"--jobs must be a positive integer or -1 (all cores), got {v}")
+    return v
+
+
+def size_arg(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must look like 640x480, got {text!r}") from None
+    if w < 8 or h < 8:
+        raise argparse.ArgumentTypeError(f"size {text!r} is too small")
+    return w, h
+
+
+def read_dataset_arg(folder, command: str) -> Dataset | None:
+    """For the ``mrfetch`` commands: the dataset at ``folder`` (the default
+    simulated dataset when ``folder`` is None), or None after printing every
+    problem to stderr as ``mrfetch COMMAND: FOLDER is not a valid dataset:`` and
+    one indented ``FILE:LINE: COLUMN: message`` line each (the caller exits 2)."""
+    if folder is None:
+        folder = default_dataset("event")
+    dataset, problems = inspect_dataset(folder)
+    if dataset is None:
+        print(f"mrfetch {command}: {folder} is not a valid dataset:", file=sys.stderr)
+        for line in problems:
+            print(f"  {line}", file=sys.stderr)
+    return dataset
