@@ -51,7 +51,7 @@ def main() -> None:
     if args.dataset:
         folder = args.dataset
     else:
-        from fusion.default_data import default_dataset
+        from demo.default_data import default_dataset
 
         folder = default_dataset("60" if args.hz60 else "event")
     t_data = time.perf_counter() - t

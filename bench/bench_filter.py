@@ -19,7 +19,7 @@ from threadpoolctl import threadpool_limits
 from fusion.calibration import Calibration
 from fusion.belief_filter import BeliefFilter
 from fusion.data.io import read_dataset
-from fusion.default_data import default_dataset
+from demo.default_data import default_dataset
 from fusion.evaluation.folds import prepare
 from fusion.model import BFModel
 from fusion.reference import reference_replay

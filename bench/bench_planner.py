@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from fusion.simulator.scene import make_scene
+from demo.participants.scene import make_scene
 from planner import PlanConfig, PlanningError, World, execute, plan_pick
 
 

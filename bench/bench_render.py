@@ -25,7 +25,7 @@ from types import SimpleNamespace
 import numpy as np
 import pybullet as p
 
-from fusion.simulator.scene import make_scene
+from demo.participants.scene import make_scene
 from planner import World
 from planner import clip as clip_mod
 from planner import preview as pv

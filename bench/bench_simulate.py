@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from fusion.data.io import write_dataset
-from fusion.simulator import sampling as smp
-from fusion.simulator.behaviour import simulate_request
-from fusion.simulator.config import SimulationConfig
-from fusion.simulator.person import sample_person
-from fusion.simulator.scene import make_scene
-from fusion.simulator.sensors import request_signals
-from fusion.simulator.simulate import TRUTH_FILE, simulate, truth_json
+from demo.participants import sampling as smp
+from demo.participants.behaviour import simulate_request
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.person import sample_person
+from demo.participants.scene import make_scene
+from demo.participants.sensors import request_signals
+from demo.participants.simulate import TRUTH_FILE, simulate, truth_json
 
 
 def timed_run(cfg: SimulationConfig, folder: Path) -> dict:

@@ -270,7 +270,7 @@ def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
 # A fitted model is reused only for the same dataset files, participant, model
 # kind, seed and configuration, and the same fusion source code: any change to
 # one of them is a different file name, so a stale model is never loaded.
-_NOT_FITTING = ("simulator", "evaluation")  # fusion subpackages a fitted model does not depend on
+_NOT_FITTING = ("evaluation",)  # fusion subpackages a fitted model does not depend on
 
 
 def _code_hash() -> str:
@@ -287,7 +287,7 @@ def _code_hash() -> str:
 
 
 def _cache_path(dataset, pid, kind, config, calibration_config, seed) -> Path | None:
-    from fusion.default_data import cache_dir
+    from demo.default_data import cache_dir
 
     folder = Path(dataset.source) if dataset.source else None
     if folder is None or not folder.is_dir():

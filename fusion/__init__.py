@@ -1,2 +1,3 @@
-"""Multimodal fusion: dataset I/O, participant simulator, calibration, the Bayes
-filter with temporal priors, and evaluation.  Imports no PyBullet."""
+"""Multimodal fusion, estimation only: the dataset format, calibration, the Bayes
+filter with temporal priors, and their evaluation.  Imports no PyBullet, OMPL or
+OpenCV, no simulator and no command line (docs/architecture.md)."""

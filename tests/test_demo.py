@@ -24,8 +24,8 @@ from demo.summary import SUMMARY_JSON, write_summary
 from fusion.config import FilterConfig
 from fusion.prepare import prepare_participant
 from fusion.replay import ReplayBatch, replay
-from fusion.simulator.config import SimulationConfig
-from fusion.simulator.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.simulate import simulate
 
 NUDGE = 40.0  # log-likelihood added for the twin: belief ~1 after one row
 ATTEMPT_KEYS = {"object_id", "t", "belief", "voluntary", "correct", "planning_time_s", "duration_s",

@@ -6,8 +6,8 @@ import warnings
 
 from demo.cli import main
 from fusion.data.io import write_dataset
-from fusion.simulator.config import SimulationConfig
-from fusion.simulator.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.simulate import simulate
 from fusion.temporal.prior import TemporalPriorWarning
 
 

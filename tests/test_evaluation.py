@@ -202,8 +202,8 @@ THRESHOLDS = (0.7, 0.85)
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
-    from fusion.simulator.config import SceneConfig, SimulationConfig
-    from fusion.simulator.simulate import simulate_to
+    from demo.participants.simulation_config import SceneConfig, SimulationConfig
+    from demo.participants.simulate import simulate_to
 
     cfg = SimulationConfig(participants=3, requests=3, scene=SceneConfig(n_objects=8))
     return simulate_to(tmp_path_factory.mktemp("eval") / "ds", cfg, seed=0)

@@ -14,8 +14,8 @@ from fusion.evaluation.folds import prepare
 from fusion.model import BFModel
 from fusion.reference import reference_replay
 from fusion.replay import replay
-from fusion.simulator.config import SimulationConfig
-from fusion.simulator.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.simulate import simulate
 from fusion.temporal.features import EVENT_TYPES
 from fusion.temporal.live import LiveTemporalScorer
 from fusion.temporal.prior import TemporalPriorWarning, TPModel

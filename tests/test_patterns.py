@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fusion.evaluation.folds import prepare
-from fusion.simulator.config import SimulationConfig
-from fusion.simulator.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.simulate import simulate
 from fusion.temporal.patterns import describe_patterns, population_priors
 
 

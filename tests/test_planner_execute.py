@@ -7,7 +7,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from fusion.simulator.scene import make_scene
+from demo.participants.scene import make_scene
 from planner import ExecuteConfig, World, execute, plan_pick
 from planner.execute import MIN_LIFT
 from robot_assets import catalog

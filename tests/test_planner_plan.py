@@ -7,7 +7,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from fusion.simulator.scene import make_scene
+from demo.participants.scene import make_scene
 from planner import REASONS, PlanConfig, PlanningError, World, first_collision, plan_pick
 from planner.plan import densify, plan_motion
 from planner.trajectory import TimingConfig

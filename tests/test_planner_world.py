@@ -7,7 +7,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from fusion.simulator.scene import make_scene
+from demo.participants.scene import make_scene
 from planner import World
 from robot_assets import asset_path, catalog
 from robot_assets.build_urdfs import block_file

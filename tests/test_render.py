@@ -22,7 +22,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from fusion.simulator.scene import make_scene
+from demo.participants.scene import make_scene
 from planner import World
 from planner import clip as clip_mod
 from planner import preview as pv
@@ -377,7 +377,7 @@ if __name__ == "__main__":
 
 _EGL_SCRIPT = """
 import numpy as np
-from fusion.simulator.scene import make_scene
+from demo.participants.scene import make_scene
 from planner import World, preview as pv
 rows = make_scene(np.random.default_rng(0), "p00")
 with World(rows) as w:
@@ -410,8 +410,8 @@ def test_egl_renderer_draws_the_same_scene():
 def test_render_command_writes_the_first_wizard_decision(tmp_path, capsys):
     from demo.cli import main
     from fusion.data.io import read_dataset, write_dataset
-    from fusion.simulator.config import SimulationConfig
-    from fusion.simulator.simulate import simulate
+    from demo.participants.simulation_config import SimulationConfig
+    from demo.participants.simulate import simulate
     from demo.cli import render as render_cli
 
     dataset, _ = simulate(SimulationConfig(participants=1, requests=1, calibration=False), seed=0)

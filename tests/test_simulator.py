@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from fusion.data.io import read_dataset, write_dataset
-from fusion.simulator.config import SamplingConfig, SceneConfig, SimulationConfig, SpeechConfig
-from fusion.simulator.scene import make_scene
-from fusion.simulator.simulate import TRUTH_FILE, simulate, simulate_to, truth_json
+from demo.participants.simulation_config import SamplingConfig, SceneConfig, SimulationConfig, SpeechConfig
+from demo.participants.scene import make_scene
+from demo.participants.simulate import TRUTH_FILE, simulate, simulate_to, truth_json
 from robot_assets import catalog
 
 
@@ -233,8 +233,8 @@ def test_calibration_to_the_paper_recording():
 
 
 def test_default_dataset_is_cached_and_written_atomically(tmp_path, monkeypatch):
-    import fusion.default_data as dd
-    import fusion.simulator.simulate as sim
+    import demo.default_data as dd
+    import demo.participants.simulate as sim
 
     monkeypatch.setenv("MRFETCH_CACHE", str(tmp_path / "cache"))
     calls = []
@@ -282,7 +282,7 @@ def test_docs_list_every_parameter_with_its_default():
 
 
 def _words(n, rng):
-    from fusion.simulator.speech import Word
+    from demo.participants.utterances import Word
 
     t = np.cumsum(rng.uniform(0.2, 0.5, n))
     vocab = ["red", "blue", "small", "this", "give", "me", "the", "block"]
@@ -290,8 +290,8 @@ def _words(n, rng):
 
 
 def test_recogniser_deletes_substitutes_and_revises(rng):
-    from fusion.simulator.config import SpeechConfig
-    from fusion.simulator.speech import Recogniser
+    from demo.participants.simulation_config import SpeechConfig
+    from demo.participants.utterances import Recogniser
 
     words = _words(3000, rng)
     rec = Recogniser(np.random.default_rng(1), SpeechConfig(p_delete=0.1, p_substitute=0.2, p_revise=1.0))

@@ -8,7 +8,7 @@ import sys
 from fusion.config import MODELS
 from fusion.data import Dataset
 from fusion.data.io import inspect_dataset
-from fusion.default_data import default_dataset
+from demo.default_data import default_dataset
 
 
 def threshold_arg(text: str) -> float:

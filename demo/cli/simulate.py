@@ -6,7 +6,7 @@ import sys
 import time
 
 from demo.cli.args import seed_arg
-from fusion.simulator.config import SAMPLING_EVENT, SceneConfig, SimulationConfig
+from demo.participants.simulation_config import SAMPLING_EVENT, SceneConfig, SimulationConfig
 
 
 def sampling_arg(value: str):
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fusion.simulator.simulate import simulate_to
+    from demo.participants.simulate import simulate_to
 
     try:
         cfg = SimulationConfig(participants=args.participants, requests=args.requests, sampling=args.sampling,

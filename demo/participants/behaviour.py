@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fusion.simulator import speech as sp
-from fusion.simulator.config import SimulationConfig
-from fusion.simulator.person import Person, distort
+from demo.participants import utterances as sp
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.person import Person, distort
 
 STREAMS = ("speech", "wizard", "intent", "nolink", "head", "hands", "tracking")
 

@@ -28,7 +28,7 @@ def cache_dir() -> Path:
 
 
 def _sampling(kind) -> str | int | float:
-    from fusion.simulator.config import SAMPLING_EVENT
+    from demo.participants.simulation_config import SAMPLING_EVENT
 
     if kind == SAMPLING_EVENT:
         return kind
@@ -50,8 +50,8 @@ def default_dataset(kind="event", *, seed: int = 0) -> Path:
     """Folder of the default simulated dataset (30 participants x 20 requests,
     seed 0), generating it on first use.  ``kind``: 'event' (the paper's event
     sampling) or a fixed rate in Hz."""
-    from fusion.simulator.config import SimulationConfig
-    from fusion.simulator.simulate import simulate_to
+    from demo.participants.simulation_config import SimulationConfig
+    from demo.participants.simulate import simulate_to
 
     sampling = _sampling(kind)
     config = SimulationConfig(sampling=sampling)

@@ -17,12 +17,12 @@ import numpy as np
 
 from fusion.data.dataset import Dataset, Table
 from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS, OBJECT_COLUMNS, SCHEMA
-from fusion.simulator import sampling as smp
-from fusion.simulator.behaviour import simulate_request
-from fusion.simulator.config import SAMPLING_EVENT, SimulationConfig
-from fusion.simulator.person import sample_person
-from fusion.simulator.scene import make_scene
-from fusion.simulator.sensors import calibration_session, request_signals
+from demo.participants import sampling as smp
+from demo.participants.behaviour import simulate_request
+from demo.participants.simulation_config import SAMPLING_EVENT, SimulationConfig
+from demo.participants.person import sample_person
+from demo.participants.scene import make_scene
+from demo.participants.sensors import calibration_session, request_signals
 
 TRUTH_FILE = "truth.json"
 TRUTH_SCHEMA = "mrfetch-truth/1"
@@ -154,7 +154,7 @@ def simulate(config: SimulationConfig | None = None, seed: int = 0) -> tuple[Dat
 
 
 def _in(t, phrases):
-    from fusion.simulator.sensors import in_intervals
+    from demo.participants.sensors import in_intervals
 
     return in_intervals(t, np.asarray(phrases, dtype=float).reshape(-1, 2))
 

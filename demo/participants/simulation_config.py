@@ -24,7 +24,7 @@ class SceneConfig:
 
 @dataclass(frozen=True)
 class PersonConfig:
-    """Population distributions of person-specific parameters (fusion.simulator.person)."""
+    """Population distributions of person-specific parameters (demo.participants.person)."""
 
     head_position_sd: tuple[float, float, float] = (0.03, 0.04, 0.03)  # seated head around catalog.PARTICIPANT_HEAD
     head_bias_sd: float = 0.03  # per-axis table-plane offset of where the head ray lands

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fusion import vocabulary
-from fusion.simulator.config import SpeechConfig
-from fusion.simulator.person import OPENERS, Person
+from demo.participants.simulation_config import SpeechConfig
+from demo.participants.person import OPENERS, Person
 
 FILLERS = ("um", "uh")
 NOUNS = ("block", "one", "piece")

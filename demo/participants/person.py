@@ -8,7 +8,7 @@ import numpy as np
 
 from robot_assets import catalog
 
-from fusion.simulator.config import PatternConfig, PersonConfig
+from demo.participants.simulation_config import PatternConfig, PersonConfig
 
 # Opening phrases people choose from (each person has their own preferences).
 OPENERS: tuple[str, ...] = (

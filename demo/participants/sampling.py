@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fusion.simulator.behaviour import RequestTimeline
-from fusion.simulator.config import SAMPLING_EVENT, SamplingConfig
+from demo.participants.behaviour import RequestTimeline
+from demo.participants.simulation_config import SAMPLING_EVENT, SamplingConfig
 
 
 def event_times(tl: RequestTimeline, cfg: SamplingConfig) -> np.ndarray:

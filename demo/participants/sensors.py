@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from fusion.data.schema import MISSING_BOOL
-from fusion.simulator import behaviour as bh
-from fusion.simulator.config import SimulationConfig
-from fusion.simulator.person import Person, distort
+from demo.participants import behaviour as bh
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.person import Person, distort
 
 
 def in_intervals(t: np.ndarray, intervals: np.ndarray) -> np.ndarray:
