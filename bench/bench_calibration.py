@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from fusion.calibration import INPUT_COLUMNS, MODALITIES, Calibration, CalibrationConfig, loo_report
+from fusion.filter.calibration import INPUT_COLUMNS, MODALITIES, Calibration, CalibrationConfig, loo_report
 from fusion.data import Table
 
 HEAD = np.array([-0.72, 0.0, 0.42])

@@ -28,7 +28,7 @@ from fusion.evaluation.folds import fold_batches, prepare
 from fusion.evaluation.metrics import evaluate_results
 from fusion.evaluation.report import text_report
 from fusion.evaluation.runner import by_threshold, run_folds
-from fusion.replay import replay
+from fusion.filter.replay import replay
 
 
 def _same(a, b) -> bool:

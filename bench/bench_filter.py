@@ -16,14 +16,14 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from fusion.calibration import Calibration
-from fusion.belief_filter import BeliefFilter
+from fusion.filter.calibration import Calibration
+from fusion.filter.belief_filter import BeliefFilter
 from fusion.data.io import read_dataset
 from demo.default_data import default_dataset
 from fusion.evaluation.folds import prepare
-from fusion.model import BFModel
-from fusion.reference import reference_replay
-from fusion.replay import replay
+from fusion.filter.bf_model import BFModel
+from fusion.filter.reference import reference_replay
+from fusion.filter.replay import replay
 
 
 def main(argv):

@@ -11,7 +11,7 @@ handover.  The cost model is the demo's, per participant scene:
   every commit, because previews are virtual and a right pick ends the request;
 - a wrong guess of object i at time t excludes i at once and blocks voluntary
   decisions until t + planning_time(i) + duration(i) (``busy_time`` for
-  :func:`fusion.replay.replay`), exactly the demo's rule; the forced guess at a
+  :func:`fusion.filter.replay.replay`), exactly the demo's rule; the forced guess at a
   request's last row is not blocked (as in the demo);
 - robot time of a request = planning + preview motion of every attempt, plus the
   execution of the right one: the simulated time ``planner.execute`` takes
@@ -139,7 +139,7 @@ def participant_costs(dataset, participants=None, config: RobotCostConfig = Robo
 # ----------------------------------------------------------------------------- busy time
 
 class BusyTime:
-    """``busy_time(r, slot)`` for :func:`fusion.replay.replay` of one participant's
+    """``busy_time(r, slot)`` for :func:`fusion.filter.replay.replay` of one participant's
     batch: the robot time of committing to the object in ``slot`` (the same for
     every request r of that scene)."""
 

@@ -12,7 +12,7 @@ recording's target as the truth.
 - Right: the pick is executed in physics (``planner.execute``), the block handed
   over; the blocks are then put back and the arm returns home for the next request.
 - Wrong: the object is excluded *at the commit* (exactly as the batched replay of
-  the evaluation, fusion/replay.py, does) and rows keep being fused while the
+  the evaluation, fusion/filter/replay.py, does) and rows keep being fused while the
   preview plays; no new voluntary decision before the answer.  docs/demo.md says
   why the exclusion is applied at the commit.
 
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.calibration import Calibration, CalibrationConfig
+from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.config import MODELS, FilterConfig
 
 CLIPS = ("first", "all", "none")  # which right picks get a clip
@@ -218,11 +218,11 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
     ``seed`` is the TPModel's random_state (as ``mrfetch evaluate --seed``).
     With ``cache`` the fitted model is kept on disk under the mrfetch cache folder
     (``$MRFETCH_CACHE``) and reused for a dataset read from a folder (docs/demo.md).
-    Returns a :class:`fusion.belief_filter.BeliefFilter` (its ``temporal`` is the
+    Returns a :class:`fusion.filter.belief_filter.BeliefFilter` (its ``temporal`` is the
     live temporal scorer for BF+TP and BF+TP+OA).
     """
-    from fusion.belief_filter import BeliefFilter
-    from fusion.temporal.live import LiveTemporalScorer
+    from fusion.filter.belief_filter import BeliefFilter
+    from fusion.temporal.live_scorer import LiveTemporalScorer
 
     check_model(model)
     pids = list(dataset.participants)
@@ -249,8 +249,8 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
 
 def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
     """BFModel (kind "bf") or TPModel ("tp") fitted on every participant but ``pid``."""
-    from fusion.model import BFModel
-    from fusion.prepare import prepare_participant
+    from fusion.filter.bf_model import BFModel
+    from fusion.filter.prepare import prepare_participant
 
     t0 = time.perf_counter()
     train = [prepare_participant(dataset, p, calibration_config) for p in dataset.participants if p != pid]
@@ -258,7 +258,7 @@ def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
     if kind == "bf":
         return BFModel(config).fit(train)
     from fusion.temporal.features import timing_features
-    from fusion.temporal.prior import TPModel
+    from fusion.temporal.tp_model import TPModel
 
     t1 = time.perf_counter()
     feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in train]
@@ -347,8 +347,8 @@ def select_requests(dataset, participant_id: str, requests=3) -> list[int]:
 
 
 def _onset(rows: list[dict]) -> float:
-    """Speech onset (first rising edge of ``speaking``), as fusion.prepare.speech_onsets."""
-    from fusion.prepare import speech_onsets
+    """Speech onset (first rising edge of ``speaking``), as fusion.filter.prepare.speech_onsets."""
+    from fusion.filter.prepare import speech_onsets
 
     t = np.array([float(r["t"]) for r in rows])
     speaking = np.array([r.get("speaking") not in (None, "") and float(r["speaking"]) == 1.0 for r in rows])
@@ -496,7 +496,7 @@ def run_request(filt, robot: _Robot, rows: list[dict], *, participant_id: str, r
                 if a.correct:
                     resolved = True
                     continue
-                filt.exclude(a.object_id)  # at the commit, as fusion/replay.py
+                filt.exclude(a.object_id)  # at the commit, as fusion/filter/replay.py
                 blocked_until = t + a.robot_time_s
         if k == last and not resolved and filt.active_.any():
             b = filt.belief

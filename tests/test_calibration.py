@@ -10,7 +10,7 @@ import pytest
 from sklearn.exceptions import NotFittedError
 from sklearn.svm import SVR
 
-from fusion.calibration import (
+from fusion.filter.calibration import (
     INPUT_COLUMNS,
     MODALITIES,
     Calibration,

@@ -22,8 +22,8 @@ from demo import robot_cost
 from demo.session import SessionConfig, fit_filter, run_session
 from demo.summary import SUMMARY_JSON, write_summary
 from fusion.config import FilterConfig
-from fusion.prepare import prepare_participant
-from fusion.replay import ReplayBatch, replay
+from fusion.filter.prepare import prepare_participant
+from fusion.filter.replay import ReplayBatch, replay
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.simulate import simulate
 
@@ -186,7 +186,7 @@ def test_preview_marks_the_guess_not_the_target(session):
 
 def test_session_decisions_equal_the_evaluation_replay_with_the_same_busy_times(session):
     """The demo's exclusion (at the commit) and blocking rule are the replay's:
-    given the busy time each commit cost, fusion.replay.replay makes the same guesses."""
+    given the busy time each commit cost, fusion.filter.replay.replay makes the same guesses."""
     ds, pid, filt, res, target, twin = session
     part = prepare_participant(ds, pid)
     batch = filt.model.batch([part])
@@ -336,7 +336,7 @@ def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path):
     import warnings
 
     from fusion.evaluation.folds import fold_batches, prepare
-    from fusion.temporal.prior import TemporalPriorWarning
+    from fusion.temporal.tp_model import TemporalPriorWarning
 
     ds, _ = simulate(SimulationConfig(participants=4, requests=6), seed=2)
     pid = ds.participants[0]

@@ -8,7 +8,7 @@ from demo.cli import main
 from fusion.data.io import write_dataset
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.simulate import simulate
-from fusion.temporal.prior import TemporalPriorWarning
+from fusion.temporal.tp_model import TemporalPriorWarning
 
 
 def test_with_robot_adds_costs_to_the_plain_evaluation(tmp_path, capsys):

@@ -29,8 +29,8 @@ from fusion.evaluation.metrics import (
 from fusion.evaluation.report import json_text, markdown_report, text_report, to_json
 from fusion.evaluation.runner import by_threshold, run_folds
 from fusion.evaluation.sweep import plot_sweep, sweep_table, sweep_thresholds
-from fusion.replay import ReplayResult
-from fusion.temporal.prior import TemporalPriorWarning
+from fusion.filter.replay import ReplayResult
+from fusion.temporal.tp_model import TemporalPriorWarning
 
 
 def _result(attempts: list[tuple[int, float, bool, bool]], n_requests: int, onset=None) -> ReplayResult:

@@ -13,7 +13,7 @@ from sklearn.exceptions import ConvergenceWarning  # noqa: E402
 
 from fusion.evaluation.folds import prepare  # noqa: E402
 from fusion.evaluation.runner import run_folds  # noqa: E402
-from fusion.temporal.prior import TemporalPriorWarning  # noqa: E402
+from fusion.temporal.tp_model import TemporalPriorWarning  # noqa: E402
 
 MODELS = ("bf", "bf+tp")
 

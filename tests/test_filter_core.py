@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from filterpy.discrete_bayes import update as fp_update
 
-from fusion import bayes
+from fusion.filter import bayes
 from fusion.config import FilterConfig
-from fusion.reference import reference_replay
-from fusion.replay import ReplayBatch, replay
+from fusion.filter.reference import reference_replay
+from fusion.filter.replay import ReplayBatch, replay
 
 
 def _dense_predict(b, dt, rate, active):

@@ -8,12 +8,12 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from fusion import bayes
-from fusion.belief_filter import BeliefFilter
-from fusion.calibration import Calibration, CalibrationFallbackWarning
+from fusion.filter import bayes
+from fusion.filter.belief_filter import BeliefFilter
+from fusion.filter.calibration import Calibration, CalibrationFallbackWarning
 from fusion.config import FilterConfig
-from fusion.model import BFModel
-from fusion.speech import UnigramModel
+from fusion.filter.bf_model import BFModel
+from fusion.filter.keywords import UnigramModel
 
 OBJECTS = [
     {"object_id": "a", "x": 0.0, "y": 0.1, "z": 0.015, "colour": "red", "shape": "brick", "size": "small"},

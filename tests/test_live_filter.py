@@ -7,18 +7,18 @@ import warnings
 import numpy as np
 import pytest
 
-from fusion.calibration import Calibration, CalibrationConfig
-from fusion.belief_filter import BeliefFilter
+from fusion.filter.calibration import Calibration, CalibrationConfig
+from fusion.filter.belief_filter import BeliefFilter
 from fusion.config import FilterConfig
 from fusion.evaluation.folds import prepare
-from fusion.model import BFModel
-from fusion.reference import reference_replay
-from fusion.replay import replay
+from fusion.filter.bf_model import BFModel
+from fusion.filter.reference import reference_replay
+from fusion.filter.replay import replay
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.simulate import simulate
 from fusion.temporal.features import EVENT_TYPES
-from fusion.temporal.live import LiveTemporalScorer
-from fusion.temporal.prior import TemporalPriorWarning, TPModel
+from fusion.temporal.live_scorer import LiveTemporalScorer
+from fusion.temporal.tp_model import TemporalPriorWarning, TPModel
 
 
 def _fit_tp(train, feats):

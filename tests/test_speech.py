@@ -6,7 +6,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from fusion.speech import KeywordClassifier, UnigramModel, hypothesis_changes
+from fusion.filter.keywords import KeywordClassifier, UnigramModel, hypothesis_changes
 
 SCENE = KeywordClassifier.for_scene(["red", "blue", "red"], ["brick", "cylinder", "brick"], ["small", "large", "small"])
 

@@ -7,10 +7,10 @@ import numpy as np
 from scipy.stats import multivariate_normal
 
 from fusion.config import FilterConfig
-from fusion.prepare import ParticipantRequests
+from fusion.filter.prepare import ParticipantRequests
 from fusion.temporal.features import TimingFeatures, timing_features
 from fusion.temporal.gmm import TemporalGMM
-from fusion.temporal.prior import TPModel
+from fusion.temporal.tp_model import TPModel
 
 
 def _participant(t, head_xy, fix, speaking, deictic_new=None, left_xy=None, left_on=None):

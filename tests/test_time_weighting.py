@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fusion import bayes
-from fusion.replay import ReplayBatch, replay
+from fusion.filter import bayes
+from fusion.filter.replay import ReplayBatch, replay
 
 
 def _batch(t, held_ll, N, stay=0.95):

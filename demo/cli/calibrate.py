@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.calibration import INPUTS, MODALITIES, CalibrationConfig, loo_report
+from fusion.filter.calibration import INPUTS, MODALITIES, CalibrationConfig, loo_report
 
 
 def _max_per_point(text: str) -> int | None:

@@ -47,7 +47,7 @@ def wizard_first_decision(dataset, k: int) -> Decision:
 
 def filter_first_decision(dataset, k: int) -> Decision:
     """The fusion filter's (BF+TP+OA) first decision, learned leave-one-participant-out."""
-    from fusion.first_decision import first_decision
+    from fusion.evaluation.first_decision import first_decision
 
     d = first_decision(dataset, k)
     return Decision(d.row, d.guess_id, d.beliefs, "filter (bf+tp+oa, voluntary)" if d.voluntary

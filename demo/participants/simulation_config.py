@@ -147,7 +147,7 @@ class SpeechConfig:
     pause_median: float = 0.8  # pause between phrases (speaking = 0)
     pause_sigma: float = 0.4  # (log)
     latency: tuple[float, float] = (0.3, 0.8)  # recogniser latency after the word ends, uniform
-    p_canonical: float = 0.7  # an attribute is said in its catalogue word, else a synonym (fusion.vocabulary)
+    p_canonical: float = 0.7  # an attribute is said in its catalogue word, else a synonym (fusion.filter.vocabulary)
     p_deictic_same_phrase: float = 0.5  # "the red block this one" without a pause, else a separate phrase
     first_attribute_scale: float = 0.3  # P(mention) of each attribute in a request's first utterance is scaled by this
     clarification_attribute_boost: float = 1.6  # P(mention) becomes 1 - (1 - p) ** boost in clarifications

@@ -1,6 +1,6 @@
 """What simulated people say, when, and what the speech recogniser makes of it.
 
-Attribute synonyms and deictic words come from :mod:`fusion.vocabulary` (shared
+Attribute synonyms and deictic words come from :mod:`fusion.filter.vocabulary` (shared
 with the keyword classifier).  Spatial phrases are what a keyword model cannot
 use (the paper's forced-decision cases); some even name another block's colour.
 """
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion import vocabulary
+from fusion.filter import vocabulary
 from demo.participants.simulation_config import SpeechConfig
 from demo.participants.person import OPENERS, Person
 

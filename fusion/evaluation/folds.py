@@ -13,14 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from fusion.calibration import CalibrationConfig
+from fusion.filter.calibration import CalibrationConfig
 from fusion.config import MODELS, FilterConfig
 from fusion.data import Dataset
-from fusion.model import BFModel
-from fusion.prepare import ParticipantRequests, prepare_participant
-from fusion.replay import ReplayResult, replay
+from fusion.filter.bf_model import BFModel
+from fusion.filter.prepare import ParticipantRequests, prepare_participant
+from fusion.filter.replay import ReplayResult, replay
 from fusion.temporal.features import TimingFeatures, timing_features
-from fusion.temporal.prior import TPModel
+from fusion.temporal.tp_model import TPModel
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Per-participant metrics, mean +- SE across participants, forced share and the
 paired one-tailed t-tests of the paper's Tables 1 and 2 (docs/evaluation.md).
 
-Everything here works on :class:`fusion.replay.ReplayResult`-like objects (only
+Everything here works on :class:`fusion.filter.replay.ReplayResult`-like objects (only
 the per-request arrays and the attempt log are read) and needs no dataset.
 """
 from __future__ import annotations

@@ -23,7 +23,7 @@ import numpy as np
 
 from fusion.config import FilterConfig
 from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, speech_events
-from fusion.temporal.prior import TPModel
+from fusion.temporal.tp_model import TPModel
 
 MODALITY_WORDS = {"head": "head fixation", "left": "left-hand pointing", "right": "right-hand pointing"}
 EVENT_WORDS = {"onset": "speech onset", "deictic": "a deictic word", "attribute": "an attribute word"}

@@ -23,8 +23,8 @@ import warnings
 import numpy as np
 
 from fusion.config import FilterConfig
-from fusion.model import BFModel
-from fusion.prepare import ParticipantRequests
+from fusion.filter.bf_model import BFModel
+from fusion.filter.prepare import ParticipantRequests
 from fusion.temporal.features import EVENT_TYPES, TimingFeatures, pair_candidates, recognition_delay
 from fusion.temporal.gmm import TemporalGMM
 

@@ -4,18 +4,18 @@ feeds the filter.
 Learned (scikit-learn conventions, attributes end in ``_``):
   precision_  modality -> diagonal precision (2,) of the spatial likelihood
   unigram_    the speech unigram model
-The temporal prior adds its own evidence on top (fusion.temporal.prior).
+The temporal prior adds its own evidence on top (fusion.temporal.tp_model).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from fusion import bayes
+from fusion.filter import bayes
 from fusion.config import FilterConfig
-from fusion.prepare import ParticipantRequests
-from fusion.replay import ReplayBatch
-from fusion.spatial import MODALITIES, fit_precision, spatial_loglik
-from fusion.speech import UnigramModel
+from fusion.filter.prepare import ParticipantRequests
+from fusion.filter.replay import ReplayBatch
+from fusion.filter.spatial import MODALITIES, fit_precision, spatial_loglik
+from fusion.filter.keywords import UnigramModel
 
 
 class BFModel:

@@ -18,9 +18,9 @@ CLASSES = ("attribute", "deictic", "other")
 
 
 def _vocabulary():
-    # Imported lazily: the canonical tables live in fusion.vocabulary, shared with
+    # Imported lazily: the canonical tables live in fusion.filter.vocabulary, shared with
     # the simulator.
-    from fusion import vocabulary
+    from fusion.filter import vocabulary
 
     return vocabulary
 
@@ -39,7 +39,7 @@ class KeywordClassifier:
     """Dictionary-based classifier for one scene.
 
     The attribute vocabulary is the scene's colour, shape and size values plus
-    the synonym table of :mod:`fusion.vocabulary` (only synonyms whose canonical
+    the synonym table of :mod:`fusion.filter.vocabulary` (only synonyms whose canonical
     value occurs in the scene count).
     """
 

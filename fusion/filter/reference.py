@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.discrete_bayes import update as fp_update
 
-from fusion import bayes
+from fusion.filter import bayes
 
 
 def reference_replay(batch, threshold: float):

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning
+from fusion.filter.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning
 from fusion.data import Dataset
-from fusion.speech import ATTRIBUTE_KINDS, KeywordClassifier, hypothesis_changes
+from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier, hypothesis_changes
 
 
 @dataclass

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from fusion import bayes
+from fusion.filter import bayes
 
 
 @dataclass
@@ -113,7 +113,7 @@ def replay(
     to the row's maximum, and the belief is renormalised after every update, so
     nothing under- or overflows and each step needs no exp or log.  A row whose
     scaled product vanishes (all likelihoods zero, or below the smallest double)
-    is redone with the log-space :func:`fusion.bayes.update`, so the result
+    is redone with the log-space :func:`fusion.filter.bayes.update`, so the result
     equals the log-space filter (tested against it and against filterpy).
     """
     R, N = batch.active.shape

@@ -2,7 +2,7 @@
 
 Computes, row by row, the same events and lag vectors as
 :func:`fusion.temporal.features.timing_features` and scores them with a fitted
-:class:`fusion.temporal.prior.TPModel`; with ``adapt=True`` the GMMs are
+:class:`fusion.temporal.tp_model.TPModel`; with ``adapt=True`` the GMMs are
 MAP-adapted after each resolved request (call :meth:`resolve`).
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from collections import Counter
 
 import numpy as np
 
-from fusion.speech import ATTRIBUTE_KINDS, KeywordClassifier
+from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.temporal.features import EVENT_TYPES, LiveTimingTracker
 
 

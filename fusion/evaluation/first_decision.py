@@ -13,7 +13,7 @@ import numpy as np
 from fusion.config import FilterConfig
 from fusion.data import Dataset
 from fusion.evaluation.folds import fold_batches, prepare
-from fusion.replay import replay
+from fusion.filter.replay import replay
 
 
 @dataclass(frozen=True)

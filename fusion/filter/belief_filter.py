@@ -2,7 +2,7 @@
 
 ``BeliefFilter.step(row)`` performs exactly the batched replay's step (same pure
 functions, same evidence weighting), so a recording replayed row by row here and
-in :func:`fusion.replay.replay` gives the same beliefs (tested to 1e-9).
+in :func:`fusion.filter.replay.replay` gives the same beliefs (tested to 1e-9).
 """
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from fusion import bayes
-from fusion.calibration import Calibration
+from fusion.filter import bayes
+from fusion.filter.calibration import Calibration
 from fusion.config import FilterConfig
-from fusion.model import BFModel
-from fusion.replay import step as filter_step
-from fusion.speech import ATTRIBUTE_KINDS, KeywordClassifier
+from fusion.filter.bf_model import BFModel
+from fusion.filter.replay import step as filter_step
+from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 
 def _num(v) -> float:
     if v is None or v == "":
