@@ -1,5 +1,5 @@
-"""The closed-loop demo (demo/session.py) and the robot's cost of guesses
-(demo/robot_cost.py).
+"""The closed-loop demo (demo/loop/session.py) and the robot's cost of guesses
+(demo/loop/robot_cost.py).
 
 The end-to-end case is constructed so that the first guess is wrong: a stub
 temporal scorer adds strong evidence for the target's twin (same colour, shape
@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo import robot_cost
-from demo.session import SessionConfig, fit_filter, run_session
-from demo.summary import SUMMARY_JSON, write_summary
+from demo.loop import robot_cost
+from demo.loop.session import SessionConfig, fit_filter, run_session
+from demo.loop.session_report import SUMMARY_JSON, write_summary
 from fusion.config import FilterConfig
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import ReplayBatch, replay

@@ -53,8 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from fusion.config import FilterConfig
     from demo.cli.args import read_dataset_arg
 
-    from demo import summary
-    from demo.session import SessionConfig, fit_filter, run_session, select_requests
+    from demo.loop import session_report as summary
+    from demo.loop.session import SessionConfig, fit_filter, run_session, select_requests
 
     dataset = read_dataset_arg(args.dataset, "demo")
     if dataset is None:

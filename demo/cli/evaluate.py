@@ -130,7 +130,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"sweep plot: {png}")
     if args.with_robot:
         # Imported only here: the robot (PyBullet, OMPL) is not needed otherwise.
-        from demo.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
+        from demo.loop.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
 
         rob = evaluate_with_robot(dataset, prepared, args.models, config, jobs=args.jobs, seed=args.seed,
                                   progress=progress, plain_results=results, backend=args.backend,

@@ -18,7 +18,7 @@ import math
 import os
 from pathlib import Path
 
-from demo.session import RequestResult, SessionResult
+from demo.loop.session import RequestResult, SessionResult
 
 SUMMARY_JSON = "summary.json"
 SUMMARY_MD = "summary.md"
