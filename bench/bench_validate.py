@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from fusion.data.io import inspect_dataset, write_dataset
-from fusion.data.synthetic import random_dataset
+from tests.random_dataset import random_dataset
 
 
 def _csv_floor(folder: Path) -> int:

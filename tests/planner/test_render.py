@@ -6,7 +6,7 @@ form pinhole geometry for the cameras, the world's own forward kinematics for
 the arm.  A golden image guards the overall look.
 
 Regenerate the golden image (after an intended change of the look):
-    PYTHONPATH=. python tests/test_render.py --regenerate-golden
+    PYTHONPATH=. python tests/planner/test_render.py --regenerate-golden
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from planner import clip as clip_mod
 from planner import preview as pv
 from robot_assets import catalog
 
-GOLDEN = Path(__file__).parent / "golden" / "preview_first_person.png"
+GOLDEN = Path(__file__).parents[1] / "golden" / "preview_first_person.png"
 GOLDEN_MIN_PSNR_DB = 35.0  # identical on one machine (inf); margin for other CPUs and builds
 SMALL = (320, 240)
 
@@ -353,7 +353,7 @@ def test_golden_image(world, rows, plan):
     img = golden_image(world, rows, plan)
     golden = pv.load_png(GOLDEN)
     assert pv.psnr(img, golden) >= GOLDEN_MIN_PSNR_DB, (
-        "preview differs from tests/golden; if intended: PYTHONPATH=. python tests/test_render.py --regenerate-golden")
+        "preview differs from tests/golden; if intended: PYTHONPATH=. python tests/planner/test_render.py --regenerate-golden")
     # The tolerance is tight enough to notice a missing marker.
     no_guess = pv.render_preview(world, guess_id=None, target_id=rows[3]["object_id"], plan=plan,
                                  head_pose=pv.nominal_head_pose((0.0, 0.0, 0.0)), size=SMALL)
@@ -397,7 +397,7 @@ with World(rows) as w:
 def test_egl_renderer_draws_the_same_scene():
     # In a subprocess: a broken EGL driver can crash the interpreter.
     res = subprocess.run([sys.executable, "-c", _EGL_SCRIPT], capture_output=True, text=True, timeout=120,
-                         cwd=Path(__file__).parents[1], env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+                         cwd=Path(__file__).parents[2], env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[2])})
     assert res.returncode == 0, res.stderr[-2000:]
     if "NO-EGL" in res.stdout:
         pytest.skip(res.stdout.strip().splitlines()[-1])

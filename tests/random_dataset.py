@@ -1,4 +1,4 @@
-"""Random but valid ``mrfetch-dataset/1`` datasets, built with numpy only.
+"""A random dataset in the mrfetch-dataset/1 format, for the tests and benchmarks (not shipped).
 
 For tests and benchmarks of the reader, writer and validator: the values obey
 the format (types, request structure, ids in the scene) but mean nothing.

@@ -18,7 +18,7 @@ from demo.cli import main as cli_main
 from fusion.data.io import MAX_PROBLEMS_PER_FILE, inspect_dataset, read_dataset
 from fusion.data.schema import DatasetError
 
-HANDMADE = Path(__file__).parent / "data" / "handmade"
+HANDMADE = Path(__file__).parents[1] / "data" / "handmade"
 
 
 @pytest.fixture

@@ -339,7 +339,7 @@ def test_calibrate_command(tmp_path, rng, capsys):
 
     from demo.cli import main
     from fusion.data.io import write_dataset
-    from fusion.data.synthetic import random_dataset
+    from tests.random_dataset import random_dataset
 
     dataset = random_dataset(rng, participants=2)
     a = _with_flags(make_calibration(rng, pid="p00", rate_hz=10.0, **DISTORTED))

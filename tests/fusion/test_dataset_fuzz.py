@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from fusion.data.io import inspect_dataset, read_dataset
 from fusion.data.schema import COLUMNS, MISSING_BOOL, DatasetError
 
-HANDMADE = Path(__file__).parent / "data" / "handmade"
+HANDMADE = Path(__file__).parents[1] / "data" / "handmade"
 FILES = ["meta.json", "objects.csv", "datapoints.csv", "calibration.csv"]
 JUNK = st.sampled_from(["", "x", "nan", "1e999", "-", "1.5", "2", "0", "a1", "b2", '"', ",", "\n", "é", " 1",
                         "1_0", "\x00", "inf", "99999999999999999999", "alice", "bob", "event"])

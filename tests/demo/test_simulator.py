@@ -268,7 +268,7 @@ def test_docs_list_every_parameter_with_its_default():
     import dataclasses
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "docs" / "simulator.md").read_text()
+    text = (Path(__file__).resolve().parents[2] / "docs" / "simulator.md").read_text()
     cfg = SimulationConfig()
     groups = [cfg] + [getattr(cfg, f.name) for f in dataclasses.fields(cfg)
                       if dataclasses.is_dataclass(getattr(cfg, f.name))]

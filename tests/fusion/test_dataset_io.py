@@ -12,10 +12,10 @@ import pytest
 from fusion.data.dataset import Dataset, Table
 from fusion.data.io import read_dataset, write_dataset
 from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA
-from fusion.data.synthetic import random_dataset
+from tests.random_dataset import random_dataset
 from pathlib import Path
 
-HANDMADE = Path(__file__).parent / "data" / "handmade"
+HANDMADE = Path(__file__).parents[1] / "data" / "handmade"
 
 
 def _csv_rows(path):
