@@ -4,6 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 MODELS = ("bf", "bf+tp", "bf+tp+oa")
+# The voluntary decision threshold of the paper; every default threshold is this one.
+DEFAULT_THRESHOLD = 0.85
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,7 @@ class FilterConfig:
     stay_prob: float = 0.98
     stay_period_s: float = 1.0
     evidence_time_s: float = 1.0
-    threshold: float = 0.85
+    threshold: float = DEFAULT_THRESHOLD
     unigram_smoothing: float = 1.0
     speech_weight: float = 1.0
     head_fixations_only: bool = False

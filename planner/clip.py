@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from fusion.data.head_pose import check_head_pose
 from planner import preview as pv
 
 DEFAULT_FPS = 15.0
@@ -66,7 +67,7 @@ def clip_frames(world, plan, *, frames: int = 30, camera="overview", head_pose=N
                 depth[v0:v1, u0:u1][arm] = d[arm]
             pv.blend_layer(img, depth, layer)
             if hit is not None:
-                pv.draw_polyline(img, cam, np.array([pv.check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
+                pv.draw_polyline(img, cam, np.array([check_head_pose(head_pose)[0], hit]), style.head_ray_rgb, 1)
             if head_pose is not None and not pv.is_first_person(camera):
                 pv.draw_head_outline(img, cam, head_pose, style)
             pv.draw_polyline(img, cam, ee, style.path_rgb, style.path_thickness)

@@ -49,9 +49,9 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
+from fusion.data.head_pose import check_head_pose, head_rotation, ray_angles
 from planner import panda
-from robot_assets import asset_path, catalog
-from robot_assets.build_urdfs import block_file
+from robot_assets import block_path, catalog
 
 CAMERAS = ("first_person", "overview")
 RENDERERS = ("tiny", "egl", "auto")
@@ -168,44 +168,11 @@ class Camera:
         return 0.5 * self.height / math.tan(math.radians(self.fov_y_deg) / 2.0)
 
 
-def head_rotation(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """Head frame in the table frame: intrinsic yaw (z), pitch (new y), roll (new x).
-
-    Columns are the head's facing direction (x), left (y) and up (z); the first
-    column is the dataset spec's facing ray (cos p cos y, cos p sin y, -sin p).
-    """
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    return rz @ ry @ rx
-
-
-def check_head_pose(head_pose) -> tuple[np.ndarray, float, float, float]:
-    """``(xyz (3,), roll, pitch, yaw)`` as floats; ValueError when malformed or NaN."""
-    try:
-        xyz, roll, pitch, yaw = head_pose
-        xyz = np.asarray(xyz, dtype=float).reshape(3)
-        roll, pitch, yaw = float(roll), float(pitch), float(yaw)
-    except (TypeError, ValueError):
-        raise ValueError(f"head_pose must be (xyz, roll, pitch, yaw); got {head_pose!r}") from None
-    if not (np.all(np.isfinite(xyz)) and all(map(math.isfinite, (roll, pitch, yaw)))):
-        raise ValueError(f"head_pose has a missing (NaN) value: {head_pose!r} (head tracking lost at that row?)")
-    return xyz, roll, pitch, yaw
-
-
-def head_pose_from_row(row: Mapping) -> tuple[tuple[float, float, float], float, float, float]:
-    """``(xyz, roll, pitch, yaw)`` from a datapoints.csv row (``head_x`` ... ``head_yaw``)."""
-    return ((float(row["head_x"]), float(row["head_y"]), float(row["head_z"])),
-            float(row["head_roll"]), float(row["head_pitch"]), float(row["head_yaw"]))
-
-
 def nominal_head_pose(look_at: Sequence[float] = (0.0, 0.0, 0.0)):
     """The seated participant's nominal head (catalog.PARTICIPANT_HEAD) looking at ``look_at``, level."""
     h = np.asarray(catalog.PARTICIPANT_HEAD, float)
-    d = np.asarray(look_at, float) - h
-    return (tuple(h), 0.0, math.atan2(-d[2], math.hypot(d[0], d[1])), math.atan2(d[1], d[0]))
+    pitch, yaw = ray_angles(np.asarray(look_at, float) - h)
+    return (tuple(h), 0.0, float(pitch), float(yaw))
 
 
 def first_person_camera(head_pose, size: Sequence[int] = DEFAULT_SIZE,
@@ -371,7 +338,7 @@ class _Stage:
         self.grasp_link = world.grasp_link
         self.blocks: dict[str, int] = {}
         for oid, row in world.objects.items():
-            body = p.loadURDF(str(asset_path(block_file(row["shape"], row["size"]))), useFixedBase=True,
+            body = p.loadURDF(str(block_path(row["shape"], row["size"])), useFixedBase=True,
                               physicsClientId=self.scene)
             p.changeVisualShape(body, -1, rgbaColor=catalog.RGBA[row["colour"]], physicsClientId=self.scene)
             self.blocks[oid] = body

@@ -15,8 +15,7 @@ import pybullet as p
 import pybullet_data
 
 from planner import panda
-from robot_assets import asset_path, catalog
-from robot_assets.build_urdfs import block_file
+from robot_assets import asset_path, block_path, catalog
 
 REQUIRED_COLUMNS = ("object_id", "x", "y", "z", "colour", "shape", "size")
 TIME_STEP = 1.0 / 240.0  # physics step (s), PyBullet's default
@@ -111,7 +110,7 @@ class World:
         for row in rows:
             pos, orn = _row_pose(row)
             body = p.loadURDF(
-                str(asset_path(block_file(row["shape"], row["size"]))), basePosition=pos, baseOrientation=orn,
+                str(block_path(row["shape"], row["size"])), basePosition=pos, baseOrientation=orn,
                 useFixedBase=static_blocks, physicsClientId=c,
             )
             p.changeVisualShape(body, -1, rgbaColor=catalog.RGBA[row["colour"]], physicsClientId=c)

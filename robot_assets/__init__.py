@@ -18,3 +18,13 @@ def asset_path(name: str) -> Path:
     if not path.exists():
         raise FileNotFoundError(f"robot_assets: no asset named {name!r} in {ASSET_DIR}")
     return path
+
+
+def block_file(shape: str, size: str) -> str:
+    """File name of the URDF of a block (written by :mod:`robot_assets.build_urdfs`)."""
+    return f"block_{shape}_{size}.urdf"
+
+
+def block_path(shape: str, size: str) -> Path:
+    """Absolute path of a block's URDF."""
+    return asset_path(block_file(shape, size))

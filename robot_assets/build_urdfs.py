@@ -10,16 +10,12 @@ URDFs are white: the world colours each block at load time from catalog.RGBA.
 """
 from __future__ import annotations
 
-from robot_assets import ASSET_DIR, catalog
+from robot_assets import ASSET_DIR, block_file, catalog
 
 # Effective density of a hollow ABS brick (kg/m^3 of the bounding volume).
 BLOCK_DENSITY = 400.0
 TABLE_THICKNESS = 0.04
 LEG_SIZE = 0.05
-
-
-def block_file(shape: str, size: str) -> str:
-    return f"block_{shape}_{size}.urdf"
 
 
 def _studs(shape: str, g: catalog.BlockGeometry) -> list[tuple[float, float, float]]:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from demo.cli.args import seed_arg, size_arg
+from fusion.data.head_pose import head_pose_from_row
 
 
 @dataclass(frozen=True)
@@ -106,11 +107,7 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
             plan = plan_pick(world, dec.guess_id, seed=seed)
         except PlanningError as exc:  # no plan: the preview shows no motion
             plan_error = str(exc)
-        try:
-            head = pv.head_pose_from_row(row)
-            pv.check_head_pose(head)
-        except (KeyError, TypeError, ValueError):
-            head = None  # tracking lost at that row: nominal head pose
+        head = head_pose_from_row(row)  # None: tracking lost at that row, the nominal head pose
         common = dict(guess_id=dec.guess_id, target_id=str(row["target_id"]) or None, beliefs=dec.beliefs or None,
                       speech_text=str(row.get("speech_text", "")), head_pose=head, size=size, renderer=renderer)
         stem = f"{pid}_r{rid}"

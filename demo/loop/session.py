@@ -38,6 +38,7 @@ import numpy as np
 
 from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.config import MODELS, FilterConfig
+from fusion.data.head_pose import head_pose_from_row
 
 CLIPS = ("first", "all", "none")  # which right picks get a clip
 # handed_over: right guess, picked and handed over; pick_failed: right guess but
@@ -355,17 +356,6 @@ def _onset(rows: list[dict]) -> float:
     return float(speech_onsets(speaking, t, np.array([0, len(rows)]))[0])
 
 
-def _head_pose(row):
-    from planner import preview as pv
-
-    try:
-        pose = pv.head_pose_from_row(row)
-        pv.check_head_pose(pose)
-    except (KeyError, TypeError, ValueError):
-        return None  # tracking lost at that row: the preview uses the nominal head
-    return pose
-
-
 # ----------------------------------------------------------------------------- session
 
 class _Robot:
@@ -397,7 +387,7 @@ class _Robot:
             "plan_error": error,
             "planner": plan.planner if plan is not None else "",
         }
-        head = _head_pose(row)
+        head = head_pose_from_row(row)
         common = dict(guess_id=oid, target_id=target, plan=plan, beliefs=beliefs,
                       speech_text=str(row.get("speech_text") or ""), head_pose=head, size=cfg.size,
                       renderer=cfg.renderer, n_ghosts=cfg.n_ghosts)
@@ -417,7 +407,7 @@ class _Robot:
 
         cfg = self.config
         path = clip_mod.render_clip(self.world, plan, self.out / f"{stem}_clip.mp4", frames=cfg.clip_frames,
-                                    camera="overview", head_pose=_head_pose(row), size=cfg.size,
+                                    camera="overview", head_pose=head_pose_from_row(row), size=cfg.size,
                                     guess_id=plan.object_id, target_id=target, beliefs=beliefs,
                                     speech_text=str(row.get("speech_text") or ""), renderer=cfg.renderer)
         return str(path)

@@ -17,6 +17,7 @@ import numpy as np
 from demo.participants import utterances as sp
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.person import Person, distort
+from fusion.data.head_pose import ray_direction
 
 STREAMS = ("speech", "wizard", "intent", "nolink", "head", "hands", "tracking")
 
@@ -491,7 +492,7 @@ def rest_pose(rng, side: str, cfg) -> tuple[np.ndarray, np.ndarray]:
     sign = 1.0 if side == "left" else -1.0
     tip = np.array(hc.rest_tip) * (1.0, sign, 1.0) + rng.normal(0.0, hc.rest_jitter, 3)
     yaw, pitch = rng.normal(0.0, hc.rest_direction_sd), 0.5 + rng.normal(0.0, hc.rest_direction_sd)
-    direction = np.array([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), -np.sin(pitch)])
+    direction = ray_direction(pitch, yaw)
     return tip, direction
 
 

@@ -16,6 +16,7 @@ from fusion.data.schema import MISSING_BOOL
 from demo.participants import behaviour as bh
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.person import Person, distort
+from fusion.data.head_pose import ray_angles
 
 
 def in_intervals(t: np.ndarray, intervals: np.ndarray) -> np.ndarray:
@@ -42,9 +43,7 @@ def _drift(t, params):
 def angles_to(origin: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(yaw, pitch) whose facing ray (cos p cos y, cos p sin y, -sin p) from
     ``origin`` passes through each point."""
-    d = np.asarray(points, dtype=float) - np.asarray(origin, dtype=float)
-    yaw = np.arctan2(d[:, 1], d[:, 0])
-    pitch = np.arctan2(-d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+    pitch, yaw = ray_angles(np.asarray(points, dtype=float) - np.asarray(origin, dtype=float))
     return np.stack([yaw, pitch], axis=1)
 
 

@@ -29,6 +29,8 @@ from sklearn.exceptions import NotFittedError
 from sklearn.svm import SVR
 from threadpoolctl import ThreadpoolController
 
+from fusion.data.head_pose import ray_direction
+
 MODALITIES: tuple[str, ...] = ("head", "left", "right")
 
 # Input columns per modality, for each allowed value of CalibrationConfig.inputs.
@@ -154,7 +156,7 @@ def facing_ray_point(head_xyz, roll, pitch, yaw) -> np.ndarray:
     pitch = np.asarray(pitch, dtype=float).reshape(-1)
     yaw = np.asarray(yaw, dtype=float).reshape(-1)
     roll = np.broadcast_to(np.asarray(roll, dtype=float).reshape(-1), pitch.shape)
-    direction = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), -np.sin(pitch)], axis=1)
+    direction = ray_direction(pitch, yaw)
     out = _ray_table_point(head_xyz, direction)
     out[~np.isfinite(roll)] = np.nan  # a lost orientation is lost as a whole
     return out

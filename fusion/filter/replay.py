@@ -21,6 +21,7 @@ from typing import Callable
 
 import numpy as np
 
+from fusion.config import DEFAULT_THRESHOLD
 from fusion.filter import bayes
 
 
@@ -97,7 +98,7 @@ def _scaled(ll: np.ndarray, real: np.ndarray) -> np.ndarray:
 
 def replay(
     batch: ReplayBatch,
-    threshold: float = 0.85,
+    threshold: float = DEFAULT_THRESHOLD,
     busy_time: Callable[[int, int], float] | None = None,
     record_beliefs: bool = False,
 ) -> ReplayResult | tuple[ReplayResult, np.ndarray]:

@@ -21,6 +21,7 @@ import pytest
 from demo.loop import robot_cost
 from demo.loop.session import SessionConfig, fit_filter, run_session
 from demo.loop.session_report import SUMMARY_JSON, write_summary
+from fusion.data.head_pose import head_pose_from_row
 from fusion.config import FilterConfig
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import ReplayBatch, replay
@@ -165,7 +166,7 @@ def test_preview_marks_the_guess_not_the_target(session):
     ds, pid, filt, res, target, twin = session
     a = res.requests[0].attempts[0]
     row = ds.request_rows(int(ds.requests.of_participant(pid)[0])).row(a.row)
-    head = pv.head_pose_from_row(row)
+    head = head_pose_from_row(row)
     saved = pv.load_png(a.preview_png)
     with World(filt.objects) as world:
         kw = dict(target_id=target, plan=None, head_pose=head, size=SMALL["size"], show_overlays=False)

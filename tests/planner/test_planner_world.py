@@ -9,8 +9,7 @@ import pytest
 
 from demo.participants.scene import make_scene
 from planner import World
-from robot_assets import asset_path, catalog
-from robot_assets.build_urdfs import block_file
+from robot_assets import asset_path, block_path, catalog
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +26,7 @@ def world(rows):
 def test_every_catalogue_block_has_an_asset():
     for shape in catalog.SHAPES:
         for size in catalog.SIZES:
-            assert asset_path(block_file(shape, size)).is_file()
+            assert block_path(shape, size).is_file()
     assert asset_path("table.urdf").is_file()
 
 

@@ -23,6 +23,7 @@ import pybullet as p
 import pytest
 
 from demo.participants.scene import make_scene
+from fusion.data.head_pose import head_rotation, ray_angles, ray_direction
 from planner import World
 from planner import clip as clip_mod
 from planner import preview as pv
@@ -92,8 +93,10 @@ def test_first_person_camera_is_the_head_frame():
     xyz, roll, pitch, yaw = (-0.7, 0.05, 0.4), 0.3, 0.45, 0.25
     cam = pv.first_person_camera((xyz, roll, pitch, yaw), size=(640, 480))
     facing = np.array([math.cos(pitch) * math.cos(yaw), math.cos(pitch) * math.sin(yaw), -math.sin(pitch)])
-    r = pv.head_rotation(roll, pitch, yaw)
+    r = head_rotation(roll, pitch, yaw)
     np.testing.assert_allclose(r[:, 0], facing, atol=1e-12)  # the spec's facing ray
+    np.testing.assert_allclose(ray_direction(pitch, yaw), facing, atol=1e-15)
+    np.testing.assert_allclose(ray_angles(2.5 * facing), (pitch, yaw), atol=1e-12)
     q = p.getQuaternionFromEuler((roll, pitch, yaw))  # intrinsic z-y-x == PyBullet's Euler
     np.testing.assert_allclose(np.array(p.getMatrixFromQuaternion(q)).reshape(3, 3), r, atol=1e-12)
     # Horizontal field of view 60 deg: focal length from the image width.
