@@ -1,11 +1,26 @@
 """Hyperparameters of the fusion filter, as one frozen dataclass with documented defaults."""
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 MODELS = ("bf", "bf+tp", "bf+tp+oa")
 # The voluntary decision threshold of the paper; every default threshold is this one.
 DEFAULT_THRESHOLD = 0.85
+
+
+def check_models(models) -> tuple[str, ...]:
+    """The model names in ``models`` (an iterable of names, or one name), checked
+    and in the paper's order (MODELS).  Raises ValueError naming any unknown one,
+    a name given twice, or an empty list."""
+    models = (models,) if isinstance(models, str) else tuple(models)
+    bad = [m for m in models if m not in MODELS]
+    if bad or not models:
+        raise ValueError(f"unknown model(s) {', '.join(map(repr, bad)) or '(none given)'}; "
+                         f"choose from {', '.join(MODELS)}")
+    twice = sorted({m for m in models if models.count(m) > 1})
+    if twice:
+        raise ValueError(f"model(s) {', '.join(map(repr, twice))} listed twice; give each once")
+    return tuple(m for m in MODELS if m in models)
 
 
 @dataclass(frozen=True)
@@ -79,10 +94,3 @@ class FilterConfig:
             raise ValueError(
                 f"FilterConfig.adapt must include 'means' and only 'means', 'weights', 'covariances'; got {self.adapt!r}"
             )
-
-    def replace(self, **changes) -> "FilterConfig":
-        known = {f.name for f in fields(self)}
-        unknown = set(changes) - known
-        if unknown:
-            raise ValueError(f"unknown FilterConfig field(s): {', '.join(sorted(unknown))}")
-        return FilterConfig(**{**{f.name: getattr(self, f.name) for f in fields(self)}, **changes})

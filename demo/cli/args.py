@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from fusion.config import MODELS
+from fusion.config import check_models
 from fusion.data import Dataset
 from fusion.data.io import inspect_dataset
 from demo.default_data import default_dataset
@@ -43,14 +43,11 @@ def positive_arg(text: str) -> int:
 
 
 def models_arg(text: str) -> tuple[str, ...]:
-    models = tuple(m.strip() for m in text.split(",") if m.strip())
-    bad = [m for m in models if m not in MODELS]
-    if bad or not models:
-        raise argparse.ArgumentTypeError(
-            f"unknown model(s) {', '.join(map(repr, bad)) or '(none given)'}; choose from {','.join(MODELS)}")
-    if len(set(models)) != len(models):
-        raise argparse.ArgumentTypeError(f"a model is listed twice in {text!r}")
-    return tuple(m for m in MODELS if m in models)  # the paper's order
+    """A comma-separated list of models (fusion.config.check_models: the paper's order)."""
+    try:
+        return check_models(m.strip() for m in text.split(",") if m.strip())
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def jobs_arg(text: str) -> int:

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.config import MODELS, FilterConfig
+from fusion.config import MODELS, FilterConfig, check_models
 
 ROBOT_PNG = "robot_cost.png"
 
@@ -254,7 +254,6 @@ def evaluate_with_robot(dataset, prepared, models=MODELS, config: FilterConfig =
     ``config.threshold`` among others) to reuse the plain evaluation.
     ``backend``/``scheduler``: as :func:`fusion.evaluation.runner.run_folds`.
     """
-    from fusion.evaluation.folds import check_models
     from fusion.evaluation.metrics import mean_se
     from fusion.evaluation.runner import by_threshold, run_folds
 

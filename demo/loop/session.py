@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from fusion.filter.calibration import Calibration, CalibrationConfig
-from fusion.config import MODELS, FilterConfig
+from fusion.config import FilterConfig, check_models
 from fusion.data.head_pose import head_pose_from_row
 
 CLIPS = ("first", "all", "none")  # which right picks get a clip
@@ -202,12 +202,6 @@ class SessionResult:
 
 # ----------------------------------------------------------------------------- models
 
-def check_model(model: str) -> str:
-    if model not in MODELS:
-        raise ValueError(f"unknown model {model!r}; choose from {', '.join(MODELS)}")
-    return model
-
-
 def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
                progress: Callable[[str], None] | None = None):
@@ -225,7 +219,7 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
     from fusion.filter.belief_filter import BeliefFilter
     from fusion.temporal.live_scorer import LiveTemporalScorer
 
-    check_model(model)
+    check_models(model)
     pids = list(dataset.participants)
     if participant_id not in pids:
         raise ValueError(f"no participant {participant_id!r} in the dataset; participants: {', '.join(pids)}")

@@ -14,7 +14,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from fusion.filter.calibration import CalibrationConfig
-from fusion.config import MODELS, FilterConfig
+from fusion.config import MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel
 from fusion.filter.prepare import ParticipantRequests, prepare_participant
@@ -48,14 +48,6 @@ def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
         parts = [prepare_participant(dataset, pid, calibration_config) for pid in it]
         feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in parts]
     return Prepared(parts, feats)
-
-
-def check_models(models) -> tuple[str, ...]:
-    models = tuple(models)
-    bad = [m for m in models if m not in MODELS]
-    if bad or not models:
-        raise ValueError(f"unknown model(s) {', '.join(map(repr, bad)) or '(none)'}; choose from {', '.join(MODELS)}")
-    return models
 
 
 def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, seed: int = 0):

@@ -21,8 +21,8 @@ from typing import Callable
 
 from threadpoolctl import threadpool_limits
 
-from fusion.config import MODELS, FilterConfig
-from fusion.evaluation.folds import Prepared, check_models, run_fold
+from fusion.config import MODELS, FilterConfig, check_models
+from fusion.evaluation.folds import Prepared, run_fold
 
 BACKENDS: tuple[str, ...] = ("loky", "dask")
 LOCAL_SCHEDULER = "local"

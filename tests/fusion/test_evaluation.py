@@ -381,3 +381,38 @@ def test_cli_dataset_error_exit_2(folder, tmp_path, capsys):
 def test_cli_backend_dask_needs_scheduler(folder, capsys):
     assert main(["evaluate", str(folder), "--backend", "dask"]) == 2
     assert "--scheduler" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("models, message", [
+    (("bf", "nope"), "unknown model(s) 'nope'; choose from bf, bf+tp, bf+tp+oa"),
+    ((), "unknown model(s) (none given)"),
+    (("bf+tp", "bf", "bf+tp"), "model(s) 'bf+tp' listed twice"),
+])
+def test_every_entry_point_checks_model_lists_with_the_one_rule(models, message):
+    import argparse
+
+    from demo.cli.args import models_arg
+    from demo.loop.robot_cost import evaluate_with_robot
+    from demo.loop.session import fit_filter
+    from fusion.config import check_models
+
+    checks = [lambda: check_models(models), lambda: run_folds(None, models),
+              lambda: evaluate_with_robot(None, None, models)]
+    if models == ("bf", "nope"):  # the demo runs one model
+        checks.append(lambda: fit_filter(None, "p", "nope"))
+    for check in checks:
+        with pytest.raises(ValueError) as exc:
+            check()
+        assert message in str(exc.value)
+    with pytest.raises(argparse.ArgumentTypeError) as exc:
+        models_arg(",".join(models))
+    assert message in str(exc.value)
+
+
+def test_model_lists_come_back_in_the_papers_order():
+    from demo.cli.args import models_arg
+    from fusion.config import check_models
+
+    assert check_models(["bf+tp+oa", "bf"]) == ("bf", "bf+tp+oa")
+    assert check_models("bf+tp") == ("bf+tp",)  # one name is a list of one
+    assert models_arg(" bf+tp+oa, bf+tp ,") == ("bf+tp", "bf+tp+oa")
