@@ -39,6 +39,7 @@ import numpy as np
 from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.config import FilterConfig, check_models
 from fusion.data.head_pose import head_pose_from_row
+from fusion.data.schema import row_flag
 
 CLIPS = ("first", "all", "none")  # which right picks get a clip
 # handed_over: right guess, picked and handed over; pick_failed: right guess but
@@ -346,7 +347,7 @@ def _onset(rows: list[dict]) -> float:
     from fusion.filter.prepare import speech_onsets
 
     t = np.array([float(r["t"]) for r in rows])
-    speaking = np.array([r.get("speaking") not in (None, "") and float(r["speaking"]) == 1.0 for r in rows])
+    speaking = np.array([row_flag(r.get("speaking")) for r in rows])
     return float(speech_onsets(speaking, t, np.array([0, len(rows)]))[0])
 
 

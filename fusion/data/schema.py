@@ -75,6 +75,25 @@ class DatasetError(ValueError):
         more = f" (and {len(self.problems) - 1} more problems)" if len(self.problems) > 1 else ""
         super().__init__(head + more)
 
+
+def row_value(value) -> float:
+    """One numeric field of a datapoints row as a live filter receives it (a value of
+    :meth:`~fusion.data.dataset.Table.row`, or text from a sensor stream): NaN when
+    empty ('' or None), as the reader's float columns."""
+    if value is None or value == "":
+        return float("nan")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"expected a number or an empty field, found {value!r}") from None
+
+
+def row_flag(value) -> bool:
+    """One 0/1 field of a datapoints row (``head_fixation``, ``*_pointing``,
+    ``speaking``): set only when it is 1; 0, empty and MISSING_BOOL are not set."""
+    return row_value(value) == 1.0
+
+
 # Columns whose every value must be present (an empty field is an error); the
 # others may be empty: a sensor NaN is a tracking loss, an empty bool is unknown.
 NON_EMPTY: dict[str, frozenset[str]] = {

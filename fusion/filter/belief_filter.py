@@ -17,11 +17,7 @@ from fusion.config import FilterConfig
 from fusion.filter.bf_model import BFModel
 from fusion.filter.replay import step as filter_step
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
-
-def _num(v) -> float:
-    if v is None or v == "":
-        return np.nan
-    return float(v)
+from fusion.data.schema import row_flag
 
 
 class BeliefFilter:
@@ -71,7 +67,7 @@ class BeliefFilter:
         pts = {"head": self.calibration.point_of("head", row)}
         for hand in ("left", "right"):
             # a hand that is not pointing is a null gesture
-            on = _num(row.get(f"{hand}_pointing")) == 1.0
+            on = row_flag(row.get(f"{hand}_pointing"))
             pts[hand] = self.calibration.point_of(hand, row) if on else np.array([np.nan, np.nan])
         return pts
 
@@ -87,7 +83,7 @@ class BeliefFilter:
         cont = self._held * (dt / self.config.evidence_time_s)
         pts = self._points(row)
         head = pts["head"]
-        if self.model.config.head_fixations_only and _num(row.get("head_fixation")) != 1.0:
+        if self.model.config.head_fixations_only and not row_flag(row.get("head_fixation")):
             head = np.array([np.nan, np.nan])
         ll = np.zeros(len(self.xy_))
         for m, p in (("head", head), ("left", pts["left"]), ("right", pts["right"])):

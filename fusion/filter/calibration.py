@@ -30,6 +30,7 @@ from sklearn.svm import SVR
 from threadpoolctl import ThreadpoolController
 
 from fusion.data.head_pose import ray_direction
+from fusion.data.schema import row_value
 
 MODALITIES: tuple[str, ...] = ("head", "left", "right")
 
@@ -389,8 +390,7 @@ class Calibration:
             names = INPUT_COLUMNS[self.config.inputs][modality]
         x = np.empty((1, len(names)))
         for j, n in enumerate(names):
-            v = row.get(n)
-            x[0, j] = np.nan if v is None or v == "" else float(v)
+            x[0, j] = row_value(row.get(n))
         if not np.isfinite(x).all():
             return np.full(2, np.nan)
         if self.fallback_[modality]:

@@ -11,15 +11,9 @@ from collections import Counter
 
 import numpy as np
 
+from fusion.data.schema import row_flag
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.temporal.features import EVENT_TYPES, LiveTimingTracker
-
-
-def _flag(v) -> bool:
-    try:
-        return v not in (None, "") and float(v) == 1.0
-    except (TypeError, ValueError):
-        return False
 
 
 class LiveTemporalScorer:
@@ -60,11 +54,11 @@ class LiveTemporalScorer:
         self._deictic_seen = max(self._deictic_seen, n)
         head_ok = np.isfinite(points["head"]).all()
         flags = {
-            "head": _flag(row.get("head_fixation")) and head_ok,
+            "head": row_flag(row.get("head_fixation")) and head_ok,
             "left": bool(np.isfinite(points["left"]).all()),
             "right": bool(np.isfinite(points["right"]).all()),
         }
-        ready = self.tracker.observe(t, flags, points, _flag(row.get("speaking")), new_deictic, new_attr)
+        ready = self.tracker.observe(t, flags, points, row_flag(row.get("speaking")), new_deictic, new_attr)
         ll = np.zeros(len(self.objects))
         for etype, X in ready:
             name = EVENT_TYPES[etype]

@@ -2,6 +2,7 @@
 (and the live temporal tracker with the batch lag vectors) on simulated requests."""
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.filter.belief_filter import BeliefFilter
 from fusion.config import FilterConfig
+from fusion.data.schema import DATAPOINT_COLUMNS, MISSING_BOOL, row_flag, row_value
 from fusion.evaluation.folds import prepare
 from fusion.filter.bf_model import BFModel
 from fusion.filter.reference import reference_replay
@@ -115,3 +117,54 @@ def test_live_tracker_matches_batch_lag_vectors(small):
         assert sorted(map(key, got)) == sorted(map(key, want))
         n_events += len(want)
     assert n_events > 5
+
+
+def _as_text(row: dict) -> dict:
+    """A datapoints row as a sensor stream or csv.DictReader gives it: every field text,
+    '' where the value is missing (as the writer writes the file)."""
+    kinds = {c: k for c, k, _ in DATAPOINT_COLUMNS}
+    out = {}
+    for c, v in row.items():
+        kind = kinds.get(c, "str")
+        if kind == "float":
+            out[c] = "" if math.isnan(v) else repr(v)
+        elif kind == "bool":
+            out[c] = {0: "0", 1: "1", MISSING_BOOL: ""}[v]
+        else:
+            out[c] = str(v)
+    return out
+
+
+def test_live_filter_reads_text_rows_as_the_reader_does(small):
+    ds, prep = small
+    held = 2
+    tp = _fit_tp([p for i, p in enumerate(prep.parts) if i != held],
+                 [f for i, f in enumerate(prep.feats) if i != held])
+    pid = prep.parts[held].participant_id
+    objs = [ds.objects_of(pid).row(i) for i in range(prep.parts[held].n_objects)]
+    calib = _calibration(ds, pid)
+    cfg = FilterConfig(head_fixations_only=True)  # the head_fixation flag matters too
+    typed = BeliefFilter(objs, tp.bf_, calib, cfg, temporal=LiveTemporalScorer(tp, objs))
+    text = BeliefFilter(objs, tp.bf_, calib, cfg, temporal=LiveTemporalScorer(tp, objs))
+    rows = [row for r in range(3) for row in _rows(ds, pid, r)]
+    assert {row["left_pointing"] for row in rows} | {row["right_pointing"] for row in rows} >= {0, 1}
+    assert {row["head_fixation"] for row in rows} >= {0, 1} and {row["speaking"] for row in rows} >= {0, 1}
+    for r in range(3):
+        typed.reset()
+        text.reset()
+        for row in _rows(ds, pid, r):
+            np.testing.assert_array_equal(text.step(_as_text(row)), typed.step(row))
+
+
+@pytest.mark.parametrize("value, flag", [(1, True), ("1", True), (1.0, True), ("1.0", True), (True, True),
+                                         (0, False), ("0", False), ("", False), (None, False),
+                                         (MISSING_BOOL, False)])
+def test_row_flag_is_set_only_by_one(value, flag):
+    assert row_flag(value) is flag
+
+
+def test_row_fields_that_are_not_numbers_are_errors():
+    assert math.isnan(row_value("")) and math.isnan(row_value(None)) and row_value("0.25") == 0.25
+    for bad in ("yes", "x1", object()):
+        with pytest.raises(ValueError, match="expected a number or an empty field"):
+            row_flag(bad)
