@@ -14,7 +14,7 @@ import numpy as np
 from fusion.filter import bayes
 from fusion.filter.calibration import Calibration
 from fusion.config import FilterConfig
-from fusion.filter.bf_model import BFModel
+from fusion.filter.bf_model import BFModel, spatial_evidence
 from fusion.filter.replay import step as filter_step
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.data.schema import row_flag
@@ -82,14 +82,9 @@ class BeliefFilter:
             raise ValueError(f"BeliefFilter.step: t={t} is before the previous row's t={self._t}")
         cont = self._held * (dt / self.config.evidence_time_s)
         pts = self._points(row)
-        head = pts["head"]
-        if self.model.config.head_fixations_only and not row_flag(row.get("head_fixation")):
-            head = np.array([np.nan, np.nan])
-        ll = np.zeros(len(self.xy_))
-        for m, p in (("head", head), ("left", pts["left"]), ("right", pts["right"])):
-            if np.isfinite(p).all():  # an unobserved modality contributes nothing
-                d = p - self.xy_
-                ll -= (d * d) @ self.model.precision_[m]
+        fixation = np.array([row_flag(row.get("head_fixation"))])
+        ll = spatial_evidence({m: p[None] for m, p in pts.items()}, fixation, self.xy_, self.model.precision_,
+                              self.config)[0]
         disc = self._speech(str(row.get("speech_text") or ""))
         if self.temporal is not None:
             disc = disc + self.temporal.observe(t, row, pts)

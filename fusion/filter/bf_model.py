@@ -18,6 +18,27 @@ from fusion.filter.spatial import MODALITIES, fit_precision, spatial_loglik
 from fusion.filter.keywords import UnigramModel
 
 
+def scored_points(points: dict[str, np.ndarray], fixation, config: FilterConfig) -> dict[str, np.ndarray]:
+    """The table points the spatial likelihood sees, per modality (n, 2): with
+    ``config.head_fixations_only`` the head only while the tracker reports a
+    fixation (``fixation`` (n,) bool), unobserved (NaN) otherwise."""
+    if not config.head_fixations_only:
+        return points
+    return {**points, "head": np.where(np.asarray(fixation)[:, None], points["head"], np.nan)}
+
+
+def spatial_evidence(points: dict[str, np.ndarray], fixation, objects_xy: np.ndarray, precision: dict,
+                     config: FilterConfig) -> np.ndarray:
+    """(n, N) log-likelihood of head and hands per row (not yet time-weighted):
+    :func:`spatial_loglik` of the :func:`scored_points` summed over the modalities."""
+    seen = scored_points(points, fixation, config)
+    ll = np.zeros((len(seen["head"]), len(objects_xy)))
+    for m in MODALITIES:
+        if np.isfinite(seen[m]).any():  # else it adds 0 everywhere: skipped, for the live filter's latency
+            ll += spatial_loglik(seen[m], objects_xy, precision[m])
+    return ll
+
+
 class BFModel:
     """The control condition of the paper: Bayes filter with spatial and speech evidence."""
 
@@ -33,10 +54,7 @@ class BFModel:
             res = []
             for p in train:
                 tgt_xy = p.objects_xy[np.repeat(p.target, np.diff(p.offsets))]
-                pts = p.points[m]
-                if m == "head" and cfg.head_fixations_only:
-                    pts = np.where(p.fixation[:, None], pts, np.nan)
-                res.append(pts - tgt_xy)
+                res.append(scored_points(p.points, p.fixation, cfg)[m] - tgt_xy)
             self.precision_[m] = fit_precision(np.concatenate(res), cfg.min_sigma_m)
         pairs = [(p.final_tokens[r], p.target_attributes(r)) for p in train for r in range(len(p.target))]
         self.unigram_ = UnigramModel(cfg.unigram_smoothing).fit(pairs)
@@ -46,14 +64,7 @@ class BFModel:
     # -- evidence -----------------------------------------------------------------
     def continuous_loglik(self, part: ParticipantRequests) -> np.ndarray:
         """(n, N) log-likelihood per row of head and hands (not yet time-weighted)."""
-        cfg = self.config
-        ll = np.zeros((len(part.t), part.n_objects))
-        for m in MODALITIES:
-            pts = part.points[m]
-            if m == "head" and cfg.head_fixations_only:
-                pts = np.where(part.fixation[:, None], pts, np.nan)
-            ll += spatial_loglik(pts, part.objects_xy, self.precision_[m])
-        return ll
+        return spatial_evidence(part.points, part.fixation, part.objects_xy, self.precision_, self.config)
 
     def held_evidence(self, part: ParticipantRequests) -> np.ndarray:
         """cont[k]: row k-1's continuous log-likelihood weighted by the time it held

@@ -168,3 +168,23 @@ def test_row_fields_that_are_not_numbers_are_errors():
     for bad in ("yes", "x1", object()):
         with pytest.raises(ValueError, match="expected a number or an empty field"):
             row_flag(bad)
+
+
+@pytest.mark.parametrize("model_fixations_only, filter_fixations_only", [(False, True), (True, False)])
+def test_the_filters_own_config_decides_which_head_rows_count(small, model_fixations_only, filter_fixations_only):
+    # A BeliefFilter may be given a config other than its model's: every step must then
+    # follow the filter's.  The rows keep only the head (never fixating): with
+    # head_fixations_only nothing is observed and the belief stays uniform.
+    ds, prep = small
+    pid = prep.parts[0].participant_id
+    model = BFModel(FilterConfig(head_fixations_only=model_fixations_only)).fit(prep.parts[1:])
+    objs = [ds.objects_of(pid).row(i) for i in range(prep.parts[0].n_objects)]
+    live = BeliefFilter(objs, model, _calibration(ds, pid), FilterConfig(head_fixations_only=filter_fixations_only))
+    live.reset()
+    for row in _rows(ds, pid, 0):
+        b = live.step(dict(row, head_fixation=0, left_pointing=0, right_pointing=0, speech_text=""))
+    uniform = np.full(len(objs), 1.0 / len(objs))
+    if filter_fixations_only:
+        np.testing.assert_allclose(b, uniform, rtol=1e-12)
+    else:
+        assert np.abs(b - uniform).max() > 0.01
