@@ -47,8 +47,9 @@ ALLOWED_INIT_PARAMS = ("kmeans", "k-means++", "random", "random_from_data")
 # --------------------------------------------------------------------------- helpers
 
 
-def _check_X(X: Any, where: str, n_features: int | None = None) -> np.ndarray:
-    """2-D float array; NaN means missing, +-inf is an error."""
+def check_samples(X: Any, where: str, n_features: int | None = None) -> np.ndarray:
+    """Lag vectors as a 2-D float array (n_samples, n_features); NaN means missing,
+    +-inf is an error (``where`` names the caller in messages)."""
     X = np.asarray(X, dtype=float)
     if X.ndim != 2:
         raise ValueError(f"{where}: X must be 2-D (n_samples, n_features), got shape {X.shape}")
@@ -141,12 +142,47 @@ def _log_gauss(
     return out
 
 
+def _marginal(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray, obs_idx: np.ndarray,
+              where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The mixture marginalised to the observed dimensions ``obs_idx`` (sub-vector of
+    the means, sub-matrix of the covariances): ``(means_o, precision Cholesky of
+    Sigma_oo, log weights)``, so that ``_log_gauss(X_o, *marginal)`` is
+    log w_j + log N(x_o; marginal j), the per-pattern log-likelihood that fitting,
+    the BIC and scoring all use."""
+    cov_oo = covariances[:, obs_idx][:, :, obs_idx]
+    return means[:, obs_idx], _precision_cholesky(cov_oo, where), np.log(weights)
+
+
 def _logsumexp_cols(a: np.ndarray) -> np.ndarray:
-    """logsumexp over axis 0 of a (k, n) array (scipy's is slower on these shapes)."""
+    """logsumexp over axis 0 of a (k, n) array (k <= 4 components).
+
+    Not scipy.special.logsumexp, on purpose: it is 8-15x slower on these shapes
+    (70-90 us a call on (3, 20)-(3, 500), against 5-7 us), and the missing-data EM
+    calls this ~1700 times a fold; with scipy's (even one call per EM iteration) the
+    30 folds of ``mrfetch evaluate`` took 18.4-19.5 s instead of 14.3-16.1 s, for the
+    same results.  The tests score against scipy's."""
     if a.shape[0] == 1:
         return a[0].copy()
     top = a.max(axis=0)
     return np.log(np.exp(a - top).sum(axis=0)) + top
+
+
+def _unsort(values: np.ndarray, order: np.ndarray | None) -> np.ndarray:
+    """Rows of ``values`` (computed in the row order ``order``) back in input order."""
+    if order is None:
+        return values
+    out = np.empty_like(values)
+    out[order] = values
+    return out
+
+
+def check_format(data: Mapping[str, Any], fmt: str, version: int, where: str) -> None:
+    """Raises ValueError unless the JSON document ``data`` is ``fmt`` at ``version``."""
+    if data.get("format") != fmt or data.get("version") != version:
+        raise ValueError(
+            f"{where}: expected format {fmt!r} version {version}, got "
+            f"{data.get('format')!r} version {data.get('version')!r}"
+        )
 
 
 def n_free_parameters(n_components: int, n_features: int) -> int:
@@ -216,7 +252,7 @@ def fit_gmm_missing(
     ``GaussianMixture(weights_init=..., means_init=..., precisions_init=...)``.
     Does not warn; check ``converged``.
     """
-    X = _check_X(X, "fit_gmm_missing")
+    X = check_samples(X, "fit_gmm_missing")
     weights, means, covs = _check_mixture_params(
         weights_init, means_init, covariances_init, "fit_gmm_missing"
     )
@@ -247,9 +283,9 @@ def fit_gmm_missing(
         cond_cov_sum = np.zeros((k, d, d))
         log_norm_total = 0.0
         for obs, mis, rows, Xo in groups:
-            cov_oo = covs[:, obs][:, :, obs]
-            prec_chol = _precision_cholesky(cov_oo, "fit_gmm_missing")
-            wlp = _log_gauss(Xo, means[:, obs], prec_chol) + np.log(weights)[:, None]
+            marginal = _marginal(weights, means, covs, obs, "fit_gmm_missing")
+            wlp = _log_gauss(Xo, *marginal)
+            prec_chol = marginal[1]
             log_norm = _logsumexp_cols(wlp)
             log_norm_total += log_norm.sum()
             r = np.exp(wlp - log_norm).T
@@ -470,7 +506,7 @@ class TemporalGMM(DensityMixin, BaseEstimator):
     def _fit(self, X) -> "TemporalGMM":
         self._validate_params()
         candidates = self._candidates()
-        X = _check_X(X, "TemporalGMM.fit")
+        X = check_samples(X, "TemporalGMM.fit")
         observed = ~np.isnan(X)
         keep = observed.any(axis=1)
         n_dropped = int((~keep).sum())
@@ -545,12 +581,7 @@ class TemporalGMM(DensityMixin, BaseEstimator):
         key = tuple(int(i) for i in obs_idx)
         hit = self._marginals.get(key)
         if hit is None:
-            cov_oo = self.covariances_[:, obs_idx][:, :, obs_idx]
-            hit = (
-                self.means_[:, obs_idx],
-                _precision_cholesky(cov_oo, "TemporalGMM"),
-                np.log(self.weights_),
-            )
+            hit = _marginal(self.weights_, self.means_, self.covariances_, obs_idx, "TemporalGMM")
             self._marginals[key] = hit
         return hit
 
@@ -583,8 +614,7 @@ class TemporalGMM(DensityMixin, BaseEstimator):
             block = Xs[start:stop]
             if obs_idx.size < d:
                 block = block[:, obs_idx]
-            means_o, prec_chol, log_w = self._marginal(obs_idx)
-            _log_gauss(block, means_o, prec_chol, offset=log_w, out=out[:, start:stop])
+            _log_gauss(block, *self._marginal(obs_idx), out=out[:, start:stop])
         return out, any_obs, order
 
     def score_samples(self, X) -> np.ndarray:
@@ -592,29 +622,21 @@ class TemporalGMM(DensityMixin, BaseEstimator):
 
         Rows with every entry missing get 0.0 (log 1: no information)."""
         self._check_fitted()
-        X = _check_X(X, "TemporalGMM.score_samples", self.n_features_in_)
+        X = check_samples(X, "TemporalGMM.score_samples", self.n_features_in_)
         wlp, any_obs, order = self._weighted_log_prob(X)
         dens = _logsumexp_cols(wlp)
         dens[~any_obs] = 0.0
-        if order is None:
-            return dens
-        out = np.empty_like(dens)
-        out[order] = dens
-        return out
+        return _unsort(dens, order)
 
     def predict_proba(self, X) -> np.ndarray:
         """Responsibilities p(k | x_o), shape (n, k), from the observed sub-vector;
         all-missing rows get the mixture weights."""
         self._check_fitted()
-        X = _check_X(X, "TemporalGMM.predict_proba", self.n_features_in_)
+        X = check_samples(X, "TemporalGMM.predict_proba", self.n_features_in_)
         wlp, any_obs, order = self._weighted_log_prob(X)
         resp = np.exp(wlp - _logsumexp_cols(wlp)).T
         resp[~any_obs] = self.weights_
-        if order is None:
-            return resp
-        out = np.empty_like(resp)
-        out[order] = resp
-        return out
+        return _unsort(resp, order)
 
     def sample(self, n_samples: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
         """Complete samples (n, d) and their component labels."""
@@ -675,11 +697,7 @@ class TemporalGMM(DensityMixin, BaseEstimator):
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "TemporalGMM":
-        if data.get("format") != FORMAT or data.get("version") != FORMAT_VERSION:
-            raise ValueError(
-                f"TemporalGMM.from_dict: expected format {FORMAT!r} version {FORMAT_VERSION}, got "
-                f"{data.get('format')!r} version {data.get('version')!r}"
-            )
+        check_format(data, FORMAT, FORMAT_VERSION, "TemporalGMM.from_dict")
         params = dict(data["params"])
         params["n_components_range"] = tuple(params["n_components_range"])
         model = cls.from_params(data["weights"], data["means"], data["covariances"], **params)
@@ -699,7 +717,6 @@ def _weighted_log_prob_sum(X, observed, weights, means, covs) -> float:
     """Total observed-data log-likelihood (all rows observe something)."""
     total = 0.0
     for obs_idx, rows in missingness_groups(observed):
-        prec_chol = _precision_cholesky(covs[:, obs_idx][:, :, obs_idx], "TemporalGMM")
-        wlp = _log_gauss(X[np.ix_(rows, obs_idx)], means[:, obs_idx], prec_chol)
-        total += _logsumexp_cols(wlp + np.log(weights)[:, None]).sum()
+        wlp = _log_gauss(X[np.ix_(rows, obs_idx)], *_marginal(weights, means, covs, obs_idx, "TemporalGMM"))
+        total += _logsumexp_cols(wlp).sum()
     return total

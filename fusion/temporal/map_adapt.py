@@ -51,7 +51,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .gmm import TemporalGMM, _check_X
+from fusion.temporal.gmm import TemporalGMM, check_format, check_samples
 
 ADAPTABLE_PARAMETERS = ("means", "weights", "covariances")
 
@@ -142,7 +142,7 @@ class MapAdapter:
 
     def accumulate(self, X) -> "MapAdapter":
         """Add samples X (n, d), NaN = missing; responsibilities against the prior."""
-        X = _check_X(X, "MapAdapter.accumulate", self.prior.n_features_in_)
+        X = check_samples(X, "MapAdapter.accumulate", self.prior.n_features_in_)
         observed = ~np.isnan(X)
         keep = observed.any(axis=1)
         self.n_rows_ignored_ += int((~keep).sum())
@@ -245,11 +245,7 @@ class MapAdapter:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "MapAdapter":
-        if data.get("format") != FORMAT or data.get("version") != FORMAT_VERSION:
-            raise ValueError(
-                f"MapAdapter.from_dict: expected format {FORMAT!r} version {FORMAT_VERSION}, "
-                f"got {data.get('format')!r} version {data.get('version')!r}"
-            )
+        check_format(data, FORMAT, FORMAT_VERSION, "MapAdapter.from_dict")
         relevance = math.inf if data["relevance"] == "inf" else float(data["relevance"])
         adapter = cls(
             TemporalGMM.from_dict(data["prior"]),
