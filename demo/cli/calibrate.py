@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fusion.evaluation.report import is_finite, nan_to_none
 from fusion.filter.calibration import INPUTS, MODALITIES, CalibrationConfig, loo_report
 
 
@@ -39,17 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _fmt(v: float) -> str:
-    return "    -" if v is None or not math.isfinite(v) else f"{v:5.2f}"
-
-
-def _nan_to_none(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _nan_to_none(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_nan_to_none(v) for v in obj]
-    return obj
+    return f"{v:5.2f}" if is_finite(v) else "    -"
 
 
 def summarise(per_participant: dict[str, dict]) -> dict[str, dict]:
@@ -113,5 +104,5 @@ def run(args: argparse.Namespace) -> int:
         doc = {"dataset": str(args.dataset), "config": asdict(config), "participants": per,
                "summary": summary, "fallbacks": fallbacks}
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(_nan_to_none(doc), indent=2) + "\n")
+        args.json.write_text(json.dumps(nan_to_none(doc), indent=2) + "\n")
     return 0

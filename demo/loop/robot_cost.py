@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from fusion.config import MODELS, FilterConfig, check_models
+from fusion.evaluation.report import is_finite, plus_minus
 
 ROBOT_PNG = "robot_cost.png"
 
@@ -209,16 +210,16 @@ def request_costs(result, object_ids, costs: dict[str, PickCost], onset=None) ->
     return out
 
 
-METRICS = (  # key, label, unit, format
-    ("accuracy_multi", "accuracy (multi)", "%", "{:.1f}"),
-    ("accuracy_first", "accuracy (first)", "%", "{:.1f}"),
-    ("attempts", "attempts/request", "", "{:.2f}"),
-    ("decision_time_s", "decision time", "s", "{:.2f}"),
-    ("answer_time_s", "answer time", "s", "{:.2f}"),
-    ("wrong_robot_time_s", "robot time on wrong", "s", "{:.2f}"),
-    ("wrong_ee_m", "ee dist. on wrong", "m", "{:.3f}"),
-    ("robot_time_s", "robot time/request", "s", "{:.2f}"),
-    ("overlap", "overlapping attempts/request", "", "{:.3f}"),
+METRICS = (  # key, label, unit, format spec
+    ("accuracy_multi", "accuracy (multi)", "%", ".1f"),
+    ("accuracy_first", "accuracy (first)", "%", ".1f"),
+    ("attempts", "attempts/request", "", ".2f"),
+    ("decision_time_s", "decision time", "s", ".2f"),
+    ("answer_time_s", "answer time", "s", ".2f"),
+    ("wrong_robot_time_s", "robot time on wrong", "s", ".2f"),
+    ("wrong_ee_m", "ee dist. on wrong", "m", ".3f"),
+    ("robot_time_s", "robot time/request", "s", ".2f"),
+    ("overlap", "overlapping attempts/request", "", ".3f"),
 )
 
 
@@ -293,13 +294,6 @@ def evaluate_with_robot(dataset, prepared, models=MODELS, config: FilterConfig =
     }
 
 
-def _cell(d: dict, fmt: str) -> str:
-    m, se = d["mean"], d["se"]
-    if not math.isfinite(m):
-        return "-"
-    return fmt.format(m) + (f" ± {fmt.format(se)}" if math.isfinite(se) else "")
-
-
 def format_table(result: dict) -> str:
     """Per model, the plain evaluation next to the one with the robot's cost (mean ± SE over participants)."""
     models = result["models"]
@@ -309,7 +303,8 @@ def format_table(result: dict) -> str:
         cells = [f"{label} ({unit})" if unit else label]
         for m in models:
             for c in ("plain", "with_robot"):
-                cells.append(_cell(result["per_model"][m][c][key], fmt))
+                cell = result["per_model"][m][c][key]
+                cells.append(plus_minus(cell["mean"], cell["se"], fmt, sign="±"))
         rows.append(cells)
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
     fmt_row = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w)  # noqa: E731
@@ -344,7 +339,7 @@ def plot_robot_costs(result: dict, path) -> Path:
                                                 ("with_robot", "with robot cost", "#1f77b4"))):
             vals = [result["per_model"][m][c][key] for m in models]
             mean = [v["mean"] for v in vals]
-            se = [v["se"] if math.isfinite(v["se"]) else 0.0 for v in vals]
+            se = [v["se"] if is_finite(v["se"]) else 0.0 for v in vals]
             ax.bar(x + (j - 0.5) * w, mean, w, yerr=se, capsize=3, label=label, color=colour)
         ax.set_xticks(x, [m.upper() for m in models])
         ax.set_title(title, fontsize=10)

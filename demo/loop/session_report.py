@@ -19,6 +19,7 @@ import os
 from pathlib import Path
 
 from demo.loop.session import RequestResult, SessionResult
+from fusion.evaluation.report import nan_to_none
 
 SUMMARY_JSON = "summary.json"
 SUMMARY_MD = "summary.md"
@@ -104,17 +105,6 @@ def _json_default(x):
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-def _finite(obj):
-    """NaN/inf are not JSON: None instead."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def markdown(session: SessionResult, objects: dict | None = None) -> str:
     objects = objects or {}
     doc = to_dict(session)
@@ -150,7 +140,7 @@ def write_summary(session: SessionResult, objects: dict | None = None) -> tuple[
     out = Path(session.out)
     out.mkdir(parents=True, exist_ok=True)
     js = out / SUMMARY_JSON
-    js.write_text(json.dumps(_finite(to_dict(session)), indent=2, default=_json_default) + "\n", encoding="utf-8")
+    js.write_text(json.dumps(nan_to_none(to_dict(session)), indent=2, default=_json_default) + "\n", encoding="utf-8")
     md = out / SUMMARY_MD
     md.write_text(markdown(session, objects) + "\n", encoding="utf-8")
     return js, md

@@ -82,13 +82,13 @@ def participant_metrics(result, protocol: str, participant_id: str = "") -> Part
 
 
 def mean_se(values) -> tuple[float, float]:
-    """Mean and standard error sd(ddof=1)/sqrt(n) of the finite values
-    (SE is NaN for fewer than two)."""
+    """Mean and standard error (scipy.stats.sem: sd(ddof=1)/sqrt(n)) of the finite
+    values (SE is NaN for fewer than two)."""
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     if not v.size:
         return math.nan, math.nan
-    se = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else math.nan
+    se = float(stats.sem(v)) if v.size > 1 else math.nan
     return float(v.mean()), se
 
 

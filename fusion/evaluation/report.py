@@ -15,33 +15,48 @@ PROTOCOL_TITLES: dict[str, str] = {
 HEADER = ("Model", "Time (s)", "Accuracy", "# Attempts", "Forced")
 
 
-def _finite(x) -> bool:
+def is_finite(x) -> bool:
+    """A number that is neither missing (None), NaN nor infinite."""
     return x is not None and math.isfinite(x)
 
 
-def _pm(mean: float, se: float, fmt: str, unit: str = "") -> str:
-    if not _finite(mean):
+def nan_to_none(x):
+    """``x`` with every float NaN or infinity, in nested dicts, lists and tuples,
+    replaced by None: JSON has neither, so mrfetch writes them as null."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: nan_to_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [nan_to_none(v) for v in x]
+    return x
+
+
+def plus_minus(mean: float, se: float, fmt: str, unit: str = "", sign: str = "+-") -> str:
+    """The cell "mean +- se", numbers in the format spec ``fmt`` ("-" without a mean,
+    the mean alone without a standard error)."""
+    if not is_finite(mean):
         return "-"
     s = f"{mean:{fmt}}{unit}"
-    return s + (f" +- {se:{fmt}}{unit}" if _finite(se) else "")
+    return s + (f" {sign} {se:{fmt}}{unit}" if is_finite(se) else "")
 
 
 def _p(p: float) -> str:
-    if not _finite(p):
+    if not is_finite(p):
         return "NaN"
     return f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}"
 
 
 def _num(x: float, fmt: str) -> str:
-    return f"{x:{fmt}}" if _finite(x) else "NaN"
+    return f"{x:{fmt}}" if is_finite(x) else "NaN"
 
 
 def table_rows(ev: Evaluation, protocol: str) -> list[tuple[str, ...]]:
     rows = []
     for m in ev.models:
         s: ProtocolSummary = ev.summaries[m][protocol]
-        rows.append((MODEL_NAMES.get(m, m), _pm(s.time_mean, s.time_se, ".2f"),
-                     _pm(s.accuracy_mean, s.accuracy_se, ".2f", "%"),
+        rows.append((MODEL_NAMES.get(m, m), plus_minus(s.time_mean, s.time_se, ".2f"),
+                     plus_minus(s.accuracy_mean, s.accuracy_se, ".2f", "%"),
                      _num(s.attempts_mean, ".2f"), _num(100 * s.forced_share, ".1f") + "%"))
     return rows
 
@@ -94,16 +109,6 @@ def markdown_report(ev: Evaluation) -> str:
     return "\n".join(parts) + "\n"
 
 
-def _none_if_nan(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _none_if_nan(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_none_if_nan(v) for v in x]
-    return x
-
-
 def _protocol_json(s: ProtocolSummary) -> dict:
     return {
         "accuracy_mean": s.accuracy_mean, "accuracy_se": s.accuracy_se,
@@ -131,7 +136,7 @@ def to_json(ev: Evaluation) -> dict:
         ],
         **ev.extra,
     }
-    return _none_if_nan(doc)
+    return nan_to_none(doc)
 
 
 def json_text(ev: Evaluation) -> str:

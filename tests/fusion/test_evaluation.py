@@ -416,3 +416,20 @@ def test_model_lists_come_back_in_the_papers_order():
     assert check_models(["bf+tp+oa", "bf"]) == ("bf", "bf+tp+oa")
     assert check_models("bf+tp") == ("bf+tp",)  # one name is a list of one
     assert models_arg(" bf+tp+oa, bf+tp ,") == ("bf+tp", "bf+tp+oa")
+
+
+def test_nan_and_infinity_become_null_at_any_depth():
+    from fusion.evaluation.report import nan_to_none
+
+    doc = {"a": math.nan, "b": [1.0, (math.inf, -math.inf, {"c": math.nan, "d": 2})], "e": "nan", "f": None}
+    assert json.loads(json.dumps(nan_to_none(doc), allow_nan=False)) == {
+        "a": None, "b": [1.0, [None, None, {"c": None, "d": 2}]], "e": "nan", "f": None}
+
+
+def test_mean_plus_minus_se_cells():
+    from fusion.evaluation.report import plus_minus
+
+    assert plus_minus(1.234, 0.056, ".2f", "%") == "1.23% +- 0.06%"
+    assert plus_minus(1.234, math.nan, ".1f") == "1.2"
+    assert plus_minus(math.nan, 0.1, ".1f") == "-" and plus_minus(None, None, ".1f") == "-"
+    assert plus_minus(2.0, 0.5, ".3f", sign="±") == "2.000 ± 0.500"
