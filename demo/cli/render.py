@@ -1,12 +1,12 @@
 """``mrfetch render DATASET --participant P --request R [--out DIR]``: the preview
 of one request's first decision, for inspection.
 
-The decision (when, which object, with which beliefs) comes from a hook in
-DECISIONS, chosen with ``--decision``.  ``wizard`` (built in) takes the first
-row at which the recording's ``wizard_guess_id`` becomes non-empty or changes,
-and the wizard's guess there, without beliefs.  The fusion filter registers
-itself as ``filter`` (``DECISIONS["filter"] = fn``); it is the default when the
-dataset has at least two participants (it learns leave-one-participant-out).
+The decision (when, which object, with which beliefs) comes from a source in
+DECISIONS, chosen with ``--decision`` (both live in fusion.evaluation.first_decision):
+``wizard`` takes the first row at which the recording's ``wizard_guess_id`` becomes
+non-empty or changes, and the wizard's guess there, without beliefs; ``filter``
+(BF+TP+OA) is the default when the dataset has at least two participants (it learns
+leave-one-participant-out).
 
 Writes ``P_rR_first_person.png``, ``P_rR_overview.png`` and a clip
 ``P_rR_clip.mp4`` (or ``.gif``) of the planned pick into DIR (default
@@ -16,46 +16,14 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 from demo.cli.args import seed_arg, size_arg
 from fusion.data.head_pose import head_pose_from_row
+from fusion.evaluation.first_decision import filter_first_decision, wizard_first_decision
 
 
-@dataclass(frozen=True)
-class Decision:
-    """The robot's first decision in a request: at row ``row`` (index within the
-    request's rows) it guesses ``guess_id``; ``beliefs`` maps object ids to
-    probabilities (empty when the source has none)."""
-
-    row: int
-    guess_id: str
-    beliefs: dict = field(default_factory=dict)
-    source: str = ""
-
-
-def wizard_first_decision(dataset, k: int) -> Decision:
-    """The first row of request ``k`` where ``wizard_guess_id`` becomes non-empty or changes."""
-    rows = dataset.request_rows(k)
-    guesses = rows["wizard_guess_id"]
-    for i, g in enumerate(guesses):
-        if g and (i == 0 or g != guesses[i - 1]):
-            return Decision(i, str(g), {}, "wizard")
-    pid, rid = dataset.requests.participant_id[k], int(dataset.requests.request_id[k])
-    raise ValueError(f"request {rid} of participant {pid} has no wizard guess to render")
-
-
-def filter_first_decision(dataset, k: int) -> Decision:
-    """The fusion filter's (BF+TP+OA) first decision, learned leave-one-participant-out."""
-    from fusion.evaluation.first_decision import first_decision
-
-    d = first_decision(dataset, k)
-    return Decision(d.row, d.guess_id, d.beliefs, "filter (bf+tp+oa, voluntary)" if d.voluntary
-                    else "filter (bf+tp+oa, forced)")
-
-
-# name -> callable(dataset, request index) -> Decision
+# name -> callable(dataset, request index) -> FirstDecision
 DECISIONS: dict[str, Callable] = {"wizard": wizard_first_decision, "filter": filter_first_decision}
 
 

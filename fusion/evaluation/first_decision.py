@@ -1,12 +1,14 @@
-"""The filter's first decision in one recorded request (for ``mrfetch render``).
+"""The first decision in one recorded request, from either source ``mrfetch render``
+offers: the fusion filter or the recording's wizard.
 
-Everything is learned leave-one-participant-out, as in the evaluation: the
-request's participant is held out, the models are fitted on the others, and
-the participant's requests are replayed in the order performed (online
-adaptation depends on it)."""
+The filter learns everything leave-one-participant-out, as in the evaluation: the
+request's participant is held out, the models are fitted on the others, and the
+participant's requests are replayed in the order performed (online adaptation
+depends on it).  The wizard's decision is read from the recording."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -18,16 +20,23 @@ from fusion.filter.replay import replay
 
 @dataclass(frozen=True)
 class FirstDecision:
-    row: int  # index within the request's rows
+    """The first decision in a request: at row ``row`` (index within the request's
+    rows) ``guess_id`` is guessed; ``beliefs`` maps object ids to probabilities at
+    that row (empty when the source has none), ``source`` says who decided,
+    ``belief`` is the guess's probability (NaN without beliefs) and ``voluntary``
+    False for a decision the filter was forced to at the request's end."""
+
+    row: int
     guess_id: str
-    belief: float
-    voluntary: bool
-    beliefs: dict  # object id -> probability at that row
+    beliefs: dict = field(default_factory=dict)
+    source: str = ""
+    belief: float = math.nan
+    voluntary: bool = True
 
 
-def first_decision(dataset: Dataset, k: int, model: str = "bf+tp+oa", config: FilterConfig = FilterConfig(),
-                   prepared=None) -> FirstDecision:
-    """First attempt of request ``k`` (index into dataset.requests)."""
+def filter_first_decision(dataset: Dataset, k: int, model: str = "bf+tp+oa", config: FilterConfig = FilterConfig(),
+                          prepared=None) -> FirstDecision:
+    """The fusion filter's first attempt at request ``k`` (index into dataset.requests)."""
     pid = dataset.requests.participant_id[k]
     rid = int(dataset.requests.request_id[k])
     prep = prepared if prepared is not None else prepare(dataset, config)
@@ -42,5 +51,19 @@ def first_decision(dataset: Dataset, k: int, model: str = "bf+tp+oa", config: Fi
     slot = int(res.attempts["slot"][j])
     ids = batch.object_ids[r]
     probs = beliefs[a + row]
-    return FirstDecision(row, str(ids[slot]), float(res.attempts["belief"][j]), bool(res.attempts["voluntary"][j]),
-                         {str(ids[i]): float(probs[i]) for i in range(len(ids)) if batch.active[r, i]})
+    voluntary = bool(res.attempts["voluntary"][j])
+    return FirstDecision(row, str(ids[slot]),
+                         {str(ids[i]): float(probs[i]) for i in range(len(ids)) if batch.active[r, i]},
+                         f"filter ({model}, {'voluntary' if voluntary else 'forced'})",
+                         float(res.attempts["belief"][j]), voluntary)
+
+
+def wizard_first_decision(dataset: Dataset, k: int) -> FirstDecision:
+    """The wizard's first guess in request ``k``: the first row where the recording's
+    ``wizard_guess_id`` becomes non-empty or changes (no beliefs)."""
+    guesses = dataset.request_rows(k)["wizard_guess_id"]
+    for i, g in enumerate(guesses):
+        if g and (i == 0 or g != guesses[i - 1]):
+            return FirstDecision(i, str(g), source="wizard")
+    pid, rid = dataset.requests.participant_id[k], int(dataset.requests.request_id[k])
+    raise ValueError(f"request {rid} of participant {pid} has no wizard guess to render")
