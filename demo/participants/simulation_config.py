@@ -7,13 +7,12 @@ explains each group and lists every default in a table.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
 # Allowed values, as data.
 SAMPLING_EVENT = "event"
 EVENT_TRIGGERS = ("hypothesis", "speaking_onset", "speaking_offset", "wizard", "fixation_onset",
                   "fixation_offset", "fixation_gap", "pointing", "tracking")
-PATTERNS = ("P1", "P2", "P3")
 
 
 @dataclass(frozen=True)
@@ -242,16 +241,3 @@ class SimulationConfig:
     def with_(self, **changes) -> "SimulationConfig":
         """A copy with some top-level fields changed (dataclasses.replace)."""
         return replace(self, **changes)
-
-
-def parameter_table(config: SimulationConfig | None = None) -> list[tuple[str, str, object]]:
-    """(group, name, value) of every parameter, for docs and reports."""
-    config = config or SimulationConfig()
-    rows = []
-    for f in fields(config):
-        value = getattr(config, f.name)
-        if hasattr(value, "__dataclass_fields__"):
-            rows += [(f.name, g.name, getattr(value, g.name)) for g in fields(value)]
-        else:
-            rows.append(("simulation", f.name, value))
-    return rows

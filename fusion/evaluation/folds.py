@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 from threadpoolctl import threadpool_limits
 
 from fusion.filter.calibration import CalibrationConfig
@@ -18,7 +17,7 @@ from fusion.config import MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel
 from fusion.filter.prepare import ParticipantRequests, prepare_participant
-from fusion.filter.replay import ReplayResult, replay
+from fusion.filter.replay import replay
 from fusion.temporal.features import TimingFeatures, timing_features
 from fusion.temporal.tp_model import TPModel
 
@@ -80,15 +79,3 @@ def run_fold(prepared: Prepared, held: int, models=MODELS, config: FilterConfig 
     thresholds = [config.threshold] if thresholds is None else list(thresholds)
     batches = fold_batches(prepared, held, models, config, seed)
     return {m: {th: replay(b, th, busy_time=busy_time) for th in thresholds} for m, b in batches.items()}
-
-
-def request_outcomes(result: ReplayResult) -> dict[str, np.ndarray]:
-    """Per-request metrics of both protocols from one replay."""
-    return {
-        "first_correct": result.first_correct,
-        "first_time": result.first_time,
-        "first_voluntary": result.first_voluntary,
-        "multi_correct": result.multi_correct,
-        "multi_time": result.multi_time,
-        "n_attempts": result.n_attempts,
-    }

@@ -13,16 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fusion.filter import vocabulary
+
 ATTRIBUTE_KINDS = ("colour", "shape", "size")
 CLASSES = ("attribute", "deictic", "other")
-
-
-def _vocabulary():
-    # Imported lazily: the canonical tables live in fusion.filter.vocabulary, shared with
-    # the simulator.
-    from fusion.filter import vocabulary
-
-    return vocabulary
 
 
 @dataclass(frozen=True)
@@ -54,17 +48,16 @@ class KeywordClassifier:
         cached = getattr(self, "_table", None)
         if cached is not None:
             return cached
-        voc = _vocabulary()
         table: dict[str, tuple[str, str]] = {}
         for kind in ATTRIBUTE_KINDS:
             for value in set(self.objects_attributes.get(kind, ())):
                 table[value] = (value, kind)
-        for word, value in voc.SYNONYMS.items():
+        for word, value in vocabulary.SYNONYMS.items():
             for kind in ATTRIBUTE_KINDS:
                 if value in set(self.objects_attributes.get(kind, ())):
                     table.setdefault(word, (value, kind))
         self._table = table
-        self._deictic = frozenset(voc.DEICTIC_WORDS)
+        self._deictic = frozenset(vocabulary.DEICTIC_WORDS)
         return table
 
     def classify(self, word: str) -> Keyword:

@@ -140,13 +140,3 @@ def prepare_participant(
         speech_text=texts,
         calibration_fallback=dict(calib.fallback_),
     )
-
-
-def prepare_dataset(dataset: Dataset, calibration_config: CalibrationConfig = CalibrationConfig(), progress=False):
-    """ParticipantRequests for every participant, in dataset order."""
-    pids = dataset.participants
-    if progress:
-        from tqdm import tqdm
-
-        pids = tqdm(pids, desc="calibrate+prepare", unit="participant")
-    return [prepare_participant(dataset, pid, calibration_config) for pid in pids]

@@ -114,13 +114,6 @@ def describe_patterns(tp: TPModel, delay: float, gmms=None) -> list[Pattern]:
     return out
 
 
-def pattern_lag(patterns: list[Pattern], event: str, modality: str) -> float:
-    for p in patterns:
-        if p.event == event and p.modality == modality:
-            return p.lag_s
-    return float("nan")
-
-
 def person_report(prepared, tp: TPModel, delay: float) -> list[dict]:
     """Per person: each event type's densest component mean after MAP adaptation
     to all of that person's requests, against the population's."""
