@@ -66,7 +66,7 @@ def main() -> None:
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     if args.dataset:
-        from fusion.data.io import read_dataset
+        from fusion.data.reader import read_dataset
 
         ds = read_dataset(args.dataset)
         table = ds.calibration_of(ds.participants[0])

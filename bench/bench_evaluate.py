@@ -23,7 +23,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from fusion.config import MODELS, FilterConfig
-from fusion.data.io import read_dataset
+from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import fold_batches, prepare
 from fusion.evaluation.metrics import evaluate_results
 from fusion.evaluation.report import text_report

@@ -18,7 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from fusion.filter.calibration import Calibration
 from fusion.filter.belief_filter import BeliefFilter
-from fusion.data.io import read_dataset
+from fusion.data.reader import read_dataset
 from demo.default_data import default_dataset
 from fusion.evaluation.folds import prepare
 from fusion.filter.bf_model import BFModel

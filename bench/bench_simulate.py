@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.data.io import write_dataset
+from fusion.data.writer import write_dataset
 from demo.participants import sampling as smp
 from demo.participants.behaviour import simulate_request
 from demo.participants.simulation_config import SimulationConfig

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.data.io import inspect_dataset, write_dataset
+from fusion.data.reader import inspect_dataset
+from fusion.data.writer import write_dataset
 from tests.random_dataset import random_dataset
 
 

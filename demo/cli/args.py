@@ -7,7 +7,7 @@ import sys
 
 from fusion.config import check_models
 from fusion.data import Dataset
-from fusion.data.io import inspect_dataset
+from fusion.data.reader import inspect_dataset
 from demo.default_data import default_dataset
 
 

@@ -15,7 +15,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from fusion.data.io import inspect_dataset
+    from fusion.data.reader import inspect_dataset
     from fusion.data.describe import format_summary, summarise
 
     dataset, problems = inspect_dataset(args.folder)

@@ -172,7 +172,7 @@ def simulate_to(folder, config: SimulationConfig | None = None, seed: int = 0, *
                 compress: bool = False) -> Path:
     """Simulate and write the dataset folder with ``truth.json`` beside the
     CSV files (readers ignore it).  Returns the folder."""
-    from fusion.data.io import write_dataset
+    from fusion.data.writer import write_dataset
 
     dataset, truth = simulate(config, seed)
     folder = Path(folder)

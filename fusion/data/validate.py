@@ -1,7 +1,7 @@
 """Cross-row and cross-file checks of ``mrfetch-dataset/1`` (docs/dataset.md).
 
 Per-value checks (types, empty required fields, ragged rows) happen while
-parsing, in :mod:`fusion.data.io`; this module checks what needs whole
+parsing, in :mod:`fusion.data.reader`; this module checks what needs whole
 columns: request structure, ``t`` order, scene membership of ids, duplicates.
 Values that already failed to parse are skipped so one bad field is reported
 once, not again as every consequence of it.
@@ -12,6 +12,7 @@ import re
 
 import numpy as np
 
+from fusion.data.parsed import ParsedTable, Problems
 from fusion.data.schema import CALIBRATION_MODALITIES
 
 _WORD = re.compile(r"[a-z]+(?:[-_][a-z]+)*", re.ASCII)
@@ -28,7 +29,7 @@ def _prev_same(*cols: np.ndarray) -> np.ndarray:
     return same
 
 
-def check_objects(ob, problems) -> dict[str, set[str]]:
+def check_objects(ob: ParsedTable, problems: Problems) -> dict[str, set[str]]:
     """Duplicate ids and vocabulary words; returns each participant's object ids."""
     scene: dict[str, set[str]] = {}
     first: dict[tuple[str, str], int] = {}
@@ -54,7 +55,7 @@ def check_objects(ob, problems) -> dict[str, set[str]]:
     return scene
 
 
-def check_datapoints(dp, scene: dict[str, set[str]] | None, problems) -> set[str]:
+def check_datapoints(dp: ParsedTable, scene: dict[str, set[str]] | None, problems: Problems) -> set[str]:
     """Request structure, ``t`` order and ids in the scene; returns the participants seen."""
     f, lines, n = dp.file, dp.lines, len(dp)
     pid, rid, t = dp.columns["participant_id"], dp.columns["request_id"], dp.columns["t"]
@@ -152,7 +153,7 @@ def check_datapoints(dp, scene: dict[str, set[str]] | None, problems) -> set[str
     return participants
 
 
-def check_calibration(cal, problems) -> None:
+def check_calibration(cal: ParsedTable, problems: Problems) -> None:
     f, lines = cal.file, cal.lines
     if "modality" in cal.present:
         mod = cal.columns["modality"]
@@ -174,7 +175,7 @@ def check_calibration(cal, problems) -> None:
             problems.add(f, lines[i], "t", f"t decreases within a calibration point: {t[i]!r} after {t[i - 1]!r}")
 
 
-def check_tables(parsed: dict, problems) -> None:
+def check_tables(parsed: dict[str, ParsedTable | None], problems: Problems) -> None:
     """All cross-row checks over the parsed files (any of which may be None)."""
     ob, dp, cal = parsed.get("objects"), parsed.get("datapoints"), parsed.get("calibration")
     scene = check_objects(ob, problems) if ob is not None else None

@@ -299,7 +299,7 @@ def test_evaluate_with_robot_tables_and_plot(small, tmp_path):
 
 def test_mrfetch_demo_cli(small, tmp_path, capsys):
     from demo.cli import main
-    from fusion.data.io import write_dataset
+    from fusion.data.writer import write_dataset
 
     folder = write_dataset(small, tmp_path / "ds")
     out = tmp_path / "session"

@@ -5,7 +5,7 @@ import json
 import warnings
 
 from demo.cli import main
-from fusion.data.io import write_dataset
+from fusion.data.writer import write_dataset
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.simulate import simulate
 from fusion.temporal.tp_model import TemporalPriorWarning

@@ -338,7 +338,7 @@ def test_calibrate_command(tmp_path, rng, capsys):
     import json
 
     from demo.cli import main
-    from fusion.data.io import write_dataset
+    from fusion.data.writer import write_dataset
     from tests.random_dataset import random_dataset
 
     dataset = random_dataset(rng, participants=2)

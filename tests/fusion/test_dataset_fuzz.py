@@ -16,7 +16,7 @@ import numpy as np
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from fusion.data.io import inspect_dataset, read_dataset
+from fusion.data.reader import inspect_dataset, read_dataset
 from fusion.data.schema import COLUMNS, MISSING_BOOL, DatasetError
 
 HANDMADE = Path(__file__).parents[1] / "data" / "handmade"

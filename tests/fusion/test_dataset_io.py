@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from fusion.data.dataset import Dataset, Table
-from fusion.data.io import read_dataset, write_dataset
+from fusion.data.reader import read_dataset
+from fusion.data.writer import write_dataset
 from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA
 from tests.random_dataset import random_dataset
 from pathlib import Path

@@ -15,7 +15,7 @@ from sklearn.exceptions import ConvergenceWarning
 
 from demo.cli import main
 from fusion.config import MODELS
-from fusion.data.io import read_dataset
+from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import prepare
 from fusion.evaluation.metrics import (
     PROTOCOLS,

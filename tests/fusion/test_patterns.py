@@ -51,7 +51,7 @@ def test_recovered_lags_match_the_simulators_truth(study):
 
 def test_patterns_command_prints_patterns_and_draws_a_timeline(tmp_path, capsys):
     from demo.cli import main
-    from fusion.data.io import write_dataset
+    from fusion.data.writer import write_dataset
 
     ds, _ = simulate(SimulationConfig(participants=6, requests=8), seed=2)
     folder = write_dataset(ds, tmp_path / "ds")

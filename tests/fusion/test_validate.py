@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from demo.cli import main as cli_main
-from fusion.data.io import MAX_PROBLEMS_PER_FILE, inspect_dataset, read_dataset
+from fusion.data.parsed import MAX_PROBLEMS_PER_FILE
+from fusion.data.reader import inspect_dataset, read_dataset
 from fusion.data.schema import DatasetError
 
 HANDMADE = Path(__file__).parents[1] / "data" / "handmade"

@@ -412,7 +412,8 @@ def test_egl_renderer_draws_the_same_scene():
 
 def test_render_command_writes_the_first_wizard_decision(tmp_path, capsys):
     from demo.cli import main
-    from fusion.data.io import read_dataset, write_dataset
+    from fusion.data.reader import read_dataset
+    from fusion.data.writer import write_dataset
     from demo.participants.simulation_config import SimulationConfig
     from demo.participants.simulate import simulate
     from demo.cli import render as render_cli

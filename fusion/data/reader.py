@@ -1,18 +1,13 @@
-"""Reader and writer of ``mrfetch-dataset/1`` folders (docs/dataset.md).
+"""Reader of ``mrfetch-dataset/1`` folders (docs/dataset.md).
 
 Reading parses each CSV with the :mod:`csv` module in chunks and converts whole
 columns with numpy; a per-value scan runs only on a chunk whose fast conversion
 failed, to name the bad value's line.  Every problem is reported as
 ``FILE:LINE: COLUMN: message`` and :func:`read_dataset` raises
-:class:`~fusion.data.schema.DatasetError` carrying all of them.
-
-Writing is deterministic: the same Dataset gives the same bytes (columns in
-schema order, floats in shortest round-trip form, gzip with mtime 0 and no
-file name in the header).
+:class:`~fusion.data.schema.DatasetError` carrying all of them.  The cross-row
+checks are :mod:`fusion.data.validate`'s.
 """
 from __future__ import annotations
-
-import sys
 
 import csv
 import gc
@@ -21,7 +16,6 @@ import io
 import json
 import re
 import zlib
-from dataclasses import dataclass, field
 from itertools import chain, islice
 from pathlib import Path
 
@@ -29,12 +23,11 @@ import numpy as np
 
 from fusion.data import schema
 from fusion.data.dataset import Dataset, Table
+from fusion.data.parsed import ParsedTable, Problems
 from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA, DatasetError
+from fusion.data.validate import check_tables
 
-CHUNK_ROWS = 65536  # rows parsed/formatted at a time: bounds memory, keeps numpy batches large
-MAX_PROBLEMS_PER_FILE = 50
-_KEEP_PROBLEMS = 20000  # problems stored per file before only counting (sorted, then cut to the cap)
-GZIP_LEVEL = 6
+CHUNK_ROWS = 65536  # rows parsed at a time: bounds memory, keeps numpy batches large
 
 # Characters of plain decimal numbers; a column made of only these goes straight to numpy.
 _FLOAT_DELETE = b"0123456789+-.eE,"
@@ -47,69 +40,8 @@ _INT64_MAX = np.iinfo(np.int64).max
 _INT64_MIN = np.iinfo(np.int64).min
 
 
-# ----------------------------------------------------------------------------- problems
-
-class Problems:
-    """Collects ``FILE:LINE: COLUMN: message`` problems; :meth:`lines` sorts them
-    by file order then line and cuts each file to ``cap`` with a ``... N more`` line."""
-
-    def __init__(self, cap: int = MAX_PROBLEMS_PER_FILE):
-        self.cap = cap
-        self._items: dict[str, list[tuple[int, int, str, str]]] = {}
-        self._counts: dict[str, int] = {}
-        self._seq = 0
-
-    def add(self, file: str, line: int, column: str, message: str) -> None:
-        n = self._counts.get(file, 0)
-        self._counts[file] = n + 1
-        if n < _KEEP_PROBLEMS:
-            self._seq += 1
-            self._items.setdefault(file, []).append((int(line), self._seq, column, message))
-
-    def __bool__(self) -> bool:
-        return bool(self._counts)
-
-    def count(self, file: str | None = None) -> int:
-        return sum(self._counts.values()) if file is None else self._counts.get(file, 0)
-
-    def lines(self) -> list[str]:
-        out = []
-        for file, items in self._items.items():
-            items = sorted(items)
-            for line, _, column, message in items[: self.cap]:
-                out.append(f"{file}:{line}: {column}: {message}")
-            more = self._counts[file] - min(self.cap, len(items))
-            if more > 0:
-                out.append(f"{file}:0: -: ... {more} more problems in this file")
-        return out
-
-
 def _show(value: str, limit: int = 40) -> str:
     return repr(value if len(value) <= limit else value[:limit] + "...")
-
-
-# ----------------------------------------------------------------------------- reading
-
-@dataclass
-class ParsedTable:
-    """One CSV file after parsing: schema columns (bad values replaced by
-    missing markers), the physical line each row starts on, and per-column masks
-    of values that failed conversion (so cross-checks do not report them twice)."""
-
-    file: str  # name as shown in problems, e.g. "datapoints.csv.gz"
-    name: str  # schema name, e.g. "datapoints"
-    columns: dict[str, np.ndarray]
-    lines: np.ndarray  # (n,) int64 physical start line of each row
-    present: set[str]  # schema columns found in the header
-    bad: dict[str, np.ndarray] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.lines)
-
-    def ok(self, column: str) -> np.ndarray:
-        """Mask of rows whose value in ``column`` converted cleanly."""
-        bad = self.bad.get(column)
-        return np.ones(len(self), bool) if bad is None else ~bad
 
 
 def _locate(folder: Path, name: str, required: bool, problems: Problems) -> Path | None:
@@ -406,8 +338,6 @@ def read_meta(folder: Path, problems: Problems) -> dict | None:
 def inspect_dataset(folder) -> tuple[Dataset | None, list[str]]:
     """Read and check a dataset folder: ``(dataset, [])`` when it is valid,
     ``(None, problems)`` otherwise.  Never raises for bad input."""
-    from fusion.data.validate import check_tables  # validate needs ParsedTable from here
-
     folder = Path(folder)
     problems = Problems()
     if not folder.is_dir():
@@ -442,102 +372,3 @@ def read_dataset(folder) -> Dataset:
     if dataset is None:
         raise DatasetError(problems)
     return dataset
-
-
-# ----------------------------------------------------------------------------- writing
-
-def _quote(value: str) -> str:
-    if any(c in value for c in ',"\r\n'):
-        return '"' + value.replace('"', '""') + '"'
-    return value
-
-
-def _format_column(values: np.ndarray, kind: str) -> list[str]:
-    if kind == "float":
-        a = np.asarray(values, dtype=np.float64)
-        out = list(map(float.__repr__, a.tolist()))
-        for i in np.flatnonzero(np.isnan(a)).tolist():
-            out[i] = ""
-        return out
-    if kind == "bool":
-        a = np.asarray(values).astype(np.int64)
-        if a.size and (a.min() < MISSING_BOOL or a.max() > 1):
-            raise ValueError("boolean column holds a value other than 0, 1 or MISSING_BOOL")
-        return np.array(["", "0", "1"], dtype=object)[a + 1].tolist()
-    if kind == "int":
-        return list(map(str, np.asarray(values, dtype=np.int64).tolist()))
-    # str (and extra columns of any dtype): quote where RFC 4180 needs it
-    vals = [v if isinstance(v, str) else ("" if v is None else str(v)) for v in np.asarray(values, dtype=object).tolist()]
-    cache = {v: _quote(v) for v in set(vals)}
-    return list(map(cache.__getitem__, vals))
-
-
-def _extra_kind(values: np.ndarray) -> str:
-    k = np.asarray(values).dtype.kind
-    return {"f": "float", "i": "int", "u": "int", "b": "int"}.get(k, "str")
-
-
-def _csv_bytes_chunks(table: Table, name: str):
-    decl = COLUMNS[name]
-    for col, _, required in decl:
-        if required and col not in table:
-            raise ValueError(f"cannot write {name}.csv: required column {col!r} missing from the table")
-    cols = [(col, kind) for col, kind, _ in decl if col in table]
-    known = {c for c, _ in cols}
-    cols += [(col, _extra_kind(table[col])) for col in table.columns if col not in known]
-    yield (",".join(_quote(c) for c, _ in cols) + "\n").encode("utf-8")
-    n = len(table)
-    for a in range(0, n, CHUNK_ROWS):
-        b = min(n, a + CHUNK_ROWS)
-        strs = [_format_column(table[col][a:b], kind) for col, kind in cols]
-        yield ("\n".join(map(",".join, zip(*strs))) + "\n").encode("utf-8")
-
-
-def _write_csv(table: Table, name: str, path: Path) -> None:
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "wb") as raw:
-        if path.name.endswith(".gz"):
-            with gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=GZIP_LEVEL) as gz:
-                for chunk in _csv_bytes_chunks(table, name):
-                    gz.write(chunk)
-        else:
-            for chunk in _csv_bytes_chunks(table, name):
-                raw.write(chunk)
-    tmp.replace(path)
-
-
-def write_dataset(dataset: Dataset, folder, *, compress: bool | set[str] = False) -> Path:
-    """Write ``dataset`` as a ``mrfetch-dataset/1`` folder (created if needed)
-    and return its path.  ``compress``: True gzips every CSV, or a set of file
-    names (``{"datapoints"}``) to gzip only those.  A stale sibling (``NAME.csv``
-    when writing ``NAME.csv.gz`` and vice versa, or a calibration file when the
-    dataset has none) is removed so the folder holds exactly this dataset.
-    The content is not validated: use :func:`read_dataset` to check it."""
-    folder = Path(folder)
-    if compress is True:
-        packed = set(schema.FILES)
-    elif compress is False:
-        packed = set()
-    else:
-        packed = set(compress)
-        unknown = packed - set(schema.FILES)
-        if unknown:
-            raise ValueError(f"compress names unknown files {sorted(unknown)}; choose from {schema.FILES}")
-    meta = dict(dataset.meta)
-    if meta.get("schema", SCHEMA) != SCHEMA:
-        raise ValueError(f"dataset meta names schema {meta['schema']!r}; this writer writes {SCHEMA!r}")
-    meta = {"schema": SCHEMA, **meta}
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "meta.json").write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
-    tables = {"objects": dataset.objects, "datapoints": dataset.datapoints, "calibration": dataset.calibration}
-    for name, table in tables.items():
-        plain, gz = folder / f"{name}.csv", folder / f"{name}.csv.gz"
-        target, stale = (gz, plain) if name in packed else (plain, gz)
-        if stale.exists():
-            stale.unlink()
-        if table is None:
-            if target.exists():
-                target.unlink()
-            continue
-        _write_csv(table, name, target)
-    return folder
