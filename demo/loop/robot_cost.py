@@ -31,9 +31,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+from joblib import Parallel, delayed
 
 from fusion.config import MODELS, FilterConfig, check_models
+from fusion.evaluation.metrics import mean_se
 from fusion.evaluation.report import is_finite, plus_minus
+from fusion.evaluation.runner import by_threshold, run_folds
+from planner import PlanningError, World, execution_time_s, plan_pick
 
 ROBOT_PNG = "robot_cost.png"
 
@@ -87,8 +91,6 @@ def scene_costs(objects, config: RobotCostConfig = RobotCostConfig(), execution_
     """PickCost of every object of one scene (objects.csv rows), each planned from home.
     ``execution_of``: the object ids whose execution time is computed (default: all;
     the others get NaN, e.g. objects that are never a target)."""
-    from planner import PlanningError, World, execution_time_s, plan_pick
-
     out = {}
     with World(list(objects)) as world:
         for oid in world.object_ids:
@@ -131,8 +133,6 @@ def participant_costs(dataset, participants=None, config: RobotCostConfig = Robo
     if jobs == 1 or len(pids) < 2:
         res = [_participant_costs(o, t, config) for o, t in tasks]
     else:
-        from joblib import Parallel, delayed
-
         res = Parallel(n_jobs=jobs, backend="loky")(delayed(_participant_costs)(o, t, config) for o, t in tasks)
     return dict(zip(pids, res))
 
@@ -255,9 +255,6 @@ def evaluate_with_robot(dataset, prepared, models=MODELS, config: FilterConfig =
     ``config.threshold`` among others) to reuse the plain evaluation.
     ``backend``/``scheduler``: as :func:`fusion.evaluation.runner.run_folds`.
     """
-    from fusion.evaluation.metrics import mean_se
-    from fusion.evaluation.runner import by_threshold, run_folds
-
     models = check_models(models)
     t0 = time.perf_counter()
     if costs is None:
@@ -322,6 +319,7 @@ def format_table(result: dict) -> str:
 def plot_robot_costs(result: dict, path) -> Path:
     """Bars per model: robot time on wrong guesses, total robot time per request, and
     multiple-attempt accuracy, plain vs with the robot's cost (error bars: SE)."""
+    # matplotlib deferred on purpose: heavy to import, and only plots need it.
     import matplotlib
 
     matplotlib.use("Agg")

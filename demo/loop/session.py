@@ -36,10 +36,21 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.filter.calibration import Calibration, CalibrationConfig
+import fusion
+from demo.default_data import cache_dir
 from fusion.config import FilterConfig, check_models
 from fusion.data.head_pose import head_pose_from_row
 from fusion.data.schema import row_flag
+from fusion.filter.belief_filter import BeliefFilter
+from fusion.filter.bf_model import BFModel
+from fusion.filter.calibration import Calibration, CalibrationConfig
+from fusion.filter.prepare import prepare_participant, speech_onsets
+from fusion.temporal.features import timing_features
+from fusion.temporal.live_scorer import LiveTemporalScorer
+from fusion.temporal.tp_model import TPModel
+from planner import PlanningError, World, execute, panda, plan_home, plan_pick
+from planner import clip as clip_mod
+from planner import preview as pv
 
 CLIPS = ("first", "all", "none")  # which right picks get a clip
 # handed_over: right guess, picked and handed over; pick_failed: right guess but
@@ -217,9 +228,6 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
     Returns a :class:`fusion.filter.belief_filter.BeliefFilter` (its ``temporal`` is the
     live temporal scorer for BF+TP and BF+TP+OA).
     """
-    from fusion.filter.belief_filter import BeliefFilter
-    from fusion.temporal.live_scorer import LiveTemporalScorer
-
     check_models(model)
     pids = list(dataset.participants)
     if participant_id not in pids:
@@ -245,17 +253,11 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
 
 def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
     """BFModel (kind "bf") or TPModel ("tp") fitted on every participant but ``pid``."""
-    from fusion.filter.bf_model import BFModel
-    from fusion.filter.prepare import prepare_participant
-
     t0 = time.perf_counter()
     train = [prepare_participant(dataset, p, calibration_config) for p in dataset.participants if p != pid]
     say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
     if kind == "bf":
         return BFModel(config).fit(train)
-    from fusion.temporal.features import timing_features
-    from fusion.temporal.tp_model import TPModel
-
     t1 = time.perf_counter()
     feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in train]
     tp = TPModel(config, random_state=seed).fit(train, feats)
@@ -270,8 +272,6 @@ _NOT_FITTING = ("evaluation",)  # fusion subpackages a fitted model does not dep
 
 
 def _code_hash() -> str:
-    import fusion
-
     h = hashlib.sha256()
     root = Path(fusion.__file__).parent
     for f in sorted(root.rglob("*.py")):
@@ -283,8 +283,6 @@ def _code_hash() -> str:
 
 
 def _cache_path(dataset, pid, kind, config, calibration_config, seed) -> Path | None:
-    from demo.default_data import cache_dir
-
     folder = Path(dataset.source) if dataset.source else None
     if folder is None or not folder.is_dir():
         return None  # an in-memory dataset has no identity to key on
@@ -344,8 +342,6 @@ def select_requests(dataset, participant_id: str, requests=3) -> list[int]:
 
 def _onset(rows: list[dict]) -> float:
     """Speech onset (first rising edge of ``speaking``), as fusion.filter.prepare.speech_onsets."""
-    from fusion.filter.prepare import speech_onsets
-
     t = np.array([float(r["t"]) for r in rows])
     speaking = np.array([row_flag(r.get("speaking")) for r in rows])
     return float(speech_onsets(speaking, t, np.array([0, len(rows)]))[0])
@@ -362,9 +358,6 @@ class _Robot:
     def attempt(self, stem: str, oid: str, target: str, row: dict, beliefs: dict):
         """Plans the pick of ``oid`` from home and renders its preview; returns
         (plan or None, planning time, cost dict, files dict)."""
-        from planner import PlanningError, plan_pick
-        from planner import preview as pv
-
         cfg, world = self.config, self.world
         t0 = time.perf_counter()
         plan, error = None, ""
@@ -398,8 +391,6 @@ class _Robot:
         return plan, cost, files
 
     def clip(self, stem: str, plan, target: str, row: dict, beliefs: dict) -> str:
-        from planner import clip as clip_mod
-
         cfg = self.config
         path = clip_mod.render_clip(self.world, plan, self.out / f"{stem}_clip.mp4", frames=cfg.clip_frames,
                                     camera="overview", head_pose=head_pose_from_row(row), size=cfg.size,
@@ -409,8 +400,6 @@ class _Robot:
 
     def pick(self, plan) -> tuple[dict, dict | None]:
         """Executes a right pick in physics, then puts the blocks back and the arm home."""
-        from planner import PlanningError, execute, panda, plan_home
-
         world, seed = self.world, self.config.seed
         res = execute(world, plan, seed=seed)
         home = None
@@ -531,9 +520,6 @@ def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
     :func:`fit_filter`), writing previews, plans and clips into ``out`` (files of an
     earlier session of the same participant there, OUTPUT_PATTERNS, are removed first).
     ``on_request`` is called with each finished request (progress)."""
-    from planner import World
-    from planner import preview as pv
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ks = select_requests(dataset, participant_id, requests)

@@ -10,7 +10,7 @@ placed uniformly in the request, independently of speech.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -203,8 +203,6 @@ def _speech_and_wizard(streams, person: Person, scene: _Scene, target: int, cfg:
 
 
 def _no_delete(sc):
-    from dataclasses import replace
-
     return replace(sc, p_delete=0.0, p_substitute=0.0)
 
 

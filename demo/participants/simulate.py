@@ -17,12 +17,13 @@ import numpy as np
 
 from fusion.data.dataset import Dataset, Table
 from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS, OBJECT_COLUMNS, SCHEMA
+from fusion.data.writer import write_dataset
 from demo.participants import sampling as smp
 from demo.participants.behaviour import simulate_request
 from demo.participants.simulation_config import SAMPLING_EVENT, SimulationConfig
 from demo.participants.person import sample_person
 from demo.participants.scene import make_scene
-from demo.participants.sensors import calibration_session, request_signals
+from demo.participants.sensors import calibration_session, in_intervals, request_signals
 
 TRUTH_FILE = "truth.json"
 TRUTH_SCHEMA = "mrfetch-truth/1"
@@ -154,8 +155,6 @@ def simulate(config: SimulationConfig | None = None, seed: int = 0) -> tuple[Dat
 
 
 def _in(t, phrases):
-    from demo.participants.sensors import in_intervals
-
     return in_intervals(t, np.asarray(phrases, dtype=float).reshape(-1, 2))
 
 
@@ -172,8 +171,6 @@ def simulate_to(folder, config: SimulationConfig | None = None, seed: int = 0, *
                 compress: bool = False) -> Path:
     """Simulate and write the dataset folder with ``truth.json`` beside the
     CSV files (readers ignore it).  Returns the folder."""
-    from fusion.data.writer import write_dataset
-
     dataset, truth = simulate(config, seed)
     folder = Path(folder)
     write_dataset(dataset, folder, compress=compress)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fusion.filter import vocabulary
+from robot_assets import catalog
 from demo.participants.simulation_config import SpeechConfig
 from demo.participants.person import OPENERS, Person
 
@@ -132,8 +133,6 @@ def describe(rng: np.random.Generator, person: Person, target: dict, clarificati
     if rng.random() < person.p_spatial:
         spatial = SPATIAL_PHRASES[int(rng.integers(len(SPATIAL_PHRASES)))]
         if "{colour}" in spatial:
-            from robot_assets import catalog
-
             spatial = spatial.format(colour=catalog.COLOURS[int(rng.integers(len(catalog.COLOURS)))])
         phrases.append(spatial.split())
     point = deictic_idx is not None and rng.random() < person.p_point

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from threadpoolctl import threadpool_limits
+from tqdm import tqdm
 
 from fusion.filter.calibration import CalibrationConfig
 from fusion.config import MODELS, FilterConfig, check_models
@@ -40,8 +41,6 @@ def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
     pids = dataset.participants
     it = pids
     if progress:
-        from tqdm import tqdm
-
         it = tqdm(pids, desc="calibrate + features", unit="participant", leave=False)
     with threadpool_limits(limits=1, user_api="blas"):
         parts = [prepare_participant(dataset, pid, calibration_config) for pid in it]

@@ -19,7 +19,9 @@ import threading
 import warnings
 from typing import Callable
 
+from joblib import Parallel, delayed, parallel_config
 from threadpoolctl import threadpool_limits
+from tqdm import tqdm
 
 from fusion.config import MODELS, FilterConfig, check_models
 from fusion.evaluation.folds import Prepared, run_fold
@@ -83,8 +85,6 @@ def _reraise(records: dict[int, list], participants: list[str]) -> None:
 
 
 def _progress_bar(total: int, progress: bool | None):
-    from tqdm import tqdm
-
     disable = (not sys.stderr.isatty()) if progress is None else not progress
     return tqdm(total=total, desc="folds", unit="fold", file=sys.stderr, disable=disable, leave=False)
 
@@ -127,7 +127,6 @@ def run_folds(prepared: Prepared, models=MODELS, config: FilterConfig = FilterCo
             stream = (_fold_task(prepared, h, *args) for h in held_out)
             _collect(stream, results, records, bar)
         elif backend == "loky":
-            from joblib import Parallel, delayed
 
             with tempfile.TemporaryDirectory(prefix="mrfetch-folds-") as tmp:
                 path = os.path.join(tmp, "prepared.pkl")
@@ -152,11 +151,12 @@ def _collect(stream, results, records, bar) -> None:
 
 
 def _run_dask(prepared, held_out, args, jobs, scheduler, results, records, bar) -> None:
+    # dask.distributed deferred on purpose: an optional dependency (mrfetch[dask]),
+    # needed only by this backend.
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:  # pragma: no cover - exercised only without dask
         raise ImportError("the dask backend needs dask.distributed: pip install 'mrfetch[dask]'") from exc
-    from joblib import Parallel, delayed, parallel_config
 
     cluster = None
     if scheduler == LOCAL_SCHEDULER:

@@ -53,6 +53,7 @@ def plot_sweep(table: dict, path, mark: float | None = None, title: str = "") ->
     """Accuracy against decision time, one line per model, one panel per
     protocol; thresholds annotated every 0.1 and ``mark`` (the evaluated
     threshold) circled.  Written as PNG with the Agg backend."""
+    # matplotlib deferred on purpose: heavy to import, and only plots need it.
     import matplotlib
 
     matplotlib.use("Agg")

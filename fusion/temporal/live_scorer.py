@@ -14,6 +14,7 @@ import numpy as np
 from fusion.data.schema import row_flag
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.temporal.features import EVENT_TYPES, LiveTimingTracker
+from fusion.temporal.map_adapt import MapAdapter
 
 
 class LiveTemporalScorer:
@@ -29,8 +30,6 @@ class LiveTemporalScorer:
         self.current = dict(model.gmms_)
         self.adapters = None
         if adapt:
-            from fusion.temporal.map_adapt import MapAdapter
-
             self.adapters = {n: MapAdapter(g, relevance=cfg.relevance, adapt=cfg.adapt) for n, g in model.gmms_.items()}
         self.reset()
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from fusion.config import FilterConfig
 from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, speech_events
+from fusion.temporal.map_adapt import MapAdapter
 from fusion.temporal.tp_model import TPModel
 
 MODALITY_WORDS = {"head": "head fixation", "left": "left-hand pointing", "right": "right-hand pointing"}
@@ -117,8 +118,6 @@ def describe_patterns(tp: TPModel, delay: float, gmms=None) -> list[Pattern]:
 def person_report(prepared, tp: TPModel, delay: float) -> list[dict]:
     """Per person: each event type's densest component mean after MAP adaptation
     to all of that person's requests, against the population's."""
-    from fusion.temporal.map_adapt import MapAdapter
-
     rows = []
     population = {(p.event, p.modality): p for p in describe_patterns(tp, delay)}
     for part, feat in zip(prepared.parts, prepared.feats):
@@ -155,6 +154,7 @@ def plot_timeline(part, feat, r: int, tp: TPModel, delay: float, path, patterns=
     """A request's events like the paper's Figure 3: a row per modality, intervals
     on the target dark and others light, speech words on top, pattern windows
     shaded around the speech events."""
+    # matplotlib deferred on purpose: heavy to import, and only plots need it.
     import matplotlib
 
     matplotlib.use("Agg")

@@ -27,6 +27,7 @@ from fusion.filter.bf_model import BFModel
 from fusion.filter.prepare import ParticipantRequests
 from fusion.temporal.features import EVENT_TYPES, TimingFeatures, pair_candidates, recognition_delay
 from fusion.temporal.gmm import TemporalGMM
+from fusion.temporal.map_adapt import MapAdapter
 
 MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
 # A lag dimension enters an event type's prior only if it is observed at least
@@ -191,8 +192,6 @@ class TPModel:
                 if sel.size:
                     np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.paired(self.delays_, sel)))
             return disc
-        from fusion.temporal.map_adapt import MapAdapter
-
         adapters = {name: MapAdapter(self.gmms_[name], relevance=self.config.relevance, adapt=self.config.adapt)
                     for name in self.gmms_}
         current = dict(self.gmms_)
