@@ -14,7 +14,6 @@ import numpy as np
 from fusion.data.schema import row_flag
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.temporal.features import EVENT_TYPES, LiveTimingTracker
-from fusion.temporal.map_adapt import MapAdapter
 
 
 class LiveTemporalScorer:
@@ -30,7 +29,7 @@ class LiveTemporalScorer:
         self.current = dict(model.gmms_)
         self.adapters = None
         if adapt:
-            self.adapters = {n: MapAdapter(g, relevance=cfg.relevance, adapt=cfg.adapt) for n, g in model.gmms_.items()}
+            self.adapters = model.adapters()
         self.reset()
 
     def reset(self):
@@ -72,9 +71,11 @@ class LiveTemporalScorer:
             slot = [o["object_id"] for o in self.objects].index(target_id)
             changed = False
             for name, X in self._events:
-                x = X[slot][self.model.dims_[name]] if name in self.adapters else X[slot]
-                if name in self.adapters and np.isfinite(x).any():
-                    self.adapters[name].accumulate(x[None])
+                if name not in self.adapters:
+                    continue
+                x = self.model.intentional_lags(name, X[None], slot)
+                if len(x):
+                    self.adapters[name].accumulate(x)
                     changed = True
             if changed:
                 self.current = {n: a.adapted() for n, a in self.adapters.items()}

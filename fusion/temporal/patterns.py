@@ -23,7 +23,6 @@ import numpy as np
 
 from fusion.config import FilterConfig
 from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, speech_events
-from fusion.temporal.map_adapt import MapAdapter
 from fusion.temporal.tp_model import TPModel
 
 MODALITY_WORDS = {"head": "head fixation", "left": "left-hand pointing", "right": "right-hand pointing"}
@@ -123,14 +122,13 @@ def person_report(prepared, tp: TPModel, delay: float) -> list[dict]:
     for part, feat in zip(prepared.parts, prepared.feats):
         adapted = {}
         n = {}
+        adapters = tp.adapters()
         for e, name in enumerate(EVENT_TYPES):
             if name not in tp.gmms_:
                 continue
             sel = np.flatnonzero(feat.etype == e)
-            x = (feat.paired(tp.delays_, sel)[np.arange(sel.size), part.target[feat.request[sel]]][:, tp.dims_[name]]
-                 if sel.size else np.zeros((0, 0)))
-            x = x[np.isfinite(x).any(axis=1)] if len(x) else x
-            ad = MapAdapter(tp.gmms_[name], relevance=tp.config.relevance, adapt=tp.config.adapt)
+            x = tp.intentional_lags(name, feat.paired(tp.delays_, sel), part.target[feat.request[sel]])
+            ad = adapters[name]
             if len(x):
                 ad.accumulate(x)
             adapted[name] = ad.adapted()

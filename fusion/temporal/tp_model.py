@@ -162,6 +162,19 @@ class TPModel:
         return TemporalGMM(self.n_components_range, random_state=self.random_state, tol=self.tol,
                            max_iter=self.max_iter, n_init=self.n_init)
 
+    def adapters(self) -> dict[str, MapAdapter]:
+        """A MAP adapter per scored event type, from the population prior (online
+        adaptation, with the config's relevance and adapted parameters)."""
+        return {name: MapAdapter(g, relevance=self.config.relevance, adapt=self.config.adapt)
+                for name, g in self.gmms_.items()}
+
+    def intentional_lags(self, name: str, X: np.ndarray, target) -> np.ndarray:
+        """The lag vectors an adapter of event type ``name`` learns from: of events
+        with paired lags ``X`` (m, N, 3), those of the target slot ``target`` (one, or
+        one per event), in the prior's dimensions; events with nothing observed left out."""
+        x = X[np.arange(len(X)), target][:, self.dims_[name]]
+        return x[np.isfinite(x).any(axis=1)]
+
     def event_loglik(self, name: str, X: np.ndarray, gmm: TemporalGMM | None = None) -> np.ndarray:
         """log g/q for lag vectors X (..., 3); 0 where every entry is missing."""
         g = gmm if gmm is not None else self.gmms_[name]
@@ -192,8 +205,7 @@ class TPModel:
                 if sel.size:
                     np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.paired(self.delays_, sel)))
             return disc
-        adapters = {name: MapAdapter(self.gmms_[name], relevance=self.config.relevance, adapt=self.config.adapt)
-                    for name in self.gmms_}
+        adapters = self.adapters()
         current = dict(self.gmms_)
         for r in range(len(part.target)):
             sel_r = feat.of_request(r)
@@ -214,8 +226,7 @@ class TPModel:
                 sel = sel_r[feat.etype[sel_r] == e]
                 if not sel.size:
                     continue
-                x = feat.paired(self.delays_, sel)[:, part.target[r]][:, self.dims_[name]]
-                x = x[np.isfinite(x).any(axis=1)]
+                x = self.intentional_lags(name, feat.paired(self.delays_, sel), part.target[r])
                 if len(x):
                     adapters[name].accumulate(x)
                     changed = True
