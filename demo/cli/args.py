@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from demo.default_data import default_dataset
 from fusion.config import MODELS
 from fusion.data import Dataset
 from fusion.data.io import inspect_dataset
-from demo.default_data import default_dataset
 
 
 def threshold_arg(text: str) -> float:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from demo.cli.args import read_dataset_arg
 from fusion.filter.calibration import INPUTS, MODALITIES, CalibrationConfig, loo_report
 
 
@@ -71,8 +72,6 @@ def summarise(per_participant: dict[str, dict]) -> dict[str, dict]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from demo.cli.args import read_dataset_arg
-
     try:
         config = CalibrationConfig(C=args.C, gamma=args.gamma, epsilon=args.epsilon, skip_s=args.skip_s,
                                    inputs=args.inputs, max_train_per_point=args.max_train_per_point)

@@ -15,8 +15,10 @@ import sys
 import time
 from pathlib import Path
 
-from fusion.config import MODELS
-from demo.cli.args import positive_arg, seed_arg, threshold_arg
+from demo.cli.args import positive_arg, read_dataset_arg, seed_arg, threshold_arg
+from demo.loop import session_report as summary
+from demo.loop.session import SessionConfig, fit_filter, run_session, select_requests
+from fusion.config import MODELS, FilterConfig
 
 DEFAULT_OUT = Path("renders") / "demo"
 
@@ -50,12 +52,6 @@ def _error(msg: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
-    from fusion.config import FilterConfig
-    from demo.cli.args import read_dataset_arg
-
-    from demo.loop import session_report as summary
-    from demo.loop.session import SessionConfig, fit_filter, run_session, select_requests
-
     dataset = read_dataset_arg(args.dataset, "demo")
     if dataset is None:
         return 2

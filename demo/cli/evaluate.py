@@ -11,9 +11,14 @@ import warnings
 from dataclasses import asdict
 from pathlib import Path
 
-from demo.cli.args import jobs_arg, models_arg, seed_arg, threshold_arg
+from demo.cli.args import jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
+from demo.loop.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
 from fusion.config import MODELS, FilterConfig
-from fusion.evaluation.runner import BACKENDS, LOCAL_SCHEDULER
+from fusion.evaluation.folds import prepare
+from fusion.evaluation.metrics import evaluate_results
+from fusion.evaluation.report import json_text, markdown_report, text_report
+from fusion.evaluation.runner import BACKENDS, LOCAL_SCHEDULER, by_threshold, run_folds
+from fusion.evaluation.sweep import plot_sweep, sweep_table, sweep_thresholds
 
 SWEEP_PNG = "sweep.png"
 
@@ -72,20 +77,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from demo.cli.args import read_dataset_arg
-    from fusion.evaluation.folds import prepare
-    from fusion.evaluation.metrics import evaluate_results
-    from fusion.evaluation.report import json_text, markdown_report, text_report
-    from fusion.evaluation.runner import by_threshold, run_folds
-
     if args.backend == "dask" and not args.scheduler:
         return _error(f"--backend dask needs --scheduler ADDRESS (or --scheduler {LOCAL_SCHEDULER})")
     if args.scheduler and args.backend != "dask":
         return _error("--scheduler is only used with --backend dask")
     thresholds = [args.threshold]
     if args.sweep:
-        from fusion.evaluation.sweep import sweep_thresholds
-
         try:
             sweep = sweep_thresholds(step=args.sweep_step)
         except ValueError as exc:
@@ -114,8 +111,6 @@ def _run(args: argparse.Namespace) -> int:
              "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}}
     sweep_doc = None
     if args.sweep:
-        from fusion.evaluation.sweep import plot_sweep, sweep_table
-
         sweep_doc = sweep_table(results, thresholds, str(folder))
         args.out.mkdir(parents=True, exist_ok=True)
         png = args.out / SWEEP_PNG
@@ -129,9 +124,6 @@ def _run(args: argparse.Namespace) -> int:
     if args.sweep:
         print(f"sweep plot: {png}")
     if args.with_robot:
-        # Imported only here: the robot (PyBullet, OMPL) is not needed otherwise.
-        from demo.loop.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
-
         rob = evaluate_with_robot(dataset, prepared, args.models, config, jobs=args.jobs, seed=args.seed,
                                   progress=progress, plain_results=results, backend=args.backend,
                                   scheduler=args.scheduler)

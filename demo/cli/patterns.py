@@ -8,6 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
+from demo.cli.args import read_dataset_arg
+from fusion.evaluation.folds import prepare
+from fusion.temporal.features import recognition_delay
+from fusion.temporal.patterns import describe_patterns, person_report, plot_timeline, population_priors
+
 
 def add_arguments(p):
     p.add_argument("dataset", help="dataset folder (mrfetch-dataset/1)")
@@ -19,11 +24,6 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from demo.cli.args import read_dataset_arg
-    from fusion.evaluation.folds import prepare
-    from fusion.temporal.features import recognition_delay
-    from fusion.temporal.patterns import describe_patterns, person_report, plot_timeline, population_priors
-
     ds = read_dataset_arg(args.dataset, "patterns")
     if ds is None:
         return 2

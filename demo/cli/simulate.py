@@ -6,6 +6,7 @@ import sys
 import time
 
 from demo.cli.args import seed_arg
+from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SAMPLING_EVENT, SceneConfig, SimulationConfig
 
 
@@ -38,8 +39,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from demo.participants.simulate import simulate_to
-
     try:
         cfg = SimulationConfig(participants=args.participants, requests=args.requests, sampling=args.sampling,
                                timing_link=args.timing_link, calibration=args.calibration,

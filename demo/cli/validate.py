@@ -8,6 +8,9 @@ from __future__ import annotations
 import json
 import sys
 
+from fusion.data.describe import format_summary, summarise
+from fusion.data.io import inspect_dataset
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("folder", metavar="DIR", help="dataset folder (meta.json, objects.csv, datapoints.csv, ...)")
@@ -15,9 +18,6 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from fusion.data.io import inspect_dataset
-    from fusion.data.describe import format_summary, summarise
-
     dataset, problems = inspect_dataset(args.folder)
     if dataset is None:
         for line in problems:
