@@ -27,7 +27,6 @@ import pybullet as p
 
 from demo.participants.scene import make_scene
 from planner import World
-from planner import clip as clip_mod
 from planner import preview as pv
 
 
@@ -79,7 +78,8 @@ def main() -> None:
           f"{1e3 * base_cpu:.1f} ms CPU")
 
     w0, c0 = time.perf_counter(), time.process_time()
-    pv.render_preview(world, guess_id=guess, target_id=target, plan=plan, head_pose=head0)
+    stage = pv.PreviewStage(world)
+    pv.render_preview(stage, guess_id=guess, target_id=target, plan=plan, head_pose=head0)
     print(f"first render (mirror clients set up): {1e3 * (time.perf_counter() - w0):.0f} ms wall, "
           f"{1e3 * (time.process_time() - c0):.0f} ms CPU")
 
@@ -87,7 +87,7 @@ def main() -> None:
         def run(i):
             xyz, roll, pitch, yaw = head0
             head = (xyz, 0.02 * np.sin(i), pitch + 0.01 * np.cos(i), yaw + 0.03 * np.sin(0.7 * i))
-            img = pv.render_preview(world, guess_id=guess, target_id=target, plan=plan, beliefs=beliefs,
+            img = pv.render_preview(stage, guess_id=guess, target_id=target, plan=plan, beliefs=beliefs,
                                     speech_text=speech, head_pose=head, camera=camera)
             pv.save_png(out / f"{camera}.png", img)
         return run
@@ -99,13 +99,13 @@ def main() -> None:
               f"  target <= 150 ms")
 
     def clip(i):
-        clip_mod.render_clip(world, plan, out / "clip.mp4", frames=30, camera="overview", guess_id=guess,
-                             target_id=target, head_pose=head0, speech_text=speech)
+        pv.render_clip(stage, plan, out / "clip.mp4", frames=30, camera="overview", guess_id=guess,
+                       target_id=target, head_pose=head0, speech_text=speech)
 
     wall, cpu = _timed(clip, args.clip_repeats)
     print(f"clip 30 frames 640x480 MP4: {wall:.2f} s wall, {cpu:.2f} s CPU (median of {args.clip_repeats}; "
           f"{wall / base_wall / 30:.2f}x / {cpu / base_cpu / 30:.2f}x the baseline per frame)  target <= 3 s")
-    pv.release(world)
+    stage.close()
     world.close()
 
 

@@ -2,7 +2,8 @@
 of one request's first decision, for inspection.
 
 The decision (when, which object, with which beliefs) comes from a hook in
-DECISIONS, chosen with ``--decision``.  ``wizard`` (built in) takes the first
+DECISIONS, chosen with ``--decision``, made with ``--threshold`` (default the
+filter's, also marked on the preview's belief bars).  ``wizard`` (built in) takes the first
 row at which the recording's ``wizard_guess_id`` becomes non-empty or changes,
 and the wizard's guess there, without beliefs.  The fusion filter registers
 itself as ``filter`` (``DECISIONS["filter"] = fn``); it is the default when the
@@ -19,7 +20,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from demo.cli.args import seed_arg, size_arg
+from demo.cli.args import seed_arg, size_arg, threshold_arg
+from fusion.config import DEFAULT_THRESHOLD, FilterConfig
 from fusion.data.head_pose import head_pose_from_row
 
 
@@ -35,8 +37,9 @@ class Decision:
     source: str = ""
 
 
-def wizard_first_decision(dataset, k: int) -> Decision:
-    """The first row of request ``k`` where ``wizard_guess_id`` becomes non-empty or changes."""
+def wizard_first_decision(dataset, k: int, threshold: float = DEFAULT_THRESHOLD) -> Decision:
+    """The first row of request ``k`` where ``wizard_guess_id`` becomes non-empty or changes
+    (the wizard decided without a threshold)."""
     rows = dataset.request_rows(k)
     guesses = rows["wizard_guess_id"]
     for i, g in enumerate(guesses):
@@ -46,16 +49,16 @@ def wizard_first_decision(dataset, k: int) -> Decision:
     raise ValueError(f"request {rid} of participant {pid} has no wizard guess to render")
 
 
-def filter_first_decision(dataset, k: int) -> Decision:
-    """The fusion filter's (BF+TP+OA) first decision, learned leave-one-participant-out."""
+def filter_first_decision(dataset, k: int, threshold: float = DEFAULT_THRESHOLD) -> Decision:
+    """The fusion filter's (BF+TP+OA) first decision at ``threshold``, learned leave-one-participant-out."""
     from fusion.evaluation.first_decision import first_decision
 
-    d = first_decision(dataset, k)
+    d = first_decision(dataset, k, config=FilterConfig(threshold=threshold))
     return Decision(d.row, d.guess_id, d.beliefs, "filter (bf+tp+oa, voluntary)" if d.voluntary
                     else "filter (bf+tp+oa, forced)")
 
 
-# name -> callable(dataset, request index) -> Decision
+# name -> callable(dataset, request index, threshold) -> Decision
 DECISIONS: dict[str, Callable] = {"wizard": wizard_first_decision, "filter": filter_first_decision}
 
 
@@ -68,6 +71,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="decision source: one of DECISIONS (default: 'filter' if registered, else 'wizard')")
     parser.add_argument("--size", type=size_arg, default=(640, 480), help="image size WxH (default 640x480)")
     parser.add_argument("--frames", type=int, default=30, help="frames of the clip (0: no clip)")
+    parser.add_argument("--threshold", type=threshold_arg, default=DEFAULT_THRESHOLD,
+                        help=f"decision threshold of the filter, marked on the belief bars (default {DEFAULT_THRESHOLD})")
     parser.add_argument("--renderer", default="tiny", choices=("tiny", "egl", "auto"))
     parser.add_argument("--seed", type=seed_arg, default=0, help="planner seed")
 
@@ -85,10 +90,10 @@ def _find_request(dataset, pid: str, rid: int) -> int:
 
 
 def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = None, size=(640, 480),
-                   frames: int = 30, renderer: str = "tiny", seed: int = 0) -> dict:
+                   frames: int = 30, renderer: str = "tiny", seed: int = 0,
+                   threshold: float = DEFAULT_THRESHOLD) -> dict:
     """Renders the first decision of one request; returns ``{"decision", "plan_error", "files"}``."""
     from planner import PlanningError, World, plan_pick
-    from planner import clip as clip_mod
     from planner import preview as pv
 
     # The filter learns leave-one-participant-out, so it needs another participant.
@@ -96,12 +101,12 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
     if name not in DECISIONS:
         raise ValueError(f"unknown decision source {name!r}; choose from {', '.join(DECISIONS)}")
     k = _find_request(dataset, pid, rid)
-    dec = DECISIONS[name](dataset, k)
+    dec = DECISIONS[name](dataset, k, threshold)
     row = dataset.request_rows(k).row(dec.row)
     objects = dataset.objects_of(pid)
     out = Path(out)
     files = []
-    with World([objects.row(i) for i in range(len(objects))]) as world:
+    with World([objects.row(i) for i in range(len(objects))]) as world, pv.PreviewStage(world, renderer) as stage:
         plan, plan_error = None, ""
         try:
             plan = plan_pick(world, dec.guess_id, seed=seed)
@@ -109,14 +114,13 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
             plan_error = str(exc)
         head = head_pose_from_row(row)  # None: tracking lost at that row, the nominal head pose
         common = dict(guess_id=dec.guess_id, target_id=str(row["target_id"]) or None, beliefs=dec.beliefs or None,
-                      speech_text=str(row.get("speech_text", "")), head_pose=head, size=size, renderer=renderer)
+                      speech_text=str(row.get("speech_text", "")), head_pose=head, size=size, threshold=threshold)
         stem = f"{pid}_r{rid}"
         for camera in pv.CAMERAS:
-            img = pv.render_preview(world, plan=plan, camera=camera, **common)
+            img = pv.render_preview(stage, plan=plan, camera=camera, **common)
             files.append(pv.save_png(out / f"{stem}_{camera}.png", img))
         if plan is not None and frames > 0:
-            files.append(clip_mod.render_clip(world, plan, out / f"{stem}_clip.mp4", frames=frames, **common))
-        pv.release(world)
+            files.append(pv.render_clip(stage, plan, out / f"{stem}_clip.mp4", frames=frames, **common))
     return {"decision": dec, "t": float(row["t"]), "plan_error": plan_error, "files": files}
 
 
@@ -128,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         result = render_request(dataset, args.participant, args.request, args.out, decision=args.decision,
-                                size=args.size, frames=args.frames, renderer=args.renderer, seed=args.seed)
+                                size=args.size, frames=args.frames, renderer=args.renderer, seed=args.seed,
+                                threshold=args.threshold)
     except (KeyError, ValueError) as exc:
         print(f"mrfetch render: {exc}")
         return 2

@@ -361,8 +361,9 @@ def _onset(rows: list[dict]) -> float:
 class _Robot:
     """The robot side of a session: one world for the scene, plans, previews, picks."""
 
-    def __init__(self, world, out: Path, config: SessionConfig):
-        self.world, self.out, self.config = world, out, config
+    def __init__(self, world, stage, out: Path, config: SessionConfig, threshold: float):
+        self.world, self.stage, self.out, self.config = world, stage, out, config
+        self.threshold = threshold  # the decisions', marked on the previews' belief bars
 
     def attempt(self, stem: str, oid: str, target: str, row: dict, beliefs: dict):
         """Plans the pick of ``oid`` from home and renders its preview; returns
@@ -390,12 +391,12 @@ class _Robot:
         head = head_pose_from_row(row)
         common = dict(guess_id=oid, target_id=target, plan=plan, beliefs=beliefs,
                       speech_text=str(row.get("speech_text") or ""), head_pose=head, size=cfg.size,
-                      renderer=cfg.renderer, n_ghosts=cfg.n_ghosts)
+                      threshold=self.threshold, n_ghosts=cfg.n_ghosts)
         files = {"preview_png": str(pv.save_png(self.out / f"{stem}_first_person.png",
-                                                pv.render_preview(world, camera="first_person", **common)))}
+                                                pv.render_preview(self.stage, camera="first_person", **common)))}
         if cfg.overview:
             files["overview_png"] = str(pv.save_png(self.out / f"{stem}_overview.png",
-                                                    pv.render_preview(world, camera="overview", **common)))
+                                                    pv.render_preview(self.stage, camera="overview", **common)))
         if plan is not None:
             npz = self.out / f"{stem}_plan.npz"
             np.savez_compressed(npz, waypoints=plan.waypoints, times=plan.times, ee_path=plan.ee_path)
@@ -403,13 +404,13 @@ class _Robot:
         return plan, cost, files
 
     def clip(self, stem: str, plan, target: str, row: dict, beliefs: dict) -> str:
-        from planner import clip as clip_mod
+        from planner import preview as pv
 
         cfg = self.config
-        path = clip_mod.render_clip(self.world, plan, self.out / f"{stem}_clip.mp4", frames=cfg.clip_frames,
-                                    camera="overview", head_pose=head_pose_from_row(row), size=cfg.size,
-                                    guess_id=plan.object_id, target_id=target, beliefs=beliefs,
-                                    speech_text=str(row.get("speech_text") or ""), renderer=cfg.renderer)
+        path = pv.render_clip(self.stage, plan, self.out / f"{stem}_clip.mp4", frames=cfg.clip_frames,
+                              camera="overview", head_pose=head_pose_from_row(row), size=cfg.size,
+                              guess_id=plan.object_id, target_id=target, beliefs=beliefs,
+                              speech_text=str(row.get("speech_text") or ""), threshold=self.threshold)
         return str(path)
 
     def pick(self, plan) -> tuple[dict, dict | None]:
@@ -547,20 +548,17 @@ def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
     threshold = config.threshold if config.threshold is not None else belief_filter.config.threshold
     results = []
     t0 = time.perf_counter()
-    with World(_objects(dataset, participant_id)) as world:
-        robot = _Robot(world, out, config)
-        try:
-            for k in ks:
-                tab = dataset.request_rows(k)
-                rows = [tab.row(i) for i in range(len(tab))]
-                clip = config.clip == "all" or (config.clip == "first" and not any(r.clip for r in results))
-                res = run_request(belief_filter, robot, rows, participant_id=participant_id,
-                                  request_id=int(dataset.requests.request_id[k]), threshold=threshold,
-                                  config=config, clip=clip)
-                results.append(res)
-                if on_request is not None:
-                    on_request(res)
-        finally:
-            pv.release(world)
+    with World(_objects(dataset, participant_id)) as world, pv.PreviewStage(world, config.renderer) as stage:
+        robot = _Robot(world, stage, out, config, threshold)
+        for k in ks:
+            tab = dataset.request_rows(k)
+            rows = [tab.row(i) for i in range(len(tab))]
+            clip = config.clip == "all" or (config.clip == "first" and not any(r.clip for r in results))
+            res = run_request(belief_filter, robot, rows, participant_id=participant_id,
+                              request_id=int(dataset.requests.request_id[k]), threshold=threshold,
+                              config=config, clip=clip)
+            results.append(res)
+            if on_request is not None:
+                on_request(res)
     meta = {"threshold": threshold, "wall_s": time.perf_counter() - t0, "config": asdict(config)}
     return SessionResult(participant_id, model, results, out, config, meta)

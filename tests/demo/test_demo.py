@@ -27,6 +27,8 @@ from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import ReplayBatch, replay
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.simulate import simulate
+from planner import preview as pv
+from tests.planner.preview.pixels import threshold_marks
 
 NUDGE = 40.0  # log-likelihood added for the twin: belief ~1 after one row
 ATTEMPT_KEYS = {"object_id", "t", "belief", "voluntary", "correct", "planning_time_s", "duration_s",
@@ -161,20 +163,18 @@ def test_preview_marks_the_guess_not_the_target(session):
     """The white guess marker of the first (wrong) preview sits at the twin: the
     image differs from one rendered without a guess near the twin, not near the target."""
     from planner import World
-    from planner import preview as pv
 
     ds, pid, filt, res, target, twin = session
     a = res.requests[0].attempts[0]
     row = ds.request_rows(int(ds.requests.of_participant(pid)[0])).row(a.row)
     head = head_pose_from_row(row)
     saved = pv.load_png(a.preview_png)
-    with World(filt.objects) as world:
+    with World(filt.objects) as world, pv.PreviewStage(world) as stage:
         kw = dict(target_id=target, plan=None, head_pose=head, size=SMALL["size"], show_overlays=False)
-        with_guess = pv.render_preview(world, guess_id=twin, **kw).astype(int)
-        without = pv.render_preview(world, guess_id=None, **kw).astype(int)
+        with_guess = pv.render_preview(stage, guess_id=twin, **kw).astype(int)
+        without = pv.render_preview(stage, guess_id=None, **kw).astype(int)
         cam = pv.make_camera("first_person", head_pose=head, size=SMALL["size"])
         uv = pv.project(cam, np.array([world.object_pose(o)[0] for o in (twin, target)]))
-        pv.release(world)
     assert saved.shape == (SMALL["size"][1], SMALL["size"][0], 3) and saved.std() > 5
     diff = np.abs(with_guess - without).sum(axis=2)
 
@@ -307,7 +307,7 @@ def test_mrfetch_demo_cli(small, tmp_path, capsys):
     stale.parent.mkdir(parents=True)
     stale.write_bytes(b"old")
     rc = main(["demo", "--dataset", str(folder), "--requests", "1", "--model", "bf", "--out", str(out),
-               "--no-cache", "--no-overview", "--no-execute"])
+               "--no-cache", "--no-overview", "--no-execute", "--threshold", "0.7"])
     assert rc == 0
     printed = capsys.readouterr().out
     doc = json.loads((out / SUMMARY_JSON).read_text())
@@ -317,6 +317,9 @@ def test_mrfetch_demo_cli(small, tmp_path, capsys):
     for a in req["attempts"]:
         assert Path(a["preview_png"]).is_file()
         assert a["object_id"] in printed
+        # The previews' belief bars mark the session's threshold (0.7), not the filter's default.
+        marks = threshold_marks(pv.load_png(a["preview_png"]))
+        assert marks and all(m == pytest.approx(0.7, abs=1.0 / 120) for m in marks), marks
     assert not stale.exists()
     assert main(["demo", "--dataset", str(folder), "--participant", "nobody", "--out", str(out)]) == 2
 

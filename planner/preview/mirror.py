@@ -1,0 +1,87 @@
+"""The preview's mirror of a World's scene: a PyBullet client of the preview's own
+with copies of the blocks, the Panda and the boxes added with ``World.add_box``
+(the table is drawn by backdrop.py), moved to match the world before each render.
+
+Rendering so never touches the world's own client beyond reading its poses, and
+the clip can move the mirror's arm without moving the world's.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from planner import panda
+from planner.preview.camera import Camera, box_corners, screen_window
+from planner.preview.renderer import capture
+from robot_assets import block_path, catalog
+
+PARKED = (0.0, 0.0, -50.0)  # where bodies out of the picture wait, far below the floor
+IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+
+class SceneMirror:
+    """Blocks, Panda and obstacle boxes of ``world`` in the PyBullet ``client``."""
+
+    def __init__(self, world, client: int, renderer: str):
+        self.client, self.renderer = client, renderer
+        base_pos, base_orn = p.getBasePositionAndOrientation(world.robot, physicsClientId=world.client)
+        self.base = (base_pos, base_orn)
+        self.robot = p.loadURDF(str(Path(pybullet_data.getDataPath()) / panda.URDF), base_pos, base_orn,
+                                useFixedBase=True, physicsClientId=client)
+        self.joints = tuple(world.arm_joints) + tuple(world.finger_joints)
+        self.arm_joints = tuple(world.arm_joints)
+        self.blocks: dict[str, int] = {}
+        for oid, row in world.objects.items():
+            body = p.loadURDF(str(block_path(row["shape"], row["size"])), useFixedBase=True, physicsClientId=client)
+            p.changeVisualShape(body, -1, rgbaColor=catalog.RGBA[row["colour"]], physicsClientId=client)
+            self.blocks[oid] = body
+        self.obstacles: dict[int, int | None] = {}  # world body -> mirror body (None: not a box)
+
+    def sync(self, world) -> None:
+        """Copies block and obstacle poses and arm and finger angles from ``world``."""
+        wc = world.client
+        for oid, body in self.blocks.items():
+            pos, orn = p.getBasePositionAndOrientation(world.body_of(oid), physicsClientId=wc)
+            p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
+        states = p.getJointStates(world.robot, self.joints, physicsClientId=wc)
+        self.set_robot([s[0] for s in states], joints=self.joints)
+        for body in world.obstacles:
+            if body not in self.obstacles:
+                self.obstacles[body] = self._mirror_box(world, body)
+            if self.obstacles[body] is not None:
+                pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=wc)
+                p.resetBasePositionAndOrientation(self.obstacles[body], pos, orn, physicsClientId=self.client)
+
+    def _mirror_box(self, world, body: int) -> int | None:
+        shapes = p.getVisualShapeData(body, physicsClientId=world.client)
+        if not shapes or shapes[0][2] != p.GEOM_BOX:
+            return None  # only boxes (World.add_box) are mirrored
+        vs = p.createVisualShape(p.GEOM_BOX, halfExtents=[0.5 * d for d in shapes[0][3]],
+                                 rgbaColor=list(shapes[0][7]), physicsClientId=self.client)
+        return p.createMultiBody(0.0, -1, vs, physicsClientId=self.client)
+
+    def show_only(self, robot: bool, blocks: bool) -> None:
+        """Parks the robot and/or the blocks and obstacles out of view (the clip renders them apart);
+        ``blocks=True`` leaves them where they are (:meth:`sync` brings them back)."""
+        p.resetBasePositionAndOrientation(self.robot, *(self.base if robot else (PARKED, IDENTITY)),
+                                          physicsClientId=self.client)
+        if not blocks:
+            for body in [*self.blocks.values(), *(b for b in self.obstacles.values() if b is not None)]:
+                p.resetBasePositionAndOrientation(body, PARKED, IDENTITY, physicsClientId=self.client)
+
+    def robot_window(self, cam: Camera, pad: int = 4):
+        """Pixel rectangle that contains the robot (from its links' bounding boxes), or None."""
+        corners = [box_corners(*p.getAABB(self.robot, link, physicsClientId=self.client))
+                   for link in range(-1, p.getNumJoints(self.robot, physicsClientId=self.client))]
+        return screen_window(cam, np.concatenate(corners), pad)
+
+    def set_robot(self, q, joints=None) -> None:
+        for j, v in zip(joints or self.arm_joints, q):
+            p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=self.client)
+
+    def capture(self, cam: Camera, window=None):
+        """RGB, depth buffer and segmentation of the mirror (see :func:`renderer.capture`)."""
+        return capture(self.client, self.renderer, cam, window)

@@ -1,0 +1,92 @@
+"""The preview's own resources (stage.py, generated_assets.py, renderer.py): the
+world is read, never changed nor decorated; the stage frees its clients and files."""
+from __future__ import annotations
+
+import re
+from types import SimpleNamespace
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from planner import World
+from planner import preview as pv
+from planner.preview.generated_assets import annulus_obj_text
+
+
+def test_rendering_leaves_the_world_as_it_was(stage, world, plan, rows):
+    world.set_arm(world.home)
+    q0 = world.arm_configuration()
+    poses = {r["object_id"]: world.object_pose(r["object_id"])[0] for r in rows}
+    attributes = dict(vars(world))
+    pv.render_preview(stage, guess_id=rows[6]["object_id"], target_id=rows[3]["object_id"], plan=plan,
+                      size=(64, 48), camera="overview", head_pose=pv.nominal_head_pose())
+    list(pv.clip_frames(stage, plan, frames=2, size=(64, 48)))
+    np.testing.assert_array_equal(world.arm_configuration(), q0)
+    for oid, pos in poses.items():
+        np.testing.assert_array_equal(world.object_pose(oid)[0], pos)
+    assert vars(world) == attributes  # nothing attached to the World from outside
+
+
+def test_the_mirror_follows_the_world(rows):
+    """A block moved and a box added in the world after the stage was made show in the next render."""
+    with World(rows) as world, pv.PreviewStage(world) as stage:
+        kw = dict(guess_id=None, target_id=None, camera="overview", size=(160, 120), show_overlays=False)
+        before = pv.render_preview(stage, **kw)
+        world.add_box((0.05, 0.05, 0.05), (0.0, -0.3, 0.05))
+        after = pv.render_preview(stage, **kw)
+        assert np.abs(after.astype(int) - before).max(axis=2).astype(bool).sum() > 50
+
+
+def test_a_stage_frees_its_clients_and_files(rows, plan):
+    with World(rows) as world:
+        stage = pv.PreviewStage(world)
+        pv.render_preview(stage, guess_id=None, target_id=rows[0]["object_id"], plan=plan, size=(64, 48))
+        clients = [stage.mirror.client, stage.holograms.client]
+        folder = stage.assets.folder
+        assert all(p.isConnected(physicsClientId=c) for c in clients)
+        assert sorted(f.suffix for f in folder.iterdir()) == [".obj", ".urdf"]  # ring and ghost Panda
+        stage.close()
+        stage.close()  # idempotent
+        assert stage.closed and not folder.exists()
+        assert not any(p.isConnected(physicsClientId=c) for c in clients)
+        assert world.client not in clients and p.isConnected(physicsClientId=world.client)
+        with pytest.raises(ValueError, match="PreviewStage is closed"):
+            pv.render_preview(stage, guess_id=None, target_id=None, size=(64, 48))
+        # Garbage collection frees them too.
+        stage = pv.PreviewStage(world)
+        clients, folder = [stage.mirror.client, stage.holograms.client], stage.assets.folder
+        del stage
+        assert not folder.exists() and not any(p.isConnected(physicsClientId=c) for c in clients)
+        stage = pv.PreviewStage(world)
+    with pytest.raises(ValueError, match="World is closed"):
+        pv.render_preview(stage, guess_id=None, target_id=None, size=(64, 48))
+    with pytest.raises(ValueError, match="World is closed"):
+        pv.PreviewStage(world)
+    stage.close()
+
+
+def test_annulus_obj_is_the_ring():
+    text = annulus_obj_text(0.02, 0.03, n=12)
+    v = np.array([[float(x) for x in line.split()[1:]] for line in text.splitlines() if line.startswith("v ")])
+    faces = [line for line in text.splitlines() if line.startswith("f ")]
+    assert v.shape == (24, 3) and len(faces) == 24 and np.all(v[:, 2] == 0.0)
+    np.testing.assert_allclose(np.hypot(v[0::2, 0], v[0::2, 1]), 0.02, atol=1e-6)
+    np.testing.assert_allclose(np.hypot(v[1::2, 0], v[1::2, 1]), 0.03, atol=1e-6)
+    assert all(re.fullmatch(r"f (\d+)//1 (\d+)//1 (\d+)//1", f) for f in faces)
+
+
+def test_bad_arguments_are_named(stage, world):
+    with pytest.raises(KeyError, match="nope"):
+        pv.render_preview(stage, guess_id="nope", target_id=None, size=(32, 24))
+    with pytest.raises(ValueError, match="camera"):
+        pv.render_preview(stage, guess_id=None, target_id=None, camera="ceiling", size=(32, 24))
+    with pytest.raises(ValueError, match="renderer"):
+        pv.PreviewStage(world, renderer="vulkan")
+    with pytest.raises(ValueError, match="NaN"):
+        pv.render_preview(stage, guess_id=None, target_id=None, head_pose=((np.nan, 0, 0.4), 0, 0, 0))
+    with pytest.raises(ValueError, match="waypoints"):
+        pv.render_preview(stage, guess_id=None, target_id=None, size=(32, 24),
+                          plan=SimpleNamespace(waypoints=np.zeros((3, 6)), times=np.zeros(3)))
+    with pytest.raises(ValueError, match="frames"):
+        list(pv.clip_frames(stage, SimpleNamespace(waypoints=np.zeros((3, 7)), times=np.zeros(3)), frames=0))
