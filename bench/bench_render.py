@@ -6,7 +6,7 @@ Times, for a 16-block scene with a planned pick:
 - a preview PNG (scene, ghosts, markers and overlays, written to disk) from the
   first-person camera (a new head pose each time) and from the overview;
 - a 30-frame clip written as MP4;
-- the one-off set-up of the preview's mirror clients (first render of a world).
+- the one-off set-up of a PreviewStage (its clients) and its first render.
 Baseline, in the same process: one plain ``getCameraImage`` of the world's own
 client at 640x480 (table, blocks and arm, nothing else).  Both wall-clock and
 CPU (process) time are printed: on a shared machine wall time also counts other
@@ -20,13 +20,12 @@ import os
 import tempfile
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pybullet as p
 
 from demo.participants.scene import make_scene
-from planner import World
+from planner import World, plan_pick
 from planner import preview as pv
 
 
@@ -40,16 +39,6 @@ def _timed(fn, repeats: int) -> tuple[float, float]:
     return float(np.median(wall)), float(np.median(cpu))
 
 
-def _plan(world, object_id):
-    try:
-        from planner.plan import plan_pick
-
-        return plan_pick(world, object_id, seed=0), "plan_pick"
-    except ImportError:
-        q = np.linspace(world.home, world.home + np.array([0.4, 0.5, 0.0, 0.6, 0.0, 0.1, 0.0]), 20)
-        return SimpleNamespace(waypoints=q, times=np.linspace(0, 2, 20), ee_path=world.ee_positions(q)), "synthetic"
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=15)
@@ -59,12 +48,12 @@ def main() -> None:
     rows = make_scene(np.random.default_rng(0), "p00")
     world = World(rows)
     guess, target = rows[6]["object_id"], rows[3]["object_id"]
-    plan, kind = _plan(world, guess)
+    plan = plan_pick(world, guess, seed=0)
     beliefs = {r["object_id"]: x for r, x in zip(rows, np.random.default_rng(1).dirichlet(np.full(16, 0.3)))}
     speech = "please give me the small green one"
     head0 = pv.nominal_head_pose((0.0, 0.0, 0.0))
     out = Path(tempfile.mkdtemp(prefix="bench-render-"))
-    print(f"pybullet API {p.getAPIVersion()}, plan: {kind} ({len(plan.waypoints)} waypoints), "
+    print(f"pybullet API {p.getAPIVersion()}, plan: plan_pick ({len(plan.waypoints)} waypoints), "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
     cam = pv.make_camera("first_person", head_pose=head0)
@@ -80,7 +69,7 @@ def main() -> None:
     w0, c0 = time.perf_counter(), time.process_time()
     stage = pv.PreviewStage(world)
     pv.render_preview(stage, guess_id=guess, target_id=target, plan=plan, head_pose=head0)
-    print(f"first render (mirror clients set up): {1e3 * (time.perf_counter() - w0):.0f} ms wall, "
+    print(f"PreviewStage set-up and first render: {1e3 * (time.perf_counter() - w0):.0f} ms wall, "
           f"{1e3 * (time.process_time() - c0):.0f} ms CPU")
 
     def preview(camera):

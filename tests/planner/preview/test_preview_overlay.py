@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from fusion.config import DEFAULT_THRESHOLD
 from planner import preview as pv
 from tests.planner.preview.pixels import SMALL, threshold_marks
 
@@ -20,8 +21,6 @@ def test_belief_bars_mark_the_decision_threshold(stage, rows, camera):
         for m in marks:
             assert m == pytest.approx(threshold, abs=1.0 / bar_px), marks
     # The default is the filter's.
-    from fusion.config import DEFAULT_THRESHOLD
-
     assert threshold_marks(pv.render_preview(stage, **kw))[0] == pytest.approx(DEFAULT_THRESHOLD, abs=1.0 / bar_px)
 
 

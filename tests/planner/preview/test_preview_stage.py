@@ -40,8 +40,10 @@ def test_the_mirror_follows_the_world(rows):
 
 def test_a_stage_frees_its_clients_and_files(rows, plan):
     with World(rows) as world:
+        attributes = dict(vars(world))
         stage = pv.PreviewStage(world)
         pv.render_preview(stage, guess_id=None, target_id=rows[0]["object_id"], plan=plan, size=(64, 48))
+        assert vars(world) == attributes  # the stage holds the world, not the other way round
         clients = [stage.mirror.client, stage.holograms.client]
         folder = stage.assets.folder
         assert all(p.isConnected(physicsClientId=c) for c in clients)
