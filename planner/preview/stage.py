@@ -36,10 +36,12 @@ class PreviewStage:
         clients: list[int] = []
         self._finalizer = weakref.finalize(self, _free, clients, self.assets)
         try:
-            clients.append(connect(self.renderer))
-            self.mirror = SceneMirror(world, clients[-1], self.renderer)
-            clients.append(connect(self.renderer))
-            self.holograms = Holograms(clients[-1], self.renderer, self.assets, self.mirror.base, world.arm_joints,
+            # Both clients first, then bodies: the EGL plugin loaded into a second client after
+            # bodies exist in the first leaves the first one's renders empty.
+            for _ in range(2):
+                clients.append(connect(self.renderer))
+            self.mirror = SceneMirror(world, clients[0], self.renderer)
+            self.holograms = Holograms(clients[1], self.renderer, self.assets, self.mirror.base, world.arm_joints,
                                        world.grasp_link)
         except BaseException:
             self.close()

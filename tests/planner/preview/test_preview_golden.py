@@ -72,6 +72,7 @@ import cv2
 import numpy as np
 from demo.participants.scene import make_scene
 from planner import World, preview as pv
+from planner.preview.backdrop import backdrop
 rows = make_scene(np.random.default_rng(0), "p00")
 kw = dict(guess_id="o01", target_id="o00", camera="overview", size=(160, 120), show_overlays=False)
 with World(rows) as w:
@@ -83,7 +84,11 @@ with World(rows) as w:
         raise SystemExit(0)
     with pv.PreviewStage(w) as stage:
         tiny = pv.render_preview(stage, **kw)
-    print("PSNR", cv2.PSNR(egl, tiny))
+        cam = pv.make_camera("overview", size=(160, 120))
+        body = stage.mirror.capture(cam)[2] >= 0  # where the TinyRenderer drew the blocks and the arm
+        room = backdrop(stage.table_boxes, cam)
+    err = lambda img: float(np.abs(img[body].astype(int) - tiny[body]).mean())
+    print("PSNR", cv2.PSNR(egl, tiny), "BODY", err(egl), err(room))
 """
 
 
@@ -95,5 +100,6 @@ def test_egl_renderer_draws_the_same_scene():
     assert res.returncode == 0, res.stderr[-2000:]
     if "NO-EGL" in res.stdout:
         pytest.skip(res.stdout.strip().splitlines()[-1])
-    psnr = float(res.stdout.split("PSNR")[-1].split()[0])
-    assert psnr > 20.0  # same geometry, different lighting model
+    psnr, _, egl_err, room_err = res.stdout.split("PSNR")[-1].split()[:4]
+    assert float(psnr) > 20.0  # same geometry, different lighting model
+    assert float(egl_err) < 0.75 * float(room_err)  # EGL drew the blocks and the arm, not just the room
