@@ -16,8 +16,8 @@ import pybullet as p
 
 from planner import panda
 from planner.grasp import hand_orientation, natural_yaw
-from planner.ik import solve_ik
-from planner.plan import PickPlan, PlanConfig, PlanningError, _straight_line, plan_motion
+from planner.ik import cartesian_path, solve_ik
+from planner.plan import PickPlan, PlanConfig, PlanningError, parameterise, plan_motion
 from planner.trajectory import CurveSegment, Trajectory
 from planner.world import TIME_STEP, World
 from robot_assets import catalog
@@ -89,17 +89,66 @@ def _carry_motions(world: World, plan: PickPlan, cfg: ExecuteConfig, seed: int):
                            config=pcfg.ik, accept=free)
         if q_above is None:
             raise PlanningError("no_ik", "no collision-free IK above the handover zone")
-        lower = _straight_line(world, q_above, above, release, orn, pcfg)
+        lower = cartesian_path(world, q_above, above, release, orn, step=pcfg.approach_step,
+                               max_jump=pcfg.max_ik_jump, config=pcfg.ik)
         if lower is None:
             raise PlanningError("no_ik", "no straight-line descent into the handover zone")
         path, carry, name = plan_motion(world, plan.q_pregrasp, q_above, seed, config=pcfg, free=free)
     finally:
         world.sync_checker()  # the attached block was moved in the checker
-    v = world.v_max * pcfg.timing.velocity_scale
-    a = world.a_max * pcfg.timing.acceleration_scale
-    descend = Trajectory([CurveSegment(lower)], v, a)
-    ascend = Trajectory([CurveSegment(lower[::-1])], v, a)
+    descend = parameterise(world, [CurveSegment(lower)], pcfg.timing)
+    ascend = parameterise(world, [CurveSegment(lower[::-1])], pcfg.timing)
     return carry, descend, ascend, name
+
+
+@dataclass(frozen=True)
+class Step:
+    """One move of :func:`execute`: follow ``motion``, or (without one) hold the arm
+    still for ``hold_s`` seconds; ``fingers`` (opening per finger, m), when given,
+    is commanded from the step's start."""
+
+    name: str
+    motion: Trajectory | None = None
+    hold_s: float = 0.0
+    fingers: float | None = None
+
+    @property
+    def physics_steps(self) -> int:
+        """Whole physics steps the move takes (its duration rounded up)."""
+        return math.ceil((self.hold_s if self.motion is None else self.motion.duration) / TIME_STEP)
+
+
+@dataclass(frozen=True)
+class Choreography:
+    """The moves of a pick and handover, in order, and the planner of the carry."""
+
+    steps: tuple[Step, ...]
+    carry_planner: str
+
+    @property
+    def sim_time_s(self) -> float:
+        return sum(s.physics_steps for s in self.steps) * TIME_STEP
+
+
+def choreography(world: World, plan: PickPlan, *, seed: int = 0, config: ExecuteConfig = ExecuteConfig()) -> Choreography:
+    """What :func:`execute` does with ``plan``: follow it, settle, close the fingers, lift
+    straight back up, carry the block above the handover zone, lower it, settle,
+    open, rise, settle.  The carry is planned in the kinematic checker (the physics
+    world is untouched); raises PlanningError when it cannot be."""
+    carry, descend, ascend, name = _carry_motions(world, plan, config, seed)
+    c = config
+    return Choreography((
+        Step("pick", plan.trajectory),
+        Step("settle", hold_s=c.settle_time),
+        Step("close", hold_s=c.close_time, fingers=0.0),
+        Step("retreat", plan.retreat),
+        Step("carry", carry),
+        Step("descend", descend),
+        Step("settle", hold_s=c.settle_time),
+        Step("release", hold_s=c.release_time, fingers=panda.FINGER_OPEN),
+        Step("rise", ascend),
+        Step("settle", hold_s=c.settle_time),
+    ), name)
 
 
 class _Runner:
@@ -129,8 +178,16 @@ class _Runner:
         z = p.getBasePositionAndOrientation(self.body, physicsClientId=c)[0][2]
         self.max_z = max(self.max_z, z)
 
-    def follow(self, traj: Trajectory, track: bool = False):
-        n = int(math.ceil(traj.duration / TIME_STEP))
+    def run(self, step: Step, q, track: bool = False):
+        """Carries out ``step`` from the arm's commanded configuration ``q``; returns the last one."""
+        if step.fingers is not None:
+            self.fingers = step.fingers
+        n = step.physics_steps
+        if step.motion is None:
+            for _ in range(n):
+                self._step(q, np.zeros(7))
+            return q
+        traj = step.motion
         ts = np.minimum(np.arange(1, n + 1) * TIME_STEP, traj.duration)
         qs, qds = traj.position(ts), traj.velocity(ts)
         for q, qd in zip(qs, qds):
@@ -138,10 +195,6 @@ class _Runner:
             if track:
                 self.track = max(self.track, float(np.abs(self.w.arm_configuration() - q).max()))
         return qs[-1]
-
-    def hold(self, q, seconds: float):
-        for _ in range(int(math.ceil(seconds / TIME_STEP))):
-            self._step(q, np.zeros(7))
 
 
 def execute(world: World, plan: PickPlan, *, seed: int = 0, config: ExecuteConfig = ExecuteConfig()) -> ExecutionResult:
@@ -154,39 +207,20 @@ def execute(world: World, plan: PickPlan, *, seed: int = 0, config: ExecuteConfi
     body = world.body_of(plan.object_id)
     world.sync_checker()
     try:
-        carry, descend, ascend, carry_name = _carry_motions(world, plan, config, seed)
+        moves = choreography(world, plan, seed=seed, config=config)
     except PlanningError as exc:
         pos = p.getBasePositionAndOrientation(body, physicsClientId=world.client)[0]
         return ExecutionResult(False, f"carry planning failed ({exc})", 0.0, (pos[0], pos[1]),
                                math.dist(pos[:2], config.zone_xy), 0.0)
 
     world.set_arm(plan.start, fingers=panda.FINGER_OPEN)
-    # The other blocks are frozen (static) while the arm moves: the plans keep
-    # clear of them, and resting contacts of 16 free blocks would make every
-    # physics step about 8x slower.
-    frozen = {}
-    for b in world._bodies.values():
-        if b != body:
-            frozen[b] = p.getDynamicsInfo(b, -1, physicsClientId=world.client)[0]
-            p.changeDynamics(b, -1, mass=0.0, physicsClientId=world.client)
-    try:
+    with world.frozen_blocks(plan.object_id):
         run = _Runner(world, config, body)
-        q = run.follow(plan.trajectory, track=True)
-        run.hold(q, config.settle_time)
-        run.fingers = 0.0
-        run.hold(q, config.close_time)
-        q = run.follow(plan.retreat)
-        lift = run.max_z - run.z0
-        q = run.follow(carry)
-        q = run.follow(descend)
-        run.hold(q, config.settle_time)
-        run.fingers = panda.FINGER_OPEN
-        run.hold(q, config.release_time)
-        q = run.follow(ascend)
-        run.hold(q, config.settle_time)
-    finally:
-        for b, mass in frozen.items():
-            p.changeDynamics(b, -1, mass=mass, physicsClientId=world.client)
+        q, lift = plan.start, 0.0
+        for step in moves.steps:
+            q = run.run(step, q, track=step.name == "pick")
+            if step.name == "retreat":  # the lift counts before the carry moves the block around
+                lift = run.max_z - run.z0
 
     pos = p.getBasePositionAndOrientation(body, physicsClientId=world.client)[0]
     dist = math.dist(pos[:2], config.zone_xy)
@@ -201,7 +235,7 @@ def execute(world: World, plan: PickPlan, *, seed: int = 0, config: ExecuteConfi
         reason = "ok"
     world.sync_checker()
     return ExecutionResult(reason == "ok", reason, float(lift), (float(pos[0]), float(pos[1])), float(dist),
-                           run.t, carry_name, run.track)
+                           run.t, moves.carry_planner, run.track)
 
 
 def execution_time_s(world: World, plan: PickPlan, *, seed: int = 0,
@@ -212,11 +246,6 @@ def execution_time_s(world: World, plan: PickPlan, *, seed: int = 0,
     cannot be planned."""
     world.sync_checker()
     try:
-        carry, descend, ascend, _ = _carry_motions(world, plan, config, seed)
+        return choreography(world, plan, seed=seed, config=config).sim_time_s
     except PlanningError:
         return math.nan
-    steps = lambda s: math.ceil(s / TIME_STEP)  # noqa: E731
-    follow = [plan.trajectory.duration, plan.retreat.duration, carry.duration, descend.duration, ascend.duration]
-    # the holds of execute(), in its order: settle, close, (retreat, carry, descend) settle, release, settle
-    hold = [config.settle_time, config.close_time, config.settle_time, config.release_time, config.settle_time]
-    return (sum(steps(d) for d in follow) + sum(steps(h) for h in hold)) * TIME_STEP

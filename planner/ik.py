@@ -1,5 +1,6 @@
 """Inverse kinematics of the grasp point: PyBullet's damped least squares with
-null-space joint limits, then a refinement that enforces Franka's limits exactly.
+null-space joint limits, then a refinement that enforces Franka's limits exactly;
+and IK along a Cartesian straight line (the approach and the descent).
 
 All queries run in the world's kinematic checker client, so the physics world is
 never disturbed.
@@ -52,7 +53,7 @@ def pose_error(world: World, q: np.ndarray, pos: np.ndarray, orn: np.ndarray) ->
 
 def _pybullet_ik(world: World, seed: np.ndarray, pos, orn, cfg: IKConfig) -> np.ndarray:
     c, r = world.checker_client, world.checker_robot
-    world._cc_arm(seed, fingers=panda.FINGER_OPEN)
+    world.set_checker_arm(seed, fingers=panda.FINGER_OPEN)
     lower = [*world.q_min, 0.0, 0.0]
     upper = [*world.q_max, panda.FINGER_OPEN, panda.FINGER_OPEN]
     ranges = [u - lo for u, lo in zip(upper, lower)]
@@ -115,3 +116,31 @@ def solve_ik(
             if accept is None or accept(q):
                 return q
     return None
+
+
+def cartesian_path(world: World, q_from: np.ndarray, p_from, p_to, orn, *, step: float, max_jump: float,
+                   config: IKConfig = IKConfig()) -> np.ndarray | None:
+    """IK samples (M, 7) of the Cartesian segment p_from -> p_to at fixed orientation ``orn``,
+    from ``q_from`` (at p_from), each seeded by the last.
+
+    Steps of ``step`` (m) are halved (down to 1/16 of it) wherever a joint
+    would move more than ``max_jump`` (rad), so the samples trace one
+    continuous IK branch; None if that fails or IK does not converge.
+    """
+    p_from, p_to = np.asarray(p_from, float), np.asarray(p_to, float)
+    length = float(np.linalg.norm(p_to - p_from))
+    qs, q, u = [q_from], q_from, 0.0
+    du0 = min(1.0, step / length) if length > 0 else 1.0
+    du = du0
+    while u < 1.0 - 1e-12:
+        h = min(du, 1.0 - u)
+        q_new, ep, er = _refine(world, q, p_from + (p_to - p_from) * (u + h), orn, config)
+        if ep > config.pos_tol or er > config.rot_tol or np.abs(q_new - q).max() > max_jump:
+            if du <= du0 / 16:
+                return None
+            du *= 0.5
+            continue
+        qs.append(q_new)
+        q, u = q_new, u + h
+        du = min(du0, 2 * du)
+    return np.array(qs)

@@ -17,7 +17,7 @@ from ompl import util as ou
 
 from planner import panda
 from planner.grasp import APPROACH_DISTANCE, Grasp, reachable, top_down_grasps
-from planner.ik import IKConfig, _refine, solve_ik
+from planner.ik import IKConfig, cartesian_path, solve_ik
 from planner.trajectory import CurveSegment, TimingConfig, Trajectory, polyline_segments
 from planner.world import World
 
@@ -115,32 +115,6 @@ def first_collision(world: World, path: np.ndarray, max_step: float = 0.01, **co
 
 
 # -- the stages ---------------------------------------------------------------------
-def _straight_line(world: World, q_from: np.ndarray, p_from, p_to, orn, cfg: PlanConfig) -> np.ndarray | None:
-    """IK samples of the Cartesian segment p_from -> p_to at fixed orientation, each seeded by the last.
-
-    Steps of ``approach_step`` are halved (down to 1/16 of it) wherever a joint
-    would move more than ``max_ik_jump``, so the samples trace one continuous
-    IK branch; None if that fails or IK does not converge.
-    """
-    p_from, p_to = np.asarray(p_from, float), np.asarray(p_to, float)
-    length = float(np.linalg.norm(p_to - p_from))
-    qs, q, u = [q_from], q_from, 0.0
-    du0 = min(1.0, cfg.approach_step / length) if length > 0 else 1.0
-    du = du0
-    while u < 1.0 - 1e-12:
-        step = min(du, 1.0 - u)
-        q_new, ep, er = _refine(world, q, p_from + (p_to - p_from) * (u + step), orn, cfg.ik)
-        if ep > cfg.ik.pos_tol or er > cfg.ik.rot_tol or np.abs(q_new - q).max() > cfg.max_ik_jump:
-            if du <= du0 / 16:
-                return None
-            du *= 0.5
-            continue
-        qs.append(q_new)
-        q, u = q_new, u + step
-        du = min(du0, 2 * du)
-    return np.array(qs)
-
-
 def _curve_collision_free(world: World, curve: CurveSegment, max_step: float) -> bool:
     d1, _ = curve.bounds()
     n = max(2, int(math.ceil(d1.max() / max_step)) + 1)
@@ -148,10 +122,11 @@ def _curve_collision_free(world: World, curve: CurveSegment, max_step: float) ->
     return all(world.within_limits(q) and world.collision_free(q) for q in qs)
 
 
-def _rrt_connect(world: World, q_start: np.ndarray, q_goal: np.ndarray, seed: int, cfg: PlanConfig, free=None):
-    """RRTConnect + simplification in the 7-D joint space.
+def _rrt_connect(world: World, q_start: np.ndarray, q_goal: np.ndarray, seed: int, cfg: PlanConfig, free):
+    """RRTConnect + simplification in the 7-D joint space; ``free(q) -> bool`` is the validity check.
 
-    Returns (path (M, 7), planner name, solve_s, simplify_s), or None on timeout.
+    Returns (path (M, 7), planner name); raises PlanningError("timeout") when
+    no exact solution is found within ``cfg.time_limit``.
     """
     # Reseeding OMPL's seed generator makes every planner created afterwards
     # deterministic; OMPL logs an error about it once sampling has started.
@@ -168,7 +143,6 @@ def _rrt_connect(world: World, q_start: np.ndarray, q_goal: np.ndarray, seed: in
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
     errors: list[BaseException] = []
-    free = world.collision_free if free is None else free
 
     def valid(state) -> bool:
         try:
@@ -185,30 +159,37 @@ def _rrt_connect(world: World, q_start: np.ndarray, q_goal: np.ndarray, seed: in
     for i in range(7):
         start[i], goal[i] = float(q_start[i]), float(q_goal[i])
     setup.setStartAndGoalStates(start, goal)
-    t0 = time.perf_counter()
     if cfg.direct_first:
         si.setup()
         direct = si.checkMotion(start, goal)
         if errors:
             raise errors[0]
         if direct:
-            return np.array([q_start, q_goal], dtype=float), "direct", time.perf_counter() - t0, 0.0
+            return np.array([q_start, q_goal], dtype=float), "direct"
     setup.solve(cfg.time_limit)
-    t1 = time.perf_counter()
     if errors:
         raise errors[0]
     if not setup.haveExactSolutionPath():
-        return None
+        raise PlanningError("timeout", f"RRTConnect found no path in {cfg.time_limit} s")
     setup.simplifySolution(cfg.simplify_time)
-    t2 = time.perf_counter()
     path = setup.getSolutionPath()
     out = np.array([[path.getState(k)[i] for i in range(7)] for k in range(path.getStateCount())])
     if errors:
         raise errors[0]
-    return out, "RRTConnect", t1 - t0, t2 - t1
+    return out, "RRTConnect"
 
 
-def _as_configuration(world: World, q, name: str) -> np.ndarray:
+def parameterise(world: World, segments, timing: TimingConfig) -> Trajectory:
+    """The trajectory along ``segments`` within ``timing``'s fractions of the world's velocity
+    and acceleration limits (every motion the robot makes is timed here)."""
+    return Trajectory(segments, world.v_max * timing.velocity_scale, world.a_max * timing.acceleration_scale)
+
+
+def _length(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def _as_configuration(q, name: str) -> np.ndarray:
     q = np.asarray(q, dtype=float).reshape(-1)
     if q.shape != (7,) or not np.all(np.isfinite(q)):
         raise ValueError(f"{name} must be 7 finite joint values, got {q!r}")
@@ -225,9 +206,9 @@ def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config
     """
     t_begin = time.perf_counter()
     world.body_of(object_id)
-    q_start = _as_configuration(world, world.home if start is None else start, "start")
+    q_start = _as_configuration(world.home if start is None else start, "start")
     world.sync_checker()
-    world._cc_arm(q_start, fingers=panda.FINGER_OPEN)
+    world.set_checker_arm(q_start, fingers=panda.FINGER_OPEN)
     if not world.within_limits(q_start):
         raise PlanningError("start_out_of_limits", f"start {np.round(q_start, 4).tolist()} outside Franka's limits")
     hits = world.collisions(q_start)
@@ -245,7 +226,8 @@ def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config
         q_pre = solve_ik(world, pre, g.orientation, q_start, rng=rng, config=config.ik, accept=world.collision_free)
         if q_pre is None:
             continue
-        approach = _straight_line(world, q_pre, pre, g.position, g.orientation, config)
+        approach = cartesian_path(world, q_pre, pre, g.position, g.orientation, step=config.approach_step,
+                                  max_jump=config.max_ik_jump, config=config.ik)
         if approach is None:
             continue
         curve = CurveSegment(approach)
@@ -258,16 +240,11 @@ def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config
     g, q_pre, approach, curve = chosen
     t_ik = time.perf_counter()
 
-    result = _rrt_connect(world, q_start, q_pre, seed, config)
-    if result is None:
-        raise PlanningError("timeout", f"RRTConnect found no path in {config.time_limit} s")
-    transfer, planner_name, _, _ = result
+    transfer, planner_name = _rrt_connect(world, q_start, q_pre, seed, config, world.collision_free)
     t_rrt = time.perf_counter()
 
-    v = world.v_max * config.timing.velocity_scale
-    a = world.a_max * config.timing.acceleration_scale
-    traj = Trajectory([*polyline_segments(transfer), curve], v, a)
-    retreat = Trajectory([CurveSegment(approach[::-1])], v, a)
+    traj = parameterise(world, [*polyline_segments(transfer), curve], config.timing)
+    retreat = parameterise(world, [CurveSegment(approach[::-1])], config.timing)
     times, waypoints = traj.sample(config.timing.sample_dt)
     t_end = time.perf_counter()
 
@@ -278,8 +255,8 @@ def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config
         times=times,
         ee_path=ee_path,
         planning_time_s=t_end - t_begin,
-        joint_path_length_rad=float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum()),
-        ee_path_length_m=float(np.linalg.norm(np.diff(ee_path, axis=0), axis=1).sum()),
+        joint_path_length_rad=_length(waypoints),
+        ee_path_length_m=_length(ee_path),
         duration_s=traj.duration,
         grasp=g,
         q_pregrasp=q_pre,
@@ -298,21 +275,16 @@ def plan_motion(world: World, q_from, q_to, seed: int = 0, *, config: PlanConfig
     ``free(q) -> bool`` replaces the world's collision check (for a carried
     block); raises PlanningError like :func:`plan_pick`.
     """
-    q_from = _as_configuration(world, q_from, "q_from")
-    q_to = _as_configuration(world, q_to, "q_to")
+    q_from = _as_configuration(q_from, "q_from")
+    q_to = _as_configuration(q_to, "q_to")
     free = world.collision_free if free is None else free
     for name, q in (("start", q_from), ("goal", q_to)):
         if not world.within_limits(q):
             raise PlanningError("start_out_of_limits" if name == "start" else "no_ik", f"{name} outside the limits")
         if not free(q):
             raise PlanningError("start_in_collision" if name == "start" else "no_ik", f"{name} in collision")
-    result = _rrt_connect(world, q_from, q_to, seed, config, free=free)
-    if result is None:
-        raise PlanningError("timeout", f"RRTConnect found no path in {config.time_limit} s")
-    path, name, _, _ = result
-    v = world.v_max * config.timing.velocity_scale
-    a = world.a_max * config.timing.acceleration_scale
-    return path, Trajectory(polyline_segments(path), v, a), name
+    path, name = _rrt_connect(world, q_from, q_to, seed, config, free=free)
+    return path, parameterise(world, polyline_segments(path), config.timing), name
 
 
 def plan_home(world: World, start, seed: int = 0, *, config: PlanConfig = PlanConfig()) -> dict:
@@ -322,12 +294,11 @@ def plan_home(world: World, start, seed: int = 0, *, config: PlanConfig = PlanCo
     path, traj, name = plan_motion(world, start, world.home, seed, config=config)
     elapsed = time.perf_counter() - t0
     times, qs = traj.sample(config.timing.sample_dt)
-    ee = world.ee_positions(qs)
     return {
         "planner": name,
         "planning_time_s": elapsed,
-        "joint_path_length_rad": float(np.linalg.norm(np.diff(qs, axis=0), axis=1).sum()),
-        "ee_path_length_m": float(np.linalg.norm(np.diff(ee, axis=0), axis=1).sum()),
+        "joint_path_length_rad": _length(qs),
+        "ee_path_length_m": _length(world.ee_positions(qs)),
         "duration_s": traj.duration,
         "waypoints": qs,
         "times": times,

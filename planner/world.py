@@ -8,7 +8,8 @@ call passes the world's own ``physicsClientId``: several worlds can coexist.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 
 import numpy as np
 import pybullet as p
@@ -143,7 +144,7 @@ class World:
         self.q_min, self.q_max = panda.Q_MIN.copy(), panda.Q_MAX.copy()
         self.v_max, self.a_max = panda.V_MAX.copy(), panda.A_MAX.copy()
         self.set_arm(self.home, fingers=panda.FINGER_OPEN)
-        self._cc_arm(self.home, fingers=panda.FINGER_OPEN)
+        self.set_checker_arm(self.home, fingers=panda.FINGER_OPEN)
 
         self.objects: dict[str, dict] = {}
         self._initial_poses: dict[str, tuple] = {}
@@ -199,17 +200,42 @@ class World:
         self.obstacles.append(ids[0])
         return ids[0]
 
+    @contextmanager
+    def frozen_blocks(self, moving: str) -> Iterator[None]:
+        """Within the block, every block but ``moving`` is static (mass 0) in the physics world.
+
+        Plans keep clear of the other blocks, and resting contacts of 16 free
+        blocks make every physics step about 8x slower; the masses come back on exit.
+        """
+        keep = self.body_of(moving)
+        masses = {}
+        try:
+            for body in self._bodies.values():
+                if body != keep:
+                    masses[body] = p.getDynamicsInfo(body, -1, physicsClientId=self.client)[0]
+                    p.changeDynamics(body, -1, mass=0.0, physicsClientId=self.client)
+            yield
+        finally:
+            for body, mass in masses.items():
+                p.changeDynamics(body, -1, mass=mass, physicsClientId=self.client)
+
     # -- the arm ----------------------------------------------------------------
+    def _reset_arm(self, client: int, q: Sequence[float], fingers: float | None) -> None:
+        _reset_joints(client, self.robot, self.arm_joints, q)
+        if fingers is not None:
+            _reset_joints(client, self.robot, self.finger_joints, (fingers, fingers))
+
     def set_arm(self, q: Sequence[float], fingers: float | None = None) -> None:
         """Puts the physics world's arm at ``q`` (7,) at rest; ``fingers`` sets each finger's opening (m)."""
-        _reset_joints(self.client, self.robot, self.arm_joints, q)
-        if fingers is not None:
-            _reset_joints(self.client, self.robot, self.finger_joints, (fingers, fingers))
+        self._reset_arm(self.client, q, fingers)
 
-    def _cc_arm(self, q: Sequence[float], fingers: float | None = None) -> None:
-        _reset_joints(self.checker_client, self.checker_robot, self.arm_joints, q)
-        if fingers is not None:
-            _reset_joints(self.checker_client, self.checker_robot, self.finger_joints, (fingers, fingers))
+    def set_checker_arm(self, q: Sequence[float], fingers: float | None = None) -> None:
+        """Puts the kinematic checker's arm at ``q`` (and fingers); the physics world is untouched.
+
+        :meth:`collision_free` leaves the fingers where they are, so planners
+        open them here once before checking.
+        """
+        self._reset_arm(self.checker_client, q, fingers)
 
     def arm_configuration(self) -> np.ndarray:
         """The physics world's current arm configuration (7,)."""
@@ -228,7 +254,7 @@ class World:
 
     def grasp_pose_at(self, q: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics of the grasp point at ``q``; the physics world is untouched."""
-        self._cc_arm(q)
+        self.set_checker_arm(q)
         s = p.getLinkState(self.checker_robot, self.grasp_link, computeForwardKinematics=True,
                            physicsClientId=self.checker_client)
         return np.array(s[4]), np.array(s[5])
@@ -273,7 +299,7 @@ class World:
         reported as ``(other_body, -2, other_link, distance)``.
         """
         c, r = self.checker_client, self.checker_robot
-        self._cc_arm(self.arm_configuration() if q is None else q, fingers=fingers)
+        self.set_checker_arm(self.arm_configuration() if q is None else q, fingers=fingers)
         skip = set(ignore_bodies)
         if attached is not None:
             body, rel_pos, rel_orn = attached

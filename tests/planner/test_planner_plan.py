@@ -9,6 +9,7 @@ import pytest
 
 from demo.participants.scene import make_scene
 from planner import REASONS, PlanConfig, PlanningError, World, first_collision, plan_pick
+from planner.grasp import reachable, top_down_grasps
 from planner.plan import densify, plan_motion
 from planner.trajectory import TimingConfig
 from robot_assets import catalog
@@ -225,8 +226,6 @@ def test_start_in_collision_and_out_of_limits(world, rows):
 
 
 def test_every_simulated_block_is_reachable(world, rows):
-    from planner.grasp import reachable, top_down_grasps
-
     for r in rows:
         assert reachable(world, top_down_grasps(world, r["object_id"])[0].position)
     # The workspace corners too (the simulator's jitter stays inside them).
