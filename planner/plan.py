@@ -24,7 +24,9 @@ from planner.world import World
 # OMPL informs on every solve; keep warnings and errors only.
 ou.setLogLevel(ou.LOG_WARN)
 
-REASONS = ("unreachable", "no_ik", "timeout", "start_in_collision", "start_out_of_limits")
+# goal_out_of_limits: a joint goal of plan_motion beyond Franka's limits (IK
+# solutions are always within them).
+REASONS = ("unreachable", "no_ik", "timeout", "start_in_collision", "start_out_of_limits", "goal_out_of_limits")
 
 
 class PlanningError(RuntimeError):
@@ -196,12 +198,20 @@ def _as_configuration(q, name: str) -> np.ndarray:
     return q
 
 
+def _check_limits(world: World, q: np.ndarray, name: str) -> None:
+    """Raises PlanningError ``{name}_out_of_limits`` naming the joint and the limit."""
+    problem = world.limit_violation(q)
+    if problem is not None:
+        raise PlanningError(f"{name}_out_of_limits", f"{name} {np.round(q, 4).tolist()}: {problem}")
+
+
 def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config: PlanConfig = PlanConfig()) -> PickPlan:
     """Plans a top-down pick of ``object_id`` from ``start`` (default ``world.home``).
 
     Uses the blocks' current poses in the physics world; the physics world is not
     changed.  Raises :class:`PlanningError` (reason ``unreachable``, ``no_ik``,
-    ``timeout``, ``start_in_collision`` or ``start_out_of_limits``) and
+    ``timeout``, ``start_in_collision`` or ``start_out_of_limits``, naming the
+    joint and its limit) and
     KeyError for an unknown object.
     """
     t_begin = time.perf_counter()
@@ -209,8 +219,7 @@ def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config
     q_start = _as_configuration(world.home if start is None else start, "start")
     world.sync_checker()
     world.set_checker_arm(q_start, fingers=panda.FINGER_OPEN)
-    if not world.within_limits(q_start):
-        raise PlanningError("start_out_of_limits", f"start {np.round(q_start, 4).tolist()} outside Franka's limits")
+    _check_limits(world, q_start, "start")
     hits = world.collisions(q_start)
     if hits:
         raise PlanningError("start_in_collision", f"start touches body {hits[0][0]} (robot link {hits[0][1]})")
@@ -273,14 +282,14 @@ def plan_motion(world: World, q_from, q_to, seed: int = 0, *, config: PlanConfig
     """A collision-free joint motion q_from -> q_to: (path (M, 7), trajectory, planner name).
 
     ``free(q) -> bool`` replaces the world's collision check (for a carried
-    block); raises PlanningError like :func:`plan_pick`.
+    block); raises PlanningError like :func:`plan_pick`, with ``goal_out_of_limits``
+    for a goal outside Franka's limits and ``no_ik`` for a goal in collision.
     """
     q_from = _as_configuration(q_from, "q_from")
     q_to = _as_configuration(q_to, "q_to")
     free = world.collision_free if free is None else free
     for name, q in (("start", q_from), ("goal", q_to)):
-        if not world.within_limits(q):
-            raise PlanningError("start_out_of_limits" if name == "start" else "no_ik", f"{name} outside the limits")
+        _check_limits(world, q, name)
         if not free(q):
             raise PlanningError("start_in_collision" if name == "start" else "no_ik", f"{name} in collision")
     path, name = _rrt_connect(world, q_from, q_to, seed, config, free=free)

@@ -270,8 +270,20 @@ class World:
         return np.array([self.grasp_pose_at(q)[0] for q in np.asarray(qs, dtype=float)]).reshape(-1, 3)
 
     def within_limits(self, q: Sequence[float], tol: float = 1e-9) -> bool:
+        """Whether every joint of ``q`` is within Franka's limits (``tol`` rad of slack)."""
         q = np.asarray(q, dtype=float)
         return bool(np.all(q >= self.q_min - tol) and np.all(q <= self.q_max + tol))
+
+    def limit_violation(self, q: Sequence[float], tol: float = 1e-9) -> str | None:
+        """Which joint of ``q`` is outside which of Franka's limits, in words, or None
+        when :meth:`within_limits`."""
+        q = np.asarray(q, dtype=float)
+        for i, (v, lo, hi) in enumerate(zip(q, self.q_min, self.q_max)):
+            if not lo - tol <= v <= hi + tol:
+                side, limit = ("lower", lo) if v < lo - tol else ("upper", hi)
+                return (f"{panda.ARM_JOINT_NAMES[i]} at {v:.4f} rad is beyond its {side} limit {limit:.4f} rad "
+                        f"(Franka's range {lo:.4f} .. {hi:.4f})")
+        return None
 
     # -- collisions -------------------------------------------------------------
     def sync_checker(self) -> None:

@@ -169,7 +169,8 @@ def test_planner_goes_around_the_thin_obstacle(plate_world):
 
 # -- failure reasons ---------------------------------------------------------------------
 def test_failure_reasons_are_the_documented_ones():
-    assert set(REASONS) == {"unreachable", "no_ik", "timeout", "start_in_collision", "start_out_of_limits"}
+    assert set(REASONS) == {"unreachable", "no_ik", "timeout", "start_in_collision", "start_out_of_limits",
+                            "goal_out_of_limits"}
     with pytest.raises(ValueError):
         PlanningError("bad luck")
 
@@ -210,6 +211,7 @@ def test_start_in_collision_and_out_of_limits(world, rows):
     with pytest.raises(PlanningError) as err:
         plan_pick(world, rows[0]["object_id"], start=q)
     assert err.value.reason == "start_out_of_limits"
+    assert "panda_joint4" in str(err.value) and "upper limit -0.0698" in str(err.value)
     # Hand pushed into the table.
     rng = np.random.default_rng(0)
     while True:
@@ -223,6 +225,22 @@ def test_start_in_collision_and_out_of_limits(world, rows):
         plan_pick(world, "o99")
     with pytest.raises(ValueError):
         plan_pick(world, rows[0]["object_id"], start=[0.0, 1.0])
+
+
+@pytest.mark.parametrize("joint, value, side, limit", [(4, -0.01, "upper", "-0.0698"), (7, -3.0, "lower", "-2.8973"),
+                                                       (1, 3.0, "upper", "2.8973")])
+def test_a_goal_outside_the_joint_limits_names_the_joint_and_the_limit(world, joint, value, side, limit):
+    # Franka's datasheet: joint 4 in [-3.0718, -0.0698]; joints 1 and 7 within +-2.8973.
+    q = world.home.copy()
+    q[joint - 1] = value
+    with pytest.raises(PlanningError) as err:
+        plan_motion(world, world.home, q)
+    assert err.value.reason == "goal_out_of_limits"
+    assert f"panda_joint{joint} at {value:.4f} rad is beyond its {side} limit {limit} rad" in str(err.value)
+    # Just inside the limit (and collision free there) it plans.
+    q[joint - 1] = float(limit) + (0.001 if side == "lower" else -0.001)
+    path, _, _ = plan_motion(world, world.home, q)
+    np.testing.assert_allclose(path[-1], q)
 
 
 def test_every_simulated_block_is_reachable(world, rows):
