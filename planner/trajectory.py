@@ -46,6 +46,8 @@ class TimingConfig:
 class LinearSegment:
     """q(s) = q0 + s (q1 - q0)."""
 
+    knots = np.array([0.0, 1.0])  # where the derivatives may change abruptly: only the ends
+
     def __init__(self, q0, q1):
         self.q0, self.q1 = np.asarray(q0, float), np.asarray(q1, float)
         self.dq = self.q1 - self.q0
@@ -73,6 +75,7 @@ class CurveSegment:
             raise ValueError("CurveSegment: points do not move")
         self.spline = CubicSpline(chord / chord[-1], pts, bc_type="natural")
         self.q0, self.q1 = pts[0], pts[-1]
+        self.knots = self.spline.x  # q''(s) is piecewise linear between them
 
     def position(self, s):
         return self.spline(s)
