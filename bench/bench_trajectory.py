@@ -1,12 +1,14 @@
-"""Trajectory timing: toppra's time-optimal parameterisation against stop-at-every-waypoint trapezoids.
+"""Trajectory timing: toppra's time-optimal parameterisation (the planner's) against trapezoids.
 
 Over every block of 10 seeded simulator scenes (the picks of bench_planner.py)
 each pick is planned once with the default planner (the geometric path does not
 depend on the timing) and its carry to the handover zone is planned as
 ``execute`` does (``planner.execute.choreography``).  The same segments are then
 timed both ways, rest to rest per segment, under the Panda's velocity and
-acceleration limits scaled by ``TimingConfig`` (50%), and the script prints,
-per method and as ratios toppra / trapezoids:
+acceleration limits scaled by ``TimingConfig`` (50%): by the planner's
+``Trajectory`` (toppra) and by the trapezoids it used before (kept here as the
+baseline, ``TrapezoidTiming``).  The script prints, per method and as ratios
+toppra / trapezoids:
 
 - motion duration: the pick (``PickPlan.duration_s``, transfer + approach),
   total and per pick, and every motion of the execution (pick, retreat, carry,
@@ -25,13 +27,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import os
 import time
 
 import numpy as np
-from toppra.algorithm import TOPPRA
-from toppra.constraint import JointAccelerationConstraint, JointVelocityConstraint
-from toppra.interpolator import AbstractGeometricPath
 
 from demo.participants.scene import make_scene
 from planner import World, first_collision, panda, plan_pick
@@ -43,84 +43,49 @@ CHECK_DT = 1e-3  # s, the sampling of the limit re-check
 _STAGES = 100  # toppra grid stages per segment (plus a curve's spline knots)
 
 
-class _SegmentPath(AbstractGeometricPath):
-    """A segment q(s), s in [0, 1], as toppra's geometric path."""
+class TrapezoidTiming:
+    """The baseline (planner/trajectory.py before toppra): a rest-to-rest trapezoid in
+    the path parameter whose peak rate and acceleration keep every joint within the
+    limits at the segment's worst |q'(s)| and |q''(s)| (``segment.bounds()``)."""
 
-    def __init__(self, segment):
+    def __init__(self, segment, v_max, a_max):
         self.segment = segment
+        d1, d2 = segment.bounds()
+        moving = d1 > 1e-12
+        if not moving.any():
+            raise ValueError("segment does not move")
+        v = float(np.min(v_max[moving] / d1[moving]))
+        while True:  # shrink the peak rate until curvature leaves room for acceleration
+            room = a_max - d2 * v * v
+            if np.all(room > 0):
+                a = float(np.min(room[moving] / d1[moving]))
+                break
+            v *= 0.7
+        if v * v / a >= 1.0:  # triangular: never reaches v
+            self.ta = (1.0 / a) ** 0.5
+            self.v, self.tc = a * self.ta, 0.0
+        else:
+            self.ta, self.v, self.tc = v / a, v, (1.0 - v * v / a) / v
+        self.a = a
+        self.duration = 2 * self.ta + self.tc
 
-    def __call__(self, path_positions, order=0):
-        s = np.asarray(path_positions, float)
-        return (self.segment.position, self.segment.d1, self.segment.d2)[order](s)
-
-    @property
-    def dof(self) -> int:
-        return self.segment.q0.size
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([0.0, 1.0])
-
-
-def time_optimal(segment, v_max, a_max):
-    """toppra's time-optimal rest-to-rest parameterisation of one segment under
-    |q'(s) s'| <= v_max and |q'(s) s'' + q''(s) s'^2| <= a_max, with piecewise constant
-    path acceleration between grid points (those of a uniform grid and the curve's spline
-    knots, where q''(s) has its kinks)."""
-    grid = np.unique(np.r_[np.linspace(0.0, 1.0, _STAGES + 1), segment.knots])
-    v_max, a_max = np.asarray(v_max, float), np.asarray(a_max, float)
-    constraints = [JointVelocityConstraint(np.c_[-v_max, v_max]), JointAccelerationConstraint(np.c_[-a_max, a_max])]
-    algorithm = TOPPRA(constraints, _SegmentPath(segment), gridpoints=grid, solver_wrapper="seidel",
-                       parametrizer="ParametrizeConstAccel")
-    timed = algorithm.compute_trajectory(0.0, 0.0)
-    if timed is None:
-        raise ValueError(f"toppra could not time the segment {segment.q0.round(4).tolist()} -> "
-                         f"{segment.q1.round(4).tolist()} ({algorithm.problem_data.return_code}); "
-                         "check that v_max and a_max are positive")
-    return timed
-
-
-class ToppraTrajectory:
-    """Segments with time-optimal rest-to-rest parameterisations, back to back;
-    evaluate with position/velocity/acceleration(t)."""
-
-    def __init__(self, segments, v_max, a_max):
-        self.segments = list(segments)
-        if not self.segments:
-            raise ValueError("Trajectory needs at least one segment")
-        self.v_max, self.a_max = np.asarray(v_max, float), np.asarray(a_max, float)
-        self.timings = [time_optimal(s, self.v_max, self.a_max) for s in self.segments]
-        self.starts = np.r_[0.0, np.cumsum([tm.duration for tm in self.timings])]
-        self.duration = float(self.starts[-1])
-
-    def _eval(self, t, order):
-        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
-        k = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1)
-        out = np.empty((t.size, self.segments[0].q0.size))
-        for i in np.unique(k):
-            m = k == i
-            tm = self.timings[i]
-            out[m] = tm(np.clip(t[m] - self.starts[i], 0.0, tm.duration), order)
-        return out
-
-    def position(self, t):
-        return self._eval(t, 0)
-
-    def velocity(self, t):
-        return self._eval(t, 1)
-
-    def acceleration(self, t):
-        return self._eval(t, 2)
-
-    def sample(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """Times (K,) at most ``dt`` apart, including every segment boundary, and positions (K, 7)."""
-        times = [np.linspace(a, b, max(2, int(np.ceil((b - a) / dt)) + 1))[:-1]
-                 for a, b in zip(self.starts[:-1], self.starts[1:])]
-        t = np.r_[np.concatenate(times), self.duration]
-        return t, self.position(t)
+    def __call__(self, t, order=0):
+        t = np.clip(np.asarray(t, float), 0.0, self.duration)
+        ta, tc, a, v, T = self.ta, self.tc, self.a, self.v, self.duration
+        s = np.where(t < ta, 0.5 * a * t**2,
+                     np.where(t < ta + tc, 0.5 * a * ta**2 + v * (t - ta), 1.0 - 0.5 * a * (T - t) ** 2))
+        s = np.clip(s, 0.0, 1.0)
+        sd = np.where(t < ta, a * t, np.where(t < ta + tc, v, a * (T - t)))
+        sdd = np.where(t < ta, a, np.where(t < ta + tc, 0.0, -a))
+        seg = self.segment
+        if order == 0:
+            return seg.position(s)
+        if order == 1:
+            return seg.d1(s) * sd[:, None]
+        return seg.d1(s) * sdd[:, None] + seg.d2(s) * (sd**2)[:, None]
 
 
-METHODS = {"trapezoids": Trajectory, "toppra": ToppraTrajectory}
+METHODS = {"trapezoids": functools.partial(Trajectory, time_segment=TrapezoidTiming), "toppra": Trajectory}
 
 
 def _limit_ratios(traj, v_lim, a_lim) -> tuple[float, float]:

@@ -3,13 +3,14 @@
 A path is a chain of segments, each a curve q(s), s in [0, 1]: straight joint
 segments (the planner's simplified path, exactly the motions it checked for
 collisions) and smooth curves (the Cartesian straight-line approach, a cubic
-spline through its IK samples).  Each segment gets a rest-to-rest trapezoidal
-profile s(t) whose peak speed and acceleration keep every joint within limits
-along the whole segment:
-    |q'(s) s'| <= v_max,   |q'(s) s'' + q''(s) s'^2| <= a_max.
-Stopping at the corners is what keeps the executed motion on the checked path
-(a spline through the corners would cut them); corners are few after
-simplification.
+spline through its IK samples).  Each segment gets toppra's time-optimal
+rest-to-rest parameterisation s(t) under
+    |q'(s) s'| <= v_max,   |q'(s) s'' + q''(s) s'^2| <= a_max
+(on a straight segment that is the trapezoid; on a curve the speed follows the
+local curvature instead of the worst case: bench/bench_trajectory.py, 23% less
+pick motion than trapezoids).  Stopping at the corners is what keeps the executed
+motion on the checked path (a spline through the corners would cut them);
+corners are few after simplification.
 """
 from __future__ import annotations
 
@@ -17,6 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
+from toppra.algorithm import TOPPRA
+from toppra.constraint import JointAccelerationConstraint, JointVelocityConstraint
+from toppra.interpolator import AbstractGeometricPath, propose_gridpoints
 
 _GRID = 64  # samples per curve used to bound q'(s) and q''(s)
 
@@ -62,6 +66,7 @@ class LinearSegment:
         return np.zeros(np.shape(s) + self.dq.shape)
 
     def bounds(self):
+        """Largest |q'(s)| and |q''(s)| per joint."""
         return np.abs(self.dq), np.zeros_like(self.dq)
 
 
@@ -87,72 +92,82 @@ class CurveSegment:
         return self.spline(s, 2)
 
     def bounds(self):
+        """Largest |q'(s)| and |q''(s)| per joint (on a grid of _GRID points)."""
         s = np.linspace(0.0, 1.0, _GRID)
         return np.abs(self.d1(s)).max(axis=0), np.abs(self.d2(s)).max(axis=0)
 
 
-class _Profile:
-    """Rest-to-rest trapezoid covering s in [0, 1] with peak rate v and acceleration a."""
+class _SegmentPath(AbstractGeometricPath):
+    """A segment q(s), s in [0, 1], as toppra's geometric path."""
 
-    def __init__(self, v: float, a: float):
-        if v * v / a >= 1.0:  # triangular: never reaches v
-            self.ta = (1.0 / a) ** 0.5
-            self.v, self.tc = a * self.ta, 0.0
-        else:
-            self.ta, self.v, self.tc = v / a, v, (1.0 - v * v / a) / v
-        self.a = a
-        self.duration = 2 * self.ta + self.tc
+    def __init__(self, segment):
+        self.segment = segment
 
-    def __call__(self, t):
-        t = np.clip(np.asarray(t, float), 0.0, self.duration)
-        ta, tc, a, v, T = self.ta, self.tc, self.a, self.v, self.duration
-        s = np.where(t < ta, 0.5 * a * t**2,
-                     np.where(t < ta + tc, 0.5 * a * ta**2 + v * (t - ta), 1.0 - 0.5 * a * (T - t) ** 2))
-        sd = np.where(t < ta, a * t, np.where(t < ta + tc, v, a * (T - t)))
-        sdd = np.where(t < ta, a, np.where(t < ta + tc, 0.0, -a))
-        return np.clip(s, 0.0, 1.0), sd, sdd
+    def __call__(self, path_positions, order=0):
+        s = np.asarray(path_positions, float)
+        return (self.segment.position, self.segment.d1, self.segment.d2)[order](s)
+
+    @property
+    def dof(self) -> int:
+        return self.segment.q0.size
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([0.0, 1.0])
 
 
-def _profile_for(segment, v_max, a_max) -> _Profile:
-    d1, d2 = segment.bounds()
-    moving = d1 > 1e-12
-    if not moving.any():
-        raise ValueError("segment does not move")
-    v = float(np.min(v_max[moving] / d1[moving]))
-    while True:  # shrink the peak rate until curvature leaves room for acceleration
-        room = a_max - d2 * v * v
-        if np.all(room > 0):
-            a = float(np.min(room[moving] / d1[moving]))
-            return _Profile(v, a)
-        v *= 0.7
+def time_optimal(segment, v_max, a_max):
+    """toppra's time-optimal rest-to-rest parameterisation of one segment under
+    |q'(s) s'| <= v_max and |q'(s) s'' + q''(s) s'^2| <= a_max.
+
+    The limits are imposed at grid points, with constant path acceleration between
+    them: toppra's curvature-adapted grid (steps of at most 0.01 in s, halved where
+    the path bends) plus the spline's knots, where q''(s) has kinks.  Between grid
+    points the limits hold within 0.1% on a 1 ms re-check (bench/bench_trajectory.py,
+    tests).
+    """
+    path = _SegmentPath(segment)
+    grid = np.unique(np.r_[propose_gridpoints(path, max_seg_length=0.01), segment.knots])
+    v_max, a_max = np.asarray(v_max, float), np.asarray(a_max, float)
+    constraints = [JointVelocityConstraint(np.c_[-v_max, v_max]), JointAccelerationConstraint(np.c_[-a_max, a_max])]
+    algorithm = TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel",
+                       parametrizer="ParametrizeConstAccel")
+    timed = algorithm.compute_trajectory(0.0, 0.0)
+    if timed is None:
+        raise ValueError(f"toppra could not time the segment {segment.q0.round(4).tolist()} -> "
+                         f"{segment.q1.round(4).tolist()} ({algorithm.problem_data.return_code}); "
+                         "check that v_max and a_max are positive")
+    return timed
 
 
 class Trajectory:
-    """Segments with rest-to-rest profiles, back to back; evaluate with position/velocity/acceleration(t)."""
+    """Segments timed rest to rest, back to back; evaluate with position/velocity/acceleration(t).
 
-    def __init__(self, segments, v_max, a_max):
+    ``time_segment(segment, v_max, a_max)`` times one segment: it returns an
+    object with ``duration`` and ``__call__(t, order)`` (joint positions,
+    velocities or accelerations at times t in [0, duration]), as toppra's
+    parameterised paths do; :func:`time_optimal` by default (the benchmark
+    passes its trapezoid baseline).
+    """
+
+    def __init__(self, segments, v_max, a_max, *, time_segment=None):
         self.segments = list(segments)
         if not self.segments:
             raise ValueError("Trajectory needs at least one segment")
         self.v_max, self.a_max = np.asarray(v_max, float), np.asarray(a_max, float)
-        self.profiles = [_profile_for(s, self.v_max, self.a_max) for s in self.segments]
-        self.starts = np.r_[0.0, np.cumsum([pr.duration for pr in self.profiles])]
+        time_segment = time_optimal if time_segment is None else time_segment
+        self.timings = [time_segment(s, self.v_max, self.a_max) for s in self.segments]
+        self.starts = np.r_[0.0, np.cumsum([tm.duration for tm in self.timings])]
         self.duration = float(self.starts[-1])
 
     def _eval(self, t, order):
-        t = np.atleast_1d(np.asarray(t, float))
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.duration)
         k = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.segments) - 1)
         out = np.empty((t.size, self.segments[0].q0.size))
         for i in np.unique(k):
             m = k == i
-            seg, pr = self.segments[i], self.profiles[i]
-            s, sd, sdd = pr(t[m] - self.starts[i])
-            if order == 0:
-                out[m] = seg.position(s)
-            elif order == 1:
-                out[m] = seg.d1(s) * sd[:, None]
-            else:
-                out[m] = seg.d1(s) * sdd[:, None] + seg.d2(s) * (sd**2)[:, None]
+            tm = self.timings[i]
+            out[m] = tm(np.clip(t[m] - self.starts[i], 0.0, tm.duration), order)
         return out
 
     def position(self, t):
