@@ -10,6 +10,7 @@ import pytest
 from demo.participants.scene import make_scene
 from planner import ExecuteConfig, World, execute, plan_pick
 from planner.execute import MIN_LIFT
+from planner.grasp import APPROACH_DISTANCE
 from robot_assets import catalog
 
 
@@ -42,6 +43,8 @@ def test_pick_and_hand_over_one_block_of_each_shape(world, rows):
         assert pos[2] == pytest.approx(r["z"], abs=5e-3)  # resting on the table
         np.testing.assert_allclose(result.final_xy, pos[:2], atol=1e-9)
         assert result.lift_height_m >= MIN_LIFT
+        # The lift is measured over the retreat: straight back up the approach, block in hand.
+        assert result.lift_height_m == pytest.approx(APPROACH_DISTANCE, abs=5e-3)
         assert result.tracking_error_rad < 0.05
         # Nothing else moved.
         for o, before in others.items():
