@@ -8,7 +8,7 @@ import pybullet as p
 import pytest
 
 from demo.participants.scene import make_scene
-from planner import World
+from planner import World, panda
 from robot_assets import asset_path, block_path, catalog
 
 
@@ -113,10 +113,21 @@ def test_self_collision_between_non_adjacent_links(world):
     world.set_arm(world.home)
     pairs = {tuple(sorted((h[1], h[2]))) for h in hits}
     names = {v: k for k, v in world.link_index.items()}
-    from planner import panda
-
     adjacent = {tuple(sorted((world.link_index[a], world.link_index[b]))) for a, b in panda.ADJACENT_LINKS}
     assert not pairs & adjacent, [(names[a], names[b]) for a, b in pairs & adjacent]
+
+
+def test_frozen_blocks_are_static_inside_and_get_their_masses_back(rows):
+    with World(rows[:3]) as w:
+        ids = w.object_ids
+        mass = {o: p.getDynamicsInfo(w.body_of(o), -1, physicsClientId=w.client)[0] for o in ids}
+        assert all(m > 0 for m in mass.values())
+        with pytest.raises(RuntimeError):
+            with w.frozen_blocks(ids[0]):
+                got = {o: p.getDynamicsInfo(w.body_of(o), -1, physicsClientId=w.client)[0] for o in ids}
+                assert got[ids[0]] == mass[ids[0]] and got[ids[1]] == 0.0 and got[ids[2]] == 0.0
+                raise RuntimeError("masses come back on an error too")
+        assert {o: p.getDynamicsInfo(w.body_of(o), -1, physicsClientId=w.client)[0] for o in ids} == mass
 
 
 def test_several_worlds_coexist_and_close(rows):
