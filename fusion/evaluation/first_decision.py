@@ -8,7 +8,7 @@ depends on it).  The wizard's decision is read from the recording."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -34,9 +34,12 @@ class FirstDecision:
     voluntary: bool = True
 
 
-def filter_first_decision(dataset: Dataset, k: int, model: str = "bf+tp+oa", config: FilterConfig = FilterConfig(),
-                          prepared=None) -> FirstDecision:
-    """The fusion filter's first attempt at request ``k`` (index into dataset.requests)."""
+def filter_first_decision(dataset: Dataset, k: int, threshold: float | None = None, *, model: str = "bf+tp+oa",
+                          config: FilterConfig = FilterConfig(), prepared=None) -> FirstDecision:
+    """The fusion filter's first attempt at request ``k`` (index into dataset.requests),
+    deciding at ``threshold`` (default: the config's)."""
+    if threshold is not None:
+        config = replace(config, threshold=threshold)
     pid = dataset.requests.participant_id[k]
     rid = int(dataset.requests.request_id[k])
     prep = prepared if prepared is not None else prepare(dataset, config)
@@ -58,9 +61,10 @@ def filter_first_decision(dataset: Dataset, k: int, model: str = "bf+tp+oa", con
                          float(res.attempts["belief"][j]), voluntary)
 
 
-def wizard_first_decision(dataset: Dataset, k: int) -> FirstDecision:
+def wizard_first_decision(dataset: Dataset, k: int, threshold: float | None = None) -> FirstDecision:
     """The wizard's first guess in request ``k``: the first row where the recording's
-    ``wizard_guess_id`` becomes non-empty or changes (no beliefs)."""
+    ``wizard_guess_id`` becomes non-empty or changes (no beliefs; the wizard decided
+    without a threshold, so ``threshold`` is not used)."""
     guesses = dataset.request_rows(k)["wizard_guess_id"]
     for i, g in enumerate(guesses):
         if g and (i == 0 or g != guesses[i - 1]):
