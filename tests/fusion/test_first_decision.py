@@ -23,7 +23,7 @@ def small():
     return ds, prepare(ds, FilterConfig())
 
 
-def _live_first_decision(ds, prep, k, config):
+def _live_first_decision(ds, prep, k, config, threshold=None):
     """Row, guess, belief and beliefs of the first decision of request k, by the live filter."""
     pid = ds.requests.participant_id[k]
     held = prep.participants.index(pid)
@@ -33,7 +33,7 @@ def _live_first_decision(ds, prep, k, config):
     tab = ds.request_rows(k)
     for i in range(len(tab)):
         b = live.step(tab.row(i))
-        d = live.decision()
+        d = live.decision(threshold)
         if d is not None:
             return i, d[0], d[1], dict(zip(live.object_ids_, b)), True
     j = int(np.argmax(b))
@@ -41,11 +41,12 @@ def _live_first_decision(ds, prep, k, config):
 
 
 @pytest.mark.parametrize("k", range(6))
-def test_filter_first_decision_is_the_live_filters(small, k):
+@pytest.mark.parametrize("threshold", [None, 0.6])
+def test_filter_first_decision_is_the_live_filters(small, k, threshold):
     ds, prep = small
     config = FilterConfig()
-    got = filter_first_decision(ds, k, model="bf", config=config, prepared=prep)
-    row, guess, belief, beliefs, voluntary = _live_first_decision(ds, prep, k, config)
+    got = filter_first_decision(ds, k, threshold, model="bf", config=config, prepared=prep)
+    row, guess, belief, beliefs, voluntary = _live_first_decision(ds, prep, k, config, threshold)
     assert (got.row, got.guess_id, got.voluntary) == (row, guess, voluntary)
     assert got.belief == pytest.approx(belief, abs=1e-9)
     assert got.beliefs.keys() == beliefs.keys()
