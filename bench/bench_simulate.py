@@ -1,7 +1,8 @@
 """Simulator speed and calibration figures: ``mrfetch simulate`` with the
 defaults (30 x 20, event-sampled) and at 60 Hz, simulation and writing timed
 separately, plus the vectorised 60 Hz sensor sampling against a per-row loop
-over the same timelines (the baseline, run in the same process).
+over the same timelines (the baseline, run in the same process), and the
+rows a live reactive person hands out through ``next_row``.
 
     PYTHONPATH=. python bench/bench_simulate.py [--participants 30] [--requests 20] [--skip-60hz]
 """
@@ -14,14 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.data.io import write_dataset
 from demo.participants import sampling as smp
-from demo.participants.behaviour import simulate_request
-from demo.participants.simulation_config import SimulationConfig
-from demo.participants.person import sample_person
-from demo.participants.scene import make_scene
+from demo.participants.reactive import WIZARD_STREAM, ReactivePerson, child_seed
 from demo.participants.sensors import request_signals
 from demo.participants.simulate import TRUTH_FILE, simulate, truth_json
+from demo.participants.simulation_config import SimulationConfig
+from demo.participants.wizard import SimulatedWizard, record_request
+from fusion.data.io import write_dataset
 
 
 def timed_run(cfg: SimulationConfig, folder: Path) -> dict:
@@ -39,27 +39,50 @@ def timed_run(cfg: SimulationConfig, folder: Path) -> dict:
             "megabytes": size / 1e6}
 
 
+def _recorded(person: ReactivePerson, n_requests: int) -> list:
+    """The finished timelines of a person's first requests, talked through with the wizard."""
+    out = []
+    for k, target in enumerate(person.targets(n_requests)):
+        rng = np.random.default_rng(child_seed(person.request_seed(k), WIZARD_STREAM))
+        record_request(person, SimulatedWizard(rng, person.scene, target, person.config.wizard), k, target)
+        out.append(person.timeline())
+    return out
+
+
 def sampling_vs_loop(n_requests: int = 5, hz: float = 60.0) -> tuple[float, float, int]:
     """Seconds to sample ``n_requests`` timelines at ``hz``: vectorised, and one row at a time."""
-    cfg = SimulationConfig(participants=1, requests=n_requests)
-    ss = np.random.SeedSequence(0).spawn(1)[0]
-    s_person, s_scene, *_, = ss.spawn(2)
-    person = sample_person(np.random.default_rng(s_person), "p01", cfg.person, cfg.patterns)
-    scene = make_scene(np.random.default_rng(s_scene), "p01")
-    seeds = np.random.SeedSequence(1).spawn(n_requests)
-    tls = [simulate_request(s, person, scene, scene[k]["object_id"], None, k, cfg) for k, s in enumerate(seeds)]
+    person = ReactivePerson(0, 0, SimulationConfig(participants=1, requests=n_requests))
+    tls = _recorded(person, n_requests)
     times = [smp.fixed_times(tl.duration, hz) for tl in tls]
+    cfg = person.config
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     for tl, t in zip(tls, times):
-        request_signals(t, tl, person, cfg, rng)
+        request_signals(t, tl, person.person, cfg, rng)
     vec = time.perf_counter() - t0
     t0 = time.perf_counter()
     for tl, t in zip(tls, times):
         for x in t:
-            request_signals(np.array([x]), tl, person, cfg, rng)
+            request_signals(np.array([x]), tl, person.person, cfg, rng)
     loop = time.perf_counter() - t0
     return vec, loop, sum(len(t) for t in times)
+
+
+def live_rows(n_requests: int = 20, sampling="event") -> tuple[float, int]:
+    """Seconds and rows for a live person's requests pulled through next_row,
+    the robot showing the right block once the person's first utterance is heard."""
+    person = ReactivePerson(0, 0, SimulationConfig(sampling=sampling))
+    n = 0
+    t0 = time.perf_counter()
+    for k, target in enumerate(person.targets(n_requests)):
+        person.start(k, target)
+        shown = False
+        while (row := person.next_row()) is not None:
+            n += 1
+            if not shown and row["t"] >= person.utterances[0]["last_heard"]:
+                person.show(target, row["t"], row["t"] + 5.0)
+                shown = True
+    return time.perf_counter() - t0, n
 
 
 def main() -> None:
@@ -82,6 +105,10 @@ def main() -> None:
     vec, loop, n = sampling_vs_loop()
     print(f"60 Hz sensor sampling of {n} rows: vectorised {vec * 1e3:.1f} ms, per-row loop {loop * 1e3:.0f} ms "
           f"(baseline): {loop / vec:.0f}x faster")
+    for sampling in ("event", 60):
+        secs, rows = live_rows(sampling=sampling)
+        print(f"live person, 20 requests through next_row ({sampling}): {rows} rows in {secs:.2f} s "
+              f"({rows / secs:,.0f} rows/s)")
     print("paper: 42.9 s per request (429 min / 600), 51.2 datapoints per request (30705 / 600)")
 
 

@@ -3,8 +3,9 @@ parameters, seed 0), generated deterministically on first use into a cache
 folder and re-used afterwards.
 
 The cache is ``$MRFETCH_CACHE`` or ``~/.cache/mrfetch``.  Each dataset lives in
-a folder named after its kind and a fingerprint of the simulator's defaults, so
-a changed simulator never re-uses a stale dataset.  It is written into a
+a folder named after its kind and a fingerprint of the simulator's defaults and
+of its source (every module of ``demo/participants``), so a changed simulator,
+its parameters or its behaviour, never re-uses a stale dataset.  It is written into a
 temporary sibling folder and renamed into place only when complete, so an
 interrupted run never leaves half a dataset behind.
 """
@@ -19,6 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 COMPLETE_MARKER = ".complete"
+SIMULATOR_SOURCE = Path(__file__).resolve().parent / "participants"
 KINDS_HELP = "'event' or a sampling rate in Hz such as '60'"
 
 
@@ -41,8 +43,17 @@ def _sampling(kind) -> str | int | float:
     return int(hz) if hz.is_integer() else hz
 
 
-def _fingerprint(config) -> str:
-    text = json.dumps(asdict(config), sort_keys=True, default=str)
+def simulator_source_hash() -> str:
+    """SHA-256 of the simulator's source: the modules of demo/participants, by name."""
+    digest = hashlib.sha256()
+    for path in sorted(SIMULATOR_SOURCE.glob("*.py")):
+        digest.update(path.name.encode("utf-8") + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def fingerprint(config) -> str:
+    """12 hex digits naming a simulator configuration and source."""
+    text = json.dumps(asdict(config), sort_keys=True, default=str) + simulator_source_hash()
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
 
 
@@ -55,7 +66,7 @@ def default_dataset(kind="event", *, seed: int = 0) -> Path:
 
     sampling = _sampling(kind)
     config = SimulationConfig(sampling=sampling)
-    name = f"sim-{sampling if sampling == 'event' else str(sampling) + 'hz'}-seed{seed}-{_fingerprint(config)}"
+    name = f"sim-{sampling if sampling == 'event' else str(sampling) + 'hz'}-seed{seed}-{fingerprint(config)}"
     root = cache_dir()
     final = root / name
     if (final / COMPLETE_MARKER).is_file():

@@ -1,25 +1,29 @@
-"""The continuous timeline of one request: speech, wizard, head fixations,
-pointing and tracking losses, generated before any sampling so that event and
-fixed-rate datasets of the same seed show the same behaviour.
+"""The building blocks of a request's behaviour: words, intended events
+time-locked to speech, distractor fixations, pointing, tracker flags and
+tracking losses, and the timeline that holds them.
 
-t = 0 is the moment the target is shown.  Intended events are time-locked to
-speech events by the person's pattern lags (dT = T_speech - T_onset); distractor
-events fill the remaining time and are not.  With ``timing_link=False`` the
-intended events keep their count, durations and objects but their onsets are
-placed uniformly in the request, independently of speech.
+A reactive person (:mod:`demo.participants.reactive`) builds a request phase
+by phase from these blocks (the request, a repeat, the reaction to a preview),
+so the same functions serve a recording and a live loop.  t = 0 is the moment
+the target is shown.  Intended events are time-locked to speech events by the
+person's pattern lags (dT = T_speech - T_onset); distractor events fill the
+remaining time and are not.  :func:`untie` is the null check of a finished
+recording: the same intended events at onsets uniform over the request.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from demo.participants import utterances as sp
-from demo.participants.simulation_config import SimulationConfig
 from demo.participants.person import Person, distort
+from demo.participants.simulation_config import SimulationConfig
 from fusion.data.head_pose import ray_direction
 
-STREAMS = ("speech", "wizard", "intent", "nolink", "head", "hands", "tracking")
+# roles of non-intended head events that a preview causes: the look at a right
+# preview ("preview", on the target) and at a wrong one ("rejected")
+LOOK_ROLES = ("preview", "rejected")
 
 
 @dataclass
@@ -33,9 +37,11 @@ class Event:
     object_id: str
     aim: tuple[float, float, float]  # intended point (before the person's distortion)
     intended: bool
-    role: str  # "intended", or the distractor's reason: twin, same_colour, robot, previous, guess, preview, other,
-    # accidental
+    role: str  # "intended", a look at a preview (LOOK_ROLES) or the distractor's reason: twin, same_colour,
+    # robot, previous, guess, other, accidental
     links: list = field(default_factory=list)  # pattern instances this event serves: dicts
+    flag_onset: float | None = None  # when the tracker flags it (None: missed)
+    false_flags: list = field(default_factory=list)  # spurious head flags in the movement before it
 
 
 @dataclass
@@ -44,13 +50,13 @@ class RequestTimeline:
     request_id: int
     target_id: str
     duration: float
-    words: list  # speech.Word
+    words: list  # utterances.Word
     phrases: list  # (start, end) voice activity
     hyp_times: np.ndarray
     hyp_texts: list
     wizard_times: np.ndarray  # changes of the displayed guess
     wizard_ids: list  # '' = none
-    rounds: list  # dicts
+    rounds: list  # dicts, one per preview
     head: list  # Events sorted by onset (non-overlapping)
     head_flags: np.ndarray  # (n, 2) observed head_fixation intervals
     pointing: dict  # side -> list of Events sorted by onset
@@ -60,8 +66,13 @@ class RequestTimeline:
     drift: dict  # name -> (amplitudes, periods, phases) arrays
     rest: dict  # side -> (tip (3,), direction (3,))
     patterns: list  # pattern instances (dicts)
+    recognised: list = field(default_factory=list)  # per word: first shown in the hypothesis (nan: deleted)
+    outcome: str = ""  # "confirmed" or "gave_up" once the request is over
+    reactions: list = field(default_factory=list)  # one per preview
+    utterances: list = field(default_factory=list)
 
     def truth(self) -> dict:
+        finalise_patterns(self)
         index = {id(inst): k for k, inst in enumerate(self.patterns)}
 
         def ev(e: Event):
@@ -74,23 +85,27 @@ class RequestTimeline:
             "request_id": self.request_id,
             "target_id": self.target_id,
             "duration": self.duration,
+            "outcome": self.outcome,
             "speech_onset": self.words[0].start if self.words else None,
             "rounds": self.rounds,
+            "reactions": self.reactions,
+            "utterances": [{k: v for k, v in u.items() if k != "spans"} for u in self.utterances],
             "words": [[w.text, w.start, w.end, w.kind] for w in self.words],
             "patterns": self.patterns,
             "events": events,
         }
 
 
-def _lognormal(rng, median, sigma, size=None):
+def lognormal(rng, median, sigma, size=None):
     return median * np.exp(rng.normal(0.0, sigma, size))
 
 
-def _r(x: float) -> float:
+def rnd(x: float) -> float:
+    """Behaviour times are kept to the millisecond."""
     return round(float(x), 3)
 
 
-class _Scene:
+class Scene:
     """Object look-ups for one participant's scene."""
 
     def __init__(self, objects: list[dict]):
@@ -110,341 +125,215 @@ class _Scene:
     def others(self, i):
         return [j for j in range(len(self.rows)) if j != i]
 
+    def aim(self, i) -> tuple[float, float, float]:
+        return tuple(float(v) for v in self.xyz[i])
 
-def _pick(rng, options):
+
+def pick(rng, options):
     return options[int(rng.integers(len(options)))]
 
 
-def _choose_weighted(rng, weights: dict):
+def choose_weighted(rng, weights: dict):
     names = [k for k, w in weights.items() if w > 0]
-    w = np.array([weights[k] for k in names], dtype=float)
-    return names[int(rng.choice(len(names), p=w / w.sum()))]
+    cum = np.cumsum([weights[k] for k in names])
+    return names[min(int(np.searchsorted(cum, rng.random() * cum[-1], side="right")), len(names) - 1)]
 
 
-def _wizard_guess(rng, scene: _Scene, target: int, excluded: set, round_index: int, n_attr: int,
-                  pointed: bool, cfg) -> int:
-    wc = cfg.wizard
-    if round_index + 1 >= wc.max_rounds:
-        return target
-    p = wc.p_base + wc.p_per_attribute * n_attr + wc.p_pointed * pointed + wc.p_per_round * round_index
-    if rng.random() < min(p, wc.p_max):
-        return target
-    pools = {
-        "twin": [j for j in scene.twins(target) if j not in excluded],
-        "same_colour": [j for j in scene.same_colour(target) if j not in excluded],
-        "other": [j for j in scene.others(target) if j not in excluded],
-    }
-    weights = {k: w for k, w in wc.wrong_weights if pools.get(k)}
-    if not weights:
-        return target
-    return _pick(rng, pools[_choose_weighted(rng, weights)])
-
-
-def _speech_and_wizard(streams, person: Person, scene: _Scene, target: int, cfg: SimulationConfig):
-    """Rounds of utterance -> wizard guess -> rejection or confirmation."""
-    rs, rw = streams["speech"], streams["wizard"]
-    sc, wc = cfg.speech, cfg.wizard
-    recogniser = sp.Recogniser(rs, sc)
-    words, phrases, rounds = [], [], []
-    wiz_t, wiz_id = [0.0], [""]
-    excluded: set = set()
-    start = max(cfg.person.onset_min, float(person.onset_delay * np.exp(rs.normal(0.0, cfg.person.onset_jitter_sigma))))
-    r = 0
-    while True:
-        plan = sp.describe(rs, person, scene.rows[target], r > 0, sc)
-        w, spans = sp.time_words(rs, plan["phrases"], start, person, sc, r, plan["about"])
-        n0 = len(words)
-        recogniser.hear(w)
-        words += w
-        phrases += spans
-        # index of words by (phrase, position) for pattern anchors
-        offsets = np.cumsum([0] + [len(p) for p in plan["phrases"]])
-        deictic_word = -1
-        if plan["deictic"] is not None:
-            deictic_word = n0 + int(offsets[plan["deictic"][0]]) + plan["deictic"][1]
-        attr_words = [n0 + int(offsets[p]) + i for p, i in sorted(plan["about"])]
-        if r > 0 and wc.clear_guess_on_no:  # the operator hears "no" and hides the guess
-            wiz_t.append(_r(max(w[0].end + wc.clear_delay, wiz_t[-1])))
-            wiz_id.append("")
-        last_heard = max([t for t in recogniser.word_update[n0:] if t == t] + [spans[-1][1]])
-        guess_t = _r(max(last_heard + _lognormal(rw, wc.deliberation_median, wc.deliberation_sigma),
-                         wiz_t[-1] + 0.1))
-        guess = _wizard_guess(rw, scene, target, excluded, r, len(attr_words), plan["point"], cfg)
-        wiz_t.append(guess_t)
-        wiz_id.append(scene.ids[guess])
-        rounds.append({"round": r, "start": w[0].start, "end": spans[-1][1], "guess_time": guess_t,
-                       "guess_id": scene.ids[guess], "correct": guess == target, "point": plan["point"],
-                       "deictic_word": deictic_word, "attribute_words": attr_words,
-                       "words": [n0, len(words)]})
-        if guess == target:
-            confirm_t = guess_t + float(_lognormal(rw, wc.preview_median, wc.preview_sigma))
-            w, spans = sp.time_words(rs, sp.confirmation(rs), confirm_t, person, sc, r + 1)
-            n1 = len(recogniser.word_update)
-            # the confirmation is always recognised correctly (it ends the request)
-            recogniser.cfg = _no_delete(sc)
-            recogniser.hear(w)
-            recogniser.cfg = sc
-            words += w
-            phrases += spans
-            yes_t = recogniser.word_update[n1]
-            end = _r(max(yes_t, spans[-1][1]) + rw.uniform(*wc.end_delay))
-            break
-        excluded.add(guess)
-        start = guess_t + float(_lognormal(rw, wc.reject_median, wc.reject_sigma))
-        r += 1
-    hyp_t = np.array(recogniser.times)
-    keep = hyp_t <= end
-    return {
-        "words": words, "phrases": phrases, "rounds": rounds, "end": end,
-        "hyp_times": hyp_t[keep], "hyp_texts": [x for x, k in zip(recogniser.texts, keep) if k],
-        "wizard_times": np.array(wiz_t), "wizard_ids": wiz_id,
-        "recognised": list(recogniser.word_update),  # per word: first shown in the hypothesis (nan: deleted)
-    }
-
-
-def _no_delete(sc):
-    from dataclasses import replace
-
-    return replace(sc, p_delete=0.0, p_substitute=0.0)
-
-
-def _duration(rng, cfg, person: Person) -> float:
+def fixation_duration(rng, cfg, person: Person) -> float:
     hc = cfg.head
-    return max(hc.fixation_min, float(person.fixation_scale * _lognormal(rng, hc.fixation_median, hc.fixation_sigma)))
+    return max(hc.fixation_min, float(person.fixation_scale * lognormal(rng, hc.fixation_median, hc.fixation_sigma)))
 
 
-def _pointing_duration(rng, cfg) -> float:
+def pointing_duration(rng, cfg) -> float:
     c = cfg.hands
-    return max(c.pointing_min, float(_lognormal(rng, c.pointing_median, c.pointing_sigma)))
+    return max(c.pointing_min, float(lognormal(rng, c.pointing_median, c.pointing_sigma)))
 
 
-def _intended(streams, person, scene, target, sw, cfg):
-    """Pattern instances and their intended events, time-locked to speech."""
-    ri = streams["intent"]
+def plan_intended(rng, person: Person, words: list, utterance: dict, first: bool, floor: float,
+                  point_floor: dict, cfg: SimulationConfig):
+    """The pattern instances of one utterance and their planned intended events
+    ((onset, duration, instance) per modality), time-locked to its words.  No
+    onset is earlier than ``floor`` (head) or ``point_floor[side]``; an instance
+    moved there is marked ``clipped``."""
     pc = cfg.patterns
-    words = sw["words"]
-    tgt_xyz = tuple(float(v) for v in scene.xyz[target])
-    tid = scene.ids[target]
     instances, head, pointing = [], [], {"left": [], "right": []}
+    r = utterance["round"]
 
     def head_event(speech_time, lag_key, inst):
-        lag = person.lags[lag_key] + float(ri.normal(0.0, pc.jitter_sd))
-        onset = max(pc.min_onset, speech_time - lag)
-        d = _duration(ri, cfg, person)
+        lag = person.lags[lag_key] + float(rng.normal(0.0, pc.jitter_sd))
+        onset = speech_time - lag
+        if onset < floor:
+            onset, inst["clipped"] = floor, True
         inst["head_lag_planned"] = round(lag, 4)
-        head.append((onset, d, inst))
+        head.append((onset, fixation_duration(rng, cfg, person), inst))
 
-    for rd in sw["rounds"]:
-        r = rd["round"]
-        w0 = words[rd["words"][0]]
-        # P1: fixation before the onset of the request's speech
-        p1 = pc.p_p1 if r == 0 else pc.p_p1_clarification
-        if ri.random() < p1:
-            inst = {"pattern": "P1", "speech_event": "onset", "word": rd["words"][0], "speech_time": w0.start,
+    n0 = utterance["words"][0]
+    w0 = words[n0]
+    # P1: fixation before the onset of the request's speech
+    if rng.random() < (pc.p_p1 if first else pc.p_p1_clarification):
+        inst = {"pattern": "P1", "speech_event": "onset", "word": n0, "speech_time": w0.start,
+                "round": r, "head_event": -1, "point_event": -1, "hand": ""}
+        head_event(w0.start, "P1_head", inst)
+        instances.append(inst)
+    if utterance["deictic_word"] >= 0:
+        dw = words[utterance["deictic_word"]]
+        inst = {"pattern": "P2", "speech_event": "deictic", "word": utterance["deictic_word"],
+                "speech_time": dw.start, "round": r, "head_event": -1, "point_event": -1, "hand": ""}
+        if rng.random() < pc.p_p2_head:
+            head_event(dw.start, "P2_head", inst)
+        if utterance["point"]:
+            other = "left" if person.dominant == "right" else "right"
+            side = person.dominant if rng.random() < person.p_dominant else other
+            lag = person.lags["P2_point"] + float(rng.normal(0.0, pc.jitter_sd))
+            onset = dw.start - lag
+            if onset < point_floor[side]:
+                onset, inst["point_clipped"] = point_floor[side], True
+            inst["hand"] = side
+            inst["point_lag_planned"] = round(lag, 4)
+            pointing[side].append((onset, pointing_duration(rng, cfg), inst))
+        instances.append(inst)
+    for a in utterance["attribute_words"]:
+        if rng.random() < pc.p_p3:
+            aw = words[a]
+            inst = {"pattern": "P3", "speech_event": "attribute", "word": a, "speech_time": aw.start,
                     "round": r, "head_event": -1, "point_event": -1, "hand": ""}
-            head_event(w0.start, "P1_head", inst)
+            head_event(aw.start, "P3_head", inst)
             instances.append(inst)
-        if rd["deictic_word"] >= 0:
-            dw = words[rd["deictic_word"]]
-            inst = {"pattern": "P2", "speech_event": "deictic", "word": rd["deictic_word"],
-                    "speech_time": dw.start, "round": r, "head_event": -1, "point_event": -1, "hand": ""}
-            if ri.random() < pc.p_p2_head:
-                head_event(dw.start, "P2_head", inst)
-            if rd["point"]:
-                other = "left" if person.dominant == "right" else "right"
-                side = person.dominant if ri.random() < person.p_dominant else other
-                lag = person.lags["P2_point"] + float(ri.normal(0.0, pc.jitter_sd))
-                onset = max(pc.min_onset, dw.start - lag)
-                inst["hand"] = side
-                inst["point_lag_planned"] = round(lag, 4)
-                pointing[side].append((onset, _pointing_duration(ri, cfg), inst))
-            instances.append(inst)
-        for a in rd["attribute_words"]:
-            if ri.random() < pc.p_p3:
-                aw = words[a]
-                inst = {"pattern": "P3", "speech_event": "attribute", "word": a, "speech_time": aw.start,
-                        "round": r, "head_event": -1, "point_event": -1, "hand": ""}
-                head_event(aw.start, "P3_head", inst)
-                instances.append(inst)
-
-    end = sw["end"]
-    gap = cfg.head.gap_min
-    hc, nc = cfg.head, cfg.hands
-    # Every planned onset starts its own interval: the person re-fixates (or
-    # re-points) when the speech event comes, ending the ongoing one shortly before.
-    head_events = _refixate(ri, head, end, gap, hc.fixation_min, hc.refixation_gap, "head", tid, tgt_xyz)
-    point_events = {s: _refixate(ri, pointing[s], end, 2 * nc.raise_time, nc.pointing_min, nc.repointing_gap,
-                                 s, tid, tgt_xyz)
-                    for s in ("left", "right")}
-    if not cfg.timing_link:
-        rn = streams["nolink"]
-        _place_uniform(rn, head_events, end, gap, pc.min_onset)
-        for s in ("left", "right"):
-            _place_uniform(rn, point_events[s], end, 2 * nc.raise_time, pc.min_onset)
-    return instances, head_events, point_events
+    return instances, head, pointing
 
 
-def _refixate(rng, planned, end, gap, min_dur, refix_gap, modality, tid, xyz):
+def lay_out(rng, planned, end, gap, min_dur, refix_gap, modality, tid, xyz, before: Event | None = None):
     """Intended intervals from planned (onset, duration, instance) triples.
 
-    A planned onset inside (or within ``gap`` after) the previous intended
-    interval re-fixates: the previous one ends a short movement (``refix_gap``,
-    uniform) before it, so each instance's realised onset is its planned one.
-    Only when that would leave the previous interval shorter than ``min_dur``
-    (two onsets a fraction of a second apart) does one interval serve both."""
+    A planned onset inside (or within ``gap`` after) the previous interval
+    re-fixates: the previous one ends a short movement (``refix_gap``, uniform)
+    before it, so each instance's realised onset is its planned one.  Only when
+    that would leave the previous intended interval shorter than ``min_dur``
+    (two onsets a fraction of a second apart) does one interval serve both.
+    ``before`` is an interval already placed (the look at a preview) that the
+    first one may cut short; intervals end by ``end`` - 0.05."""
     planned = sorted(planned, key=lambda x: x[0])
-    events: list[Event] = []
+    events: list[Event] = [before] if before is not None else []
     for onset, d, inst in planned:
-        onset = _r(onset)
-        e_end = _r(min(onset + d, end - 0.05))
+        onset = rnd(onset)
+        e_end = rnd(min(onset + d, end - 0.05))
         if e_end - onset < min_dur:
-            continue  # no room before the request ends
+            continue  # no room before the phase ends
         if events and onset < events[-1].end + gap:
             prev = events[-1]
-            cut = _r(onset - rng.uniform(*refix_gap))
+            cut = rnd(onset - rng.uniform(*refix_gap))
             if cut - prev.onset < min_dur:
-                prev.links.append(inst)  # too close to re-fixate: one interval serves both
+                if prev.intended:
+                    prev.links.append(inst)  # too close to re-fixate: one interval serves both
                 continue
             prev.end = cut
         events.append(Event(modality, onset, e_end, "object", tid, xyz, True, "intended", [inst]))
-    return events
+    return events[1:] if before is not None else events
 
 
-def _place_uniform(rng, events: list[Event], end: float, gap: float, start: float) -> None:
-    """Null check: the same events (durations, objects) at onsets uniform over
-    the request, non-overlapping (uniform spacings), in random order."""
-    if not events:
-        return
-    durs = np.array([e.end - e.onset for e in events])
-    free = max(0.0, end - 0.05 - start - float(np.sum(durs + gap)))
-    cuts = np.sort(rng.uniform(0.0, free, len(events)))
-    order = rng.permutation(len(events))
-    t = start
-    placed = []
-    prev_cut = 0.0
-    for k, c in zip(order, cuts):
-        t += c - prev_cut
-        prev_cut = c
-        e = events[k]
-        e.onset, e.end = _r(t), _r(t + durs[k])
-        t += durs[k] + gap
-        placed.append(e)
-    events[:] = placed
-
-
-def _fill_head(rng, person, scene, target, prev_target, intended: list[Event], sw, cfg, nolink=None) -> list[Event]:
-    """Distractor fixations in the time the intended ones leave free.  ``nolink``
-    (the null check's generator) unties the preview's looks at the target from
-    the confirmation that follows them."""
+def fill_head(rng, person, scene: Scene, target, prev_target, fixed: list[Event], start: float, stop: float,
+              guess_windows, cfg) -> list[Event]:
+    """Distractor fixations in the time of [start, stop] that the ``fixed`` events
+    (intended ones, looks at previews; sorted) leave free.  ``guess_windows``:
+    (from, to, object index) while a rejected guess's preview is still shown."""
     hc = cfg.head
-    end = sw["end"]
     weights = dict(hc.distractor_weights)
-    guess_windows = []  # (start, stop, object index, role) while a guess is displayed
-    wt, wid = sw["wizard_times"], sw["wizard_ids"]
-    for k in range(len(wt)):
-        if wid[k]:
-            stop = wt[k + 1] if k + 1 < len(wt) else end
-            role = "guess" if wid[k] != scene.ids[target] else "preview"  # a right guess is the robot's preview
-            guess_windows.append((wt[k], stop, scene.index[wid[k]], role))
     pools = {"twin": scene.twins(target), "same_colour": scene.same_colour(target),
              "other": [j for j in scene.others(target) if j != prev_target]}
     if prev_target is not None and prev_target != target:
         pools["previous"] = [prev_target]
     events = []
-    bounds = [(e.onset, e.end) for e in intended]
-    free_start = 0.0
-    slots = []
-    for a, b in bounds:
-        slots.append((free_start, a))
-        free_start = b
-    slots.append((free_start, end))
+    slots, a = [], start
+    for e in fixed:
+        slots.append((a, e.onset))
+        a = max(a, e.end)
+    slots.append((a, stop))
     for a, b in slots:
-        t = a + (0.0 if a == 0.0 else float(max(hc.gap_min, _lognormal(rng, hc.gap_median, hc.gap_sigma))))
+        t = a + (0.0 if a == 0.0 else float(max(hc.gap_min, lognormal(rng, hc.gap_median, hc.gap_sigma))))
         while True:
-            d = _duration(rng, cfg, person)
+            d = fixation_duration(rng, cfg, person)
             if t + d + hc.gap_min > b:
                 break
-            shown = next(((g, gr) for s, e, g, gr in guess_windows if s <= t < e), (None, ""))
+            shown = next((g for s, e, g in guess_windows if s <= t < e), None)
             w = {k: v for k, v in weights.items()
-                 if (k in pools and pools[k]) or (k == "robot") or (k == shown[1])}
-            role = _choose_weighted(rng, w)
+                 if pools.get(k) or k == "robot" or (k == "guess" and shown is not None)}
+            role = choose_weighted(rng, w)
             if role == "robot":
                 kind, oid, aim = "robot", "", tuple(hc.robot_point)
             else:
-                j = shown[0] if role in ("guess", "preview") else _pick(rng, pools[role])
-                kind, oid, aim = "object", scene.ids[j], tuple(float(v) for v in scene.xyz[j])
-            events.append(Event("head", _r(t), _r(t + d), kind, oid, aim, False, role))
-            t += d + float(max(hc.gap_min, _lognormal(rng, hc.gap_median, hc.gap_sigma)))
-    if nolink is not None and events:
-        # Null check: a look at the target during the preview, just before "yes
-        # that is it", is a speech-locked look too.  Each one swaps what it looks
-        # at with a distractor fixation drawn uniformly from the request; the
-        # timings, and how often and how long the target is looked at, stay.
-        for i in [k for k, e in enumerate(events) if e.role == "preview"]:
-            j = int(nolink.integers(len(events)))
-            a, b = events[i], events[j]
-            a.kind, a.object_id, a.aim, a.role, b.kind, b.object_id, b.aim, b.role = (
-                b.kind, b.object_id, b.aim, b.role, a.kind, a.object_id, a.aim, a.role)
-    allev = sorted(intended + events, key=lambda e: e.onset)
-    return allev
+                j = shown if role == "guess" else pick(rng, pools[role])
+                kind, oid, aim = "object", scene.ids[j], scene.aim(j)
+            events.append(Event("head", rnd(t), rnd(t + d), kind, oid, aim, False, role))
+            t += d + float(max(hc.gap_min, lognormal(rng, hc.gap_median, hc.gap_sigma)))
+    return events
 
 
-def _head_flags(rng, events: list[Event], cfg) -> tuple[np.ndarray, list]:
-    """The tracker's head_fixation intervals: late by a detection delay, a few
-    fixations missed, a few spurious flags during movement.  Also, per event,
-    the time its flag rises (None when the tracker misses it)."""
+def flag_head(rng, events: list[Event], prev_end: float, cfg) -> None:
+    """The tracker's view of these (sorted) fixations: each flagged a detection
+    delay late or missed, a few spurious flags during the movement before it."""
     hc = cfg.head
-    flags, flagged = [], []
-    prev_end = 0.0
     for e in events:
         gap = e.onset - prev_end
-        n_false = rng.poisson(hc.false_fixation_rate * max(gap, 0.0))
-        for _ in range(n_false):
+        e.false_flags = []
+        for _ in range(rng.poisson(hc.false_fixation_rate * max(gap, 0.0))):
             d = rng.uniform(*hc.false_fixation_duration)
             if gap > d + 0.1:
                 s = prev_end + rng.uniform(0.05, gap - d - 0.05)
-                flags.append((_r(s), _r(s + d)))
-        onset_flag = None
-        if rng.random() >= hc.p_missed_fixation:
-            s = _r(e.onset + rng.uniform(*hc.detect_delay))
-            if s < e.end:
-                flags.append((s, e.end))
-                onset_flag = s
-        flagged.append(onset_flag)
+                e.false_flags.append((rnd(s), rnd(s + d)))
+        e.flag_onset = rnd(e.onset + rng.uniform(*hc.detect_delay)) if rng.random() >= hc.p_missed_fixation else None
         prev_end = e.end
-    flags.sort()
-    return np.array(flags, dtype=float).reshape(-1, 2), flagged
 
 
-def _accidental(rng, person, scene, target, sw, intended: dict, cfg) -> dict:
+def offset_aims(rng, events: list[Event], cfg) -> None:
+    """A small per-fixation offset of where the aim lands (not for the robot glance)."""
+    offsets = rng.normal(0.0, cfg.head.aim_offset_sd, (len(events), 2))
+    for e, o in zip(events, offsets):
+        if e.kind != "robot":
+            e.aim = (round(e.aim[0] + o[0], 4), round(e.aim[1] + o[1], 4), e.aim[2])
+
+
+def flagged_onset(e: Event) -> float | None:
+    """When the tracker's flag of ``e`` rises (None: missed, or the event was cut before it)."""
+    return e.flag_onset if e.flag_onset is not None and e.flag_onset < e.end else None
+
+
+def head_flag_intervals(events: list[Event]) -> np.ndarray:
+    flags = [f for e in events for f in e.false_flags if f[1] <= e.onset]
+    flags += [(flagged_onset(e), e.end) for e in events if flagged_onset(e) is not None]
+    return np.array(sorted(flags), dtype=float).reshape(-1, 2)
+
+
+def accidental_pointing(rng, person, scene: Scene, target, spans, start: float, stop: float,
+                        existing: dict, cfg) -> dict:
     """Gesturing while talking that the tracker classifies as pointing, at
-    non-target places."""
+    non-target places, in [start, stop]: per side, events that keep clear of
+    ``existing[side]``."""
     hc = cfg.hands
-    end = sw["end"]
-    spans = np.array(sw["phrases"], dtype=float).reshape(-1, 2)
+    spans = np.array([s for s in spans if s[1] > s[0]], dtype=float).reshape(-1, 2)
     talk = float(np.sum(spans[:, 1] - spans[:, 0]))
     out = {}
     for side in ("left", "right"):
         share = hc.accidental_dominant_share if side == person.dominant else 1.0 - hc.accidental_dominant_share
-        n_talk = rng.poisson(share * hc.accidental_rate_speaking * talk)
-        n_idle = rng.poisson(share * hc.accidental_rate_idle * end)
+        n_talk = rng.poisson(share * hc.accidental_rate_speaking * talk) if talk > 0 else 0
+        n_idle = rng.poisson(share * hc.accidental_rate_idle * max(stop - start, 0.0))
         onsets = []
         for _ in range(n_talk):
             k = int(rng.choice(len(spans), p=(spans[:, 1] - spans[:, 0]) / talk))
             onsets.append(rng.uniform(spans[k, 0], spans[k, 1]))
-        onsets += list(rng.uniform(0.0, end, n_idle))
-        events = list(intended[side])
+        onsets += list(rng.uniform(start, max(start, stop), n_idle))
+        events = list(existing[side])
+        new = []
         for onset in sorted(onsets):
-            d = _pointing_duration(rng, cfg)
-            onset, stop = _r(onset), _r(min(onset + d, end - 0.05))
-            if stop - onset < hc.pointing_min:
+            d = pointing_duration(rng, cfg)
+            onset, end = rnd(onset), rnd(min(onset + d, stop - 0.05))
+            if end - onset < hc.pointing_min:
                 continue
             margin = 2 * hc.raise_time
-            if any(onset < e.end + margin and e.onset < stop + margin for e in events):
+            if any(onset < e.end + margin and e.onset < end + margin for e in events):
                 continue
             if rng.random() < hc.p_accidental_on_object:
-                j = _pick(rng, scene.others(target))
-                kind, oid, aim = "object", scene.ids[j], tuple(float(v) for v in scene.xyz[j])
+                j = pick(rng, scene.others(target))
+                kind, oid, aim = "object", scene.ids[j], scene.aim(j)
             else:
                 while True:  # a table point away from the target
                     x0, x1, y0, y1 = hc.accidental_region
@@ -452,27 +341,32 @@ def _accidental(rng, person, scene, target, sw, intended: dict, cfg) -> dict:
                     if np.hypot(*(xy - scene.xyz[target, :2])) > hc.accidental_min_distance:
                         break
                 kind, oid, aim = "point", "", (float(xy[0]), float(xy[1]), 0.0)
-            events.append(Event(side, onset, stop, kind, oid, aim, False, "accidental"))
-        out[side] = sorted(events, key=lambda e: e.onset)
+            e = Event(side, onset, end, kind, oid, aim, False, "accidental")
+            events.append(e)
+            new.append(e)
+        out[side] = new
     return out
 
 
-def _pointing_flags(rng, events: list[Event], cfg) -> tuple[np.ndarray, list]:
-    """The hand tracker flags pointing without delay but misses some; per
-    event, the flag's onset or None."""
-    seen = [rng.random() >= cfg.hands.p_missed_pointing for _ in events]
-    flags = [(e.onset, e.end) for e, ok in zip(events, seen) if ok]
-    return np.array(flags, dtype=float).reshape(-1, 2), [e.onset if ok else None for e, ok in zip(events, seen)]
+def flag_pointing(rng, events: list[Event], cfg) -> None:
+    """The hand tracker flags pointing without delay but misses some."""
+    for e in events:
+        e.flag_onset = e.onset if rng.random() >= cfg.hands.p_missed_pointing else None
+
+
+def pointing_flag_intervals(events: list[Event]) -> np.ndarray:
+    return np.array([(e.onset, e.end) for e in events if flagged_onset(e) is not None],
+                    dtype=float).reshape(-1, 2)
 
 
 def loss_intervals(rng, end: float, rate: float, median: float, sigma: float) -> np.ndarray:
     """Tracking-loss episodes: a Poisson process of log-normal lengths, merged."""
     n = rng.poisson(rate * end)
     starts = np.sort(rng.uniform(0.0, end, n))
-    durs = _lognormal(rng, median, sigma, n)
+    durs = lognormal(rng, median, sigma, n)
     out = []
     for s, d in zip(starts, durs):
-        s, e = _r(s), _r(min(s + d, end))
+        s, e = rnd(s), rnd(min(s + d, end))
         if out and s <= out[-1][1]:
             out[-1] = (out[-1][0], max(out[-1][1], e))
         elif e > s:
@@ -487,6 +381,18 @@ def drift_params(rng, n_terms: int, amplitude: float, periods) -> tuple:
     return amps, per, ph
 
 
+def head_drift(rng, cfg) -> dict:
+    hc = cfg.head
+    return {
+        "yaw": drift_params(rng, 3, hc.drift_amplitude, hc.drift_period),
+        "pitch": drift_params(rng, 3, hc.drift_amplitude, hc.drift_period),
+        "roll": drift_params(rng, 2, hc.roll_sd, hc.drift_period),
+        "sway_x": drift_params(rng, 2, hc.sway_amplitude, hc.drift_period),
+        "sway_y": drift_params(rng, 2, hc.sway_amplitude, hc.drift_period),
+        "sway_z": drift_params(rng, 2, hc.sway_amplitude * 0.5, hc.drift_period),
+    }
+
+
 def rest_pose(rng, side: str, cfg) -> tuple[np.ndarray, np.ndarray]:
     hc = cfg.hands
     sign = 1.0 if side == "left" else -1.0
@@ -496,88 +402,109 @@ def rest_pose(rng, side: str, cfg) -> tuple[np.ndarray, np.ndarray]:
     return tip, direction
 
 
-def simulate_request(seed: np.random.SeedSequence, person: Person, objects: list[dict], target_id: str,
-                     prev_target_id: str | None, request_id: int, cfg: SimulationConfig) -> RequestTimeline:
-    """The whole behaviour of one request, from its own seed."""
-    streams = {name: np.random.default_rng(s) for name, s in zip(STREAMS, seed.spawn(len(STREAMS)))}
-    scene = _Scene(objects)
-    target = scene.index[target_id]
-    prev = scene.index[prev_target_id] if prev_target_id is not None else None
-    sw = _speech_and_wizard(streams, person, scene, target, cfg)
-    instances, head_int, point_int = _intended(streams, person, scene, target, sw, cfg)
-    rh = streams["head"]
-    nolink = None if cfg.timing_link else streams["nolink"]
-    head = _fill_head(rh, person, scene, target, prev, head_int, sw, cfg, nolink)
-    head_flags, head_flagged = _head_flags(rh, head, cfg)
-    rp = streams["hands"]
-    pointing = _accidental(rp, person, scene, target, sw, point_int, cfg)
-    pointing_flags, point_flagged = {}, {}
-    for s in ("left", "right"):
-        pointing_flags[s], point_flagged[s] = _pointing_flags(rp, pointing[s], cfg)
-    rest = {s: rest_pose(rp, s, cfg) for s in ("left", "right")}
-    # pattern instances point at the events that serve them
-    for i, e in enumerate(head):
+def finalise_patterns(tl: RequestTimeline) -> None:
+    """Point each pattern instance at the events that serve it and record its
+    realised and flagged lags (idempotent; run whenever the events changed)."""
+    for inst in tl.patterns:
+        inst["head_event"] = inst["point_event"] = -1
+        inst["head_owner"] = inst["point_owner"] = False
+    for i, e in enumerate(tl.head):
         for k, inst in enumerate(e.links):
             inst["head_event"] = i
             inst["head_owner"] = k == 0  # its planned onset made the fixation; later ones were merged in
-    n_head = len(head)
-    offset = n_head
+    offset = len(tl.head)
+    point_of = {}
     for s in ("left", "right"):
-        for i, e in enumerate(pointing[s]):
+        for i, e in enumerate(tl.pointing[s]):
             for k, inst in enumerate(e.links):
                 inst["point_event"] = offset + i
                 inst["point_owner"] = k == 0
-        offset += len(pointing[s])
+                point_of[id(inst)] = e
+        offset += len(tl.pointing[s])
+
     def lag(inst, t):
         return None if t is None else round(inst["speech_time"] - t, 4)
 
-    for inst in instances:
+    for inst in tl.patterns:
         # when the anchor word first shows in the recogniser's hypothesis (what a
         # recording can time words by); None for the onset (voice activity) or a deleted word
-        rec = sw["recognised"][inst["word"]] if inst["speech_event"] != "onset" else float("nan")
-        inst["speech_recognised"] = None if rec != rec else round(float(rec), 4)
+        rec = tl.recognised[inst["word"]] if inst["speech_event"] != "onset" else float("nan")
+        inst["speech_recognised"] = None if math.isnan(rec) else round(float(rec), 4)
         k = inst["head_event"]
-        inst["head_lag"] = lag(inst, head[k].onset) if k >= 0 else None
+        inst["head_lag"] = lag(inst, tl.head[k].onset) if k >= 0 else None
         # what a tracker shows: the onset of the flag (late by the detection delay; None if missed)
-        inst["head_onset_flagged"] = head_flagged[k] if k >= 0 else None
+        inst["head_onset_flagged"] = flagged_onset(tl.head[k]) if k >= 0 else None
         inst["head_lag_flagged"] = lag(inst, inst["head_onset_flagged"])
-        inst.setdefault("head_owner", False)
-        inst.setdefault("point_owner", False)
-        if inst["point_event"] >= 0:
-            side = inst["hand"]
-            k = inst["point_event"] - n_head - (len(pointing["left"]) if side == "right" else 0)
-            inst["point_lag"] = lag(inst, pointing[side][k].onset)
-            inst["point_onset_flagged"] = point_flagged[side][k]
-        else:
-            inst["point_lag"] = inst["point_onset_flagged"] = None
+        e = point_of.get(id(inst))
+        inst["point_lag"] = lag(inst, e.onset) if e is not None else None
+        inst["point_onset_flagged"] = flagged_onset(e) if e is not None else None
         inst["point_lag_flagged"] = lag(inst, inst["point_onset_flagged"])
-    rt = streams["tracking"]
-    tc = cfg.tracking
-    end = sw["end"]
-    losses = {"head": loss_intervals(rt, end, tc.head_loss_rate, tc.head_loss_median, tc.loss_sigma)}
+
+
+def place_uniform(rng, events: list[Event], end: float, gap: float, start: float) -> None:
+    """Null check: the same events (durations, objects) at onsets uniform over
+    [start, end], non-overlapping (uniform spacings), in random order."""
+    if not events:
+        return
+    durs = np.array([e.end - e.onset for e in events])
+    free = max(0.0, end - 0.05 - start - float(np.sum(durs + gap)))
+    cuts = np.sort(rng.uniform(0.0, free, len(events)))
+    order = rng.permutation(len(events))
+    t = start
+    placed = []
+    prev_cut = 0.0
+    for k, c in zip(order, cuts):
+        t += c - prev_cut
+        prev_cut = c
+        e = events[k]
+        e.onset, e.end = rnd(t), rnd(t + durs[k])
+        t += durs[k] + gap
+        placed.append(e)
+    events[:] = placed
+
+
+def untie(tl: RequestTimeline, rng, person: Person, scene: Scene, prev_target_id: str | None,
+          cfg: SimulationConfig) -> RequestTimeline:
+    """The null check of a finished request (``--no-timing-link``): its intended
+    fixations and pointing, and its looks at the previews, keep their count,
+    durations and objects but are placed at onsets uniform over the request,
+    independently of speech; distractors, accidental pointing and tracker flags
+    are drawn again around them.  Speech, previews and duration stay.  Needs
+    the whole request, so only a recording can do it (a live person cannot)."""
+    hc, nc, pc = cfg.head, cfg.hands, cfg.patterns
+    target = scene.index[tl.target_id]
+    prev = scene.index[prev_target_id] if prev_target_id is not None else None
+    end = tl.duration
+    moved = [replace(e, links=list(e.links)) for e in tl.head if e.intended or e.role in LOOK_ROLES]
+    place_uniform(rng, moved, end, hc.gap_min, pc.min_onset)
+    moved.sort(key=lambda e: e.onset)
+    guess_windows = [(a, b, scene.index[g]) for a, b, g in _display_windows(tl) if g != tl.target_id]
+    distract = fill_head(rng, person, scene, target, prev, moved, 0.0, end, guess_windows, cfg)
+    offset_aims(rng, distract, cfg)
+    head = sorted(moved + distract, key=lambda e: e.onset)
+    flag_head(rng, head, 0.0, cfg)
+    pointing = {}
     for s in ("left", "right"):
-        losses[s] = loss_intervals(rt, end, tc.hand_loss_rate, tc.hand_loss_median, tc.loss_sigma)
-    hc = cfg.head
-    drift = {
-        "yaw": drift_params(rt, 3, hc.drift_amplitude, hc.drift_period),
-        "pitch": drift_params(rt, 3, hc.drift_amplitude, hc.drift_period),
-        "roll": drift_params(rt, 2, hc.roll_sd, hc.drift_period),
-        "sway_x": drift_params(rt, 2, hc.sway_amplitude, hc.drift_period),
-        "sway_y": drift_params(rt, 2, hc.sway_amplitude, hc.drift_period),
-        "sway_z": drift_params(rt, 2, hc.sway_amplitude * 0.5, hc.drift_period),
-    }
-    # a small per-fixation offset of where the aim lands
-    offsets = rh.normal(0.0, hc.aim_offset_sd, (len(head), 2))
-    for e, o in zip(head, offsets):
-        if e.kind != "robot":
-            e.aim = (round(e.aim[0] + o[0], 4), round(e.aim[1] + o[1], 4), e.aim[2])
-    return RequestTimeline(
-        participant_id=person.participant_id, request_id=request_id, target_id=target_id, duration=end,
-        words=sw["words"], phrases=sw["phrases"], hyp_times=sw["hyp_times"], hyp_texts=sw["hyp_texts"],
-        wizard_times=sw["wizard_times"], wizard_ids=sw["wizard_ids"], rounds=sw["rounds"],
-        head=head, head_flags=head_flags, pointing=pointing, pointing_flags=pointing_flags, losses=losses,
-        head_position=np.asarray(person.head_position), drift=drift, rest=rest, patterns=instances,
-    )
+        pointing[s] = [replace(e, links=list(e.links)) for e in tl.pointing[s] if e.intended]
+        place_uniform(rng, pointing[s], end, 2 * nc.raise_time, pc.min_onset)
+    extra = accidental_pointing(rng, person, scene, target, tl.phrases, 0.0, end, pointing, cfg)
+    for s in ("left", "right"):
+        pointing[s] = sorted(pointing[s] + extra[s], key=lambda e: e.onset)
+        flag_pointing(rng, pointing[s], cfg)
+    out = replace(tl, head=head, head_flags=head_flag_intervals(head), pointing=pointing,
+                  pointing_flags={s: pointing_flag_intervals(pointing[s]) for s in pointing},
+                  patterns=[dict(i) for i in tl.patterns])
+    # the copied instances replace the originals in the copied events' links
+    same = {id(a): b for a, b in zip(tl.patterns, out.patterns)}
+    for e in head + [e for s in pointing.values() for e in s]:
+        e.links = [same[id(i)] for i in e.links]
+    return out
+
+
+def _display_windows(tl: RequestTimeline):
+    """(from, to, object_id) of each displayed guess."""
+    t, ids = list(tl.wizard_times), list(tl.wizard_ids)
+    return [(t[k], t[k + 1] if k + 1 < len(t) else tl.duration, ids[k]) for k in range(len(t)) if ids[k]]
 
 
 def head_aim_points(person: Person, events: list[Event]) -> np.ndarray:

@@ -1,17 +1,22 @@
 """Row times of a request: event sampling (a snapshot at every update of the
 speech hypothesis and at the changes named in SamplingConfig.event_triggers,
 the paper's way) or fixed-rate sampling at HZ.  Either way the first row is at
-t = 0 and the last at the end of the request."""
+t = 0 and the last at the end of the request.  Also the stored precision of
+each column."""
 from __future__ import annotations
 
 import numpy as np
 
 from demo.participants.behaviour import RequestTimeline
 from demo.participants.simulation_config import SAMPLING_EVENT, SamplingConfig
+from fusion.data.schema import MISSING_BOOL
+
+_ANGLES = ("head_roll", "head_pitch", "head_yaw")
 
 
-def event_times(tl: RequestTimeline, cfg: SamplingConfig) -> np.ndarray:
-    parts = [np.array([0.0, tl.duration])]
+def trigger_times(tl: RequestTimeline, cfg: SamplingConfig) -> np.ndarray:
+    """The times of the configured triggers (without the request's start and end)."""
+    parts = [np.zeros(0)]
     trig = set(cfg.event_triggers)
     if "hypothesis" in trig:
         parts.append(tl.hyp_times)
@@ -33,8 +38,12 @@ def event_times(tl: RequestTimeline, cfg: SamplingConfig) -> np.ndarray:
             parts.append(tl.losses[side].ravel())
     if "tracking" in trig and len(tl.losses["head"]):
         parts.append(tl.losses["head"].ravel())
-    t = np.unique(np.round(np.concatenate(parts), 3))
-    if "fixation_gap" in trig and len(tl.head_flags) > 1:
+    return np.unique(np.round(np.concatenate(parts), 3))
+
+
+def event_times(tl: RequestTimeline, cfg: SamplingConfig) -> np.ndarray:
+    t = np.union1d(trigger_times(tl, cfg), [0.0, tl.duration])
+    if "fixation_gap" in cfg.event_triggers and len(tl.head_flags) > 1:
         t = np.union1d(t, _hidden_falls(t, tl.head_flags))
     return t[(t >= 0.0) & (t <= tl.duration)]
 
@@ -59,6 +68,49 @@ def fixed_times(duration: float, hz: float) -> np.ndarray:
 
 
 def row_times(tl: RequestTimeline, sampling, cfg: SamplingConfig) -> np.ndarray:
+    """Every row time of a finished request."""
     if sampling == SAMPLING_EVENT:
         return event_times(tl, cfg)
     return fixed_times(tl.duration, float(sampling))
+
+
+def live_times(tl: RequestTimeline, sampling, cfg: SamplingConfig, lo: float, hi: float, final: bool) -> np.ndarray:
+    """The row times in (lo, hi] of a request still going on; with ``final``
+    ``hi`` is its end, which gets the last row."""
+    if sampling == SAMPLING_EVENT:
+        t = np.union1d(trigger_times(tl, cfg), [0.0] + ([hi] if final else []))
+        t = t[t <= hi]
+        if "fixation_gap" in cfg.event_triggers and len(tl.head_flags) > 1:
+            t = np.union1d(t, _hidden_falls(np.union1d(t, [lo]), tl.head_flags))
+    else:
+        hz = float(sampling)
+        t = np.arange(int(np.floor(hi * hz + 1e-9)) + 1) / hz
+        if final:
+            t = np.append(t[t < hi - 1e-9], hi)
+    return t[(t > lo) & (t <= hi)]
+
+
+def decimals(name: str, cfg: SamplingConfig) -> int | None:
+    """How many decimals a column is stored with (None: as it is)."""
+    if name == "t":
+        return cfg.time_decimals
+    if name in _ANGLES:
+        return cfg.angle_decimals
+    if "_dir_" in name:
+        return cfg.direction_decimals
+    if name.startswith(("head_", "left_tip", "right_tip", "point_")) or name in ("x", "y", "z", "yaw"):
+        return cfg.position_decimals
+    return None
+
+
+def row_value(value, name: str, kind: str, cfg: SamplingConfig):
+    """One field of a row as the protocol hands it out: numbers rounded as
+    stored, NaN for a lost float, '' for a lost flag."""
+    if kind == "str":
+        return str(value)
+    if kind == "bool":
+        return "" if int(value) == MISSING_BOOL else int(value)
+    if kind == "int":
+        return int(value)
+    d = decimals(name, cfg)
+    return float(value) if d is None else round(float(value), d)

@@ -154,6 +154,41 @@ def request_signals(t: np.ndarray, tl: "bh.RequestTimeline", person: Person, cfg
     return cols
 
 
+def datapoint_columns(t: np.ndarray, tl: "bh.RequestTimeline", person: Person, cfg: SimulationConfig,
+                      rng: np.random.Generator) -> dict:
+    """Every datapoints.csv column of one request at times ``t``."""
+    cols = request_signals(t, tl, person, cfg, rng)
+    n = len(t)
+    cols["participant_id"] = np.full(n, tl.participant_id, dtype=object)
+    cols["request_id"] = np.full(n, tl.request_id, dtype=np.int64)
+    cols["t"] = t
+    cols["speaking"] = in_intervals(t, np.asarray(tl.phrases, dtype=float).reshape(-1, 2)).astype(np.int8)
+    hyp = np.array([""] + list(tl.hyp_texts), dtype=object)
+    cols["speech_text"] = hyp[np.searchsorted(tl.hyp_times, t, side="right")]
+    wiz = np.array(tl.wizard_ids, dtype=object)
+    cols["wizard_guess_id"] = wiz[np.searchsorted(tl.wizard_times, t, side="right") - 1]
+    cols["target_id"] = np.full(n, tl.target_id, dtype=object)
+    return cols
+
+
+def calibration_columns(rng: np.random.Generator, person: Person, cfg: SimulationConfig) -> dict:
+    """A participant's calibration.csv: one session per modality of
+    ``cfg.calib.modalities``, as concatenated columns."""
+    parts = []
+    points = np.asarray(cfg.calib.points)
+    point_ids = np.array([f"c{i:02d}" for i in range(len(points))], dtype=object)
+    for modality in cfg.calib.modalities:
+        cols = calibration_session(rng, person, modality, cfg)
+        n = len(cols["t"])
+        pts = points[cols["point_index"]]
+        cols["participant_id"] = np.full(n, person.participant_id, dtype=object)
+        cols["modality"] = np.full(n, modality, dtype=object)
+        cols["point_id"] = point_ids[cols["point_index"]]
+        cols["point_x"], cols["point_y"] = pts[:, 0], pts[:, 1]
+        parts.append(cols)
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
 def calibration_session(rng: np.random.Generator, person: Person, modality: str, cfg: SimulationConfig) -> dict:
     """One calibration session (head, left or right): each known point for
     ``point_duration`` s, rows at ``rate`` Hz with t since the point was shown.

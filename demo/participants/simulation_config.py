@@ -84,11 +84,10 @@ class HeadConfig:
     gap_min: float = 0.12  # shortest head movement between two fixations
     refixation_gap: tuple[float, float] = (0.1, 0.2)  # re-fixating the target: the ongoing fixation ends this early
     # where distractor fixations go (normalised weights); 'guess' only while a
-    # wrong guess is displayed, 'preview' (the target) only while a right guess's
-    # preview is shown (3.0: 78% of those fixations), 'previous' from the second request on
+    # rejected guess's preview is still shown, 'previous' from the second request on
     distractor_weights: tuple[tuple[str, float], ...] = (
         ("twin", 0.15), ("same_colour", 0.22), ("robot", 0.12), ("previous", 0.08),
-        ("guess", 0.16), ("other", 0.27), ("preview", 3.0),
+        ("guess", 0.16), ("other", 0.27),
     )
     robot_point: tuple[float, float, float] = (0.6, 0.0, 0.4)  # a glance at the robot, in the air
     initial_aim: tuple[float, float, float] = (-0.05, 0.0, 0.0)  # where the head points before its first fixation
@@ -158,14 +157,30 @@ class SpeechConfig:
 
 
 @dataclass(frozen=True)
+class ReactionConfig:
+    """How a person reacts to the robot's previews and to waiting (demo.participants.reactive)."""
+
+    look_median: float = 0.35  # a preview starts: the person looks at the previewed block this long after
+    look_sigma: float = 0.3  # (log)
+    look_hold: tuple[float, float] = (0.1, 0.3)  # the look ends this long after the acknowledgement's last word
+    confirm_median: float = 7.5  # a right preview: "yes ..." starts this long after the preview starts
+    confirm_sigma: float = 0.25  # (log)
+    reject_median: float = 2.8  # a wrong preview: "no ..." starts this long after the preview starts
+    reject_sigma: float = 0.35  # (log)
+    speech_after_look: float = 0.2  # the acknowledgement starts at least this long after the look's onset
+    end_delay: tuple[float, float] = (0.2, 0.6)  # the request ends this long after "yes" (or "never mind") is recognised
+    repeat_after: float = 15.0  # no preview this long after their last word: the person repeats or clarifies
+    give_up_wrong: int = 8  # the person gives up at this wrong preview ...
+    give_up_after: float = 180.0  # ... or when a repeat or a clarification would start after this much request time
+    forced_after: float = 8.5  # the robot's rule: forced decision once the person has been silent this long
+
+
+@dataclass(frozen=True)
 class WizardConfig:
     deliberation_median: float = 8.5  # wizard guesses this long after the utterance's last hypothesis
     deliberation_sigma: float = 0.45  # (log)
-    preview_median: float = 7.5  # a correct guess is confirmed after the robot's preview motion
-    preview_sigma: float = 0.25  # (log)
-    reject_median: float = 2.8  # a wrong guess is rejected this long after it appears
-    reject_sigma: float = 0.35  # (log)
-    end_delay: tuple[float, float] = (0.2, 0.6)  # request ends after "yes" is recognised
+    after_repeat: float = 0.5  # a repeat heard while deliberating: the guess comes this long after its last word
+    preview_s: float = 7.5  # the robot's preview motion shown with a guess (show's end - start)
     p_base: float = 0.3  # P(correct guess) from speech and head alone
     p_per_attribute: float = 0.05  # per attribute mentioned in the round
     p_pointed: float = 0.25  # the person pointed at the target in this round
@@ -173,8 +188,6 @@ class WizardConfig:
     p_max: float = 0.95
     max_rounds: int = 8  # the guess at this round is always right
     wrong_weights: tuple[tuple[str, float], ...] = (("twin", 0.6), ("same_colour", 0.25), ("other", 0.15))
-    clear_guess_on_no: bool = True  # the displayed guess disappears once "no" is heard
-    clear_delay: float = 0.3  # ... this long after the word "no" ends
 
 
 @dataclass(frozen=True)
@@ -216,6 +229,7 @@ class SimulationConfig:
     hands: HandConfig = field(default_factory=HandConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     speech: SpeechConfig = field(default_factory=SpeechConfig)
+    reaction: ReactionConfig = field(default_factory=ReactionConfig)
     wizard: WizardConfig = field(default_factory=WizardConfig)
     calib: CalibrationConfig = field(default_factory=CalibrationConfig)
     output: SamplingConfig = field(default_factory=SamplingConfig)
@@ -234,6 +248,8 @@ class SimulationConfig:
             problems.append(f"unknown event triggers {sorted(unknown)}; choose from {EVENT_TRIGGERS}")
         if not 0.0 <= self.speech.first_attribute_scale <= 1.0:
             problems.append(f"speech.first_attribute_scale must be in [0, 1], got {self.speech.first_attribute_scale!r}")
+        if self.reaction.give_up_wrong < 1:
+            problems.append(f"reaction.give_up_wrong must be >= 1, got {self.reaction.give_up_wrong!r}")
         if self.scene.copies < 2:
             problems.append("scene.copies must be >= 2: every block needs a twin")
         if problems:

@@ -23,6 +23,7 @@ SPATIAL_PHRASES = ("to the left", "on the right", "in the corner", "near the rob
                    "in the middle", "at the back", "the same as the previous one", "next to the {colour} one")
 REJECTIONS = ("no the other one", "no not that one", "no", "no the other", "nope the other one")
 CONFIRMATIONS = ("yes", "yes thanks", "yes thank you", "yes perfect", "yes that is it")
+GIVE_UPS = ("never mind", "forget it", "ok never mind", "let us skip it")  # no attribute or deictic word
 # Recogniser confusions: sound-alike substitutions (others become a short function word).
 CONFUSIONS = {
     "red": "read", "blue": "blew", "green": "grain", "yellow": "hello", "small": "fall",
@@ -87,8 +88,11 @@ def _noun_phrase(rng, person: Person, target: dict, boost: float, scale: float,
 
 
 def describe(rng: np.random.Generator, person: Person, target: dict, clarification: bool,
-             cfg: SpeechConfig) -> dict:
+             cfg: SpeechConfig, reject: bool | None = None) -> dict:
     """One round's utterance as phrases of words, with what each part is for.
+    A clarification (after a wrong preview, or a repeat while waiting) names
+    more attributes; ``reject`` (default: ``clarification``) opens it with a
+    rejection ("no not that one").
 
     Returns {"phrases": [[word, ...], ...], "about": set of (phrase, index) of
     target attribute words, "deictic": (phrase, index) or None, "point": bool}.
@@ -96,7 +100,7 @@ def describe(rng: np.random.Generator, person: Person, target: dict, clarificati
     boost = cfg.clarification_attribute_boost if clarification else 1.0
     phrases: list[list[str]] = []
     about: set[tuple[int, int]] = set()
-    if clarification:
+    if clarification if reject is None else reject:
         phrases.append(REJECTIONS[int(rng.integers(len(REJECTIONS)))].split())
     scale = 1.0 if clarification else cfg.first_attribute_scale
     np_words, np_about = _noun_phrase(rng, person, target, boost, scale, cfg)
@@ -151,6 +155,14 @@ def confirmation(rng: np.random.Generator) -> list[list[str]]:
     return [CONFIRMATIONS[int(rng.integers(len(CONFIRMATIONS)))].split()]
 
 
+def rejection(rng: np.random.Generator) -> list[str]:
+    return REJECTIONS[int(rng.integers(len(REJECTIONS)))].split()
+
+
+def give_up(rng: np.random.Generator) -> list[str]:
+    return GIVE_UPS[int(rng.integers(len(GIVE_UPS)))].split()
+
+
 def time_words(rng: np.random.Generator, phrases: list[list[str]], start: float, person: Person,
                cfg: SpeechConfig, round_index: int, about=frozenset()) -> tuple[list[Word], list[tuple[float, float]]]:
     """Word and phrase timing from ``start``: words with short gaps inside a
@@ -190,6 +202,14 @@ class Recogniser:
         self.times: list[float] = []
         self.texts: list[str] = []
         self.word_update: list[float] = []  # per heard word: time it first appears (nan: deleted)
+
+    def copy(self) -> "Recogniser":
+        """Its state (what it has heard so far), without the random generator."""
+        out = Recogniser(None, self.cfg)
+        out.tokens, out.truth, out.pending = list(self.tokens), list(self.truth), list(self.pending)
+        out.last, out.times, out.texts = self.last, list(self.times), list(self.texts)
+        out.word_update = list(self.word_update)
+        return out
 
     def hear(self, words: list[Word]) -> None:
         cfg, rng = self.cfg, self.rng

@@ -25,6 +25,11 @@ def event_run():
     return simulate(small(), seed=3)
 
 
+@pytest.fixture(scope="module")
+def pattern_run():
+    return simulate(SimulationConfig(participants=4, requests=8), seed=4)
+
+
 def test_every_block_has_a_twin_spaced_and_in_reach(rng):
     for k in range(20):
         rows = make_scene(rng, f"p{k}")
@@ -264,6 +269,23 @@ def test_default_dataset_is_cached_and_written_atomically(tmp_path, monkeypatch)
         dd.default_dataset("fast")
 
 
+def test_default_data_fingerprint_follows_the_simulators_source(tmp_path, monkeypatch):
+    import shutil
+
+    import demo.default_data as dd
+
+    cfg = SimulationConfig()
+    before = dd.fingerprint(cfg)
+    assert dd.fingerprint(cfg) == before and dd.fingerprint(cfg.with_(requests=3)) != before
+    copy = tmp_path / "participants"
+    shutil.copytree(dd.SIMULATOR_SOURCE, copy)
+    monkeypatch.setattr(dd, "SIMULATOR_SOURCE", copy)
+    assert dd.fingerprint(cfg) == before  # the same source
+    behaviour = copy / "behaviour.py"
+    behaviour.write_text(behaviour.read_text().replace("return round(float(x), 3)", "return round(float(x), 2)"))
+    assert dd.fingerprint(cfg) != before  # changed behaviour, same parameters: not the cached data
+
+
 def test_docs_list_every_parameter_with_its_default():
     import dataclasses
     from pathlib import Path
@@ -331,20 +353,20 @@ def test_rows_follow_the_spec(event_run):
         assert set(rows["wizard_guess_id"]) - {""} <= scene and set(rows["target_id"]) <= scene
         assert rows["wizard_guess_id"][-1] == rows["target_id"][0]  # ends on the right guess
         assert rows["speech_text"][0] == "" and "yes" in rows["speech_text"][-1].split()  # confirmed
+        assert truth["participants"][pid]["requests"][int(ds.requests.request_id[k])]["outcome"] == "confirmed"
     for text in set(dp["speech_text"]) - {""}:
         assert text == text.lower() and text == " ".join(text.split())
+    assert set(np.unique(dp["speaking"])) == {0, 1}
+
+
+def test_tracking_losses_empty_every_field_of_the_modality(pattern_run):
+    dp = pattern_run[0].datapoints
     for prefix, flag in (("head_", "head_fixation"), ("left_", "left_pointing"), ("right_", "right_pointing")):
         cols = [c for c in dp.columns if c.startswith(prefix) and c != flag]
         lost = dp[flag] == -1
         assert lost.any() and (~lost).any()
         for c in cols:
             assert np.array_equal(np.isnan(dp[c]), lost), c
-    assert set(np.unique(dp["speaking"])) == {0, 1}
-
-
-@pytest.fixture(scope="module")
-def pattern_run():
-    return simulate(SimulationConfig(participants=4, requests=8), seed=4)
 
 
 def test_each_pattern_instance_starts_its_own_interval_at_its_planned_onset(pattern_run):
@@ -359,7 +381,8 @@ def test_each_pattern_instance_starts_its_own_interval_at_its_planned_onset(patt
                     if inst[f"{mod}_lag"] is None:
                         continue
                     planned, real = inst[f"{mod}_lag_planned"], inst[f"{mod}_lag"]
-                    clipped = inst["speech_time"] - real <= cfg.patterns.min_onset + 1e-3
+                    # moved to the earliest onset its phase allows (the request's start, after a preview's look)
+                    clipped = inst.get("clipped" if mod == "head" else "point_clipped", False)
                     if inst[f"{mod}_owner"]:
                         owners += 1
                         assert clipped or real == pytest.approx(planned, abs=1e-3), inst
