@@ -6,9 +6,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from robot_assets import catalog
-
 from demo.participants.simulation_config import PatternConfig, PersonConfig
+from robot_assets import catalog
 
 # Opening phrases people choose from (each person has their own preferences).
 OPENERS: tuple[str, ...] = (
