@@ -131,21 +131,22 @@ class Choreography:
 
 
 def choreography(world: World, plan: PickPlan, *, seed: int = 0, config: ExecuteConfig = ExecuteConfig()) -> Choreography:
-    """What :func:`execute` does with ``plan``: follow it, settle, close the fingers, lift
-    straight back up, carry the block above the handover zone, lower it, settle,
-    open, rise, settle.  The carry is planned in the kinematic checker (the physics
+    """What :func:`execute` does with ``plan``: follow it (the fingers open as far as the
+    plan's grasp, ``plan.grasp.opening``), settle, close the fingers, lift straight back
+    up, carry the block above the handover zone, lower it, settle, open the fingers as
+    far again, rise, settle.  The carry is planned in the kinematic checker (the physics
     world is untouched); raises PlanningError when it cannot be."""
     carry, descend, ascend, name = _carry_motions(world, plan, config, seed)
     c = config
     return Choreography((
-        Step("pick", plan.trajectory),
+        Step("pick", plan.trajectory, fingers=plan.grasp.opening),
         Step("settle", hold_s=c.settle_time),
         Step("close", hold_s=c.close_time, fingers=0.0),
         Step("retreat", plan.retreat),
         Step("carry", carry),
         Step("descend", descend),
         Step("settle", hold_s=c.settle_time),
-        Step("release", hold_s=c.release_time, fingers=panda.FINGER_OPEN),
+        Step("release", hold_s=c.release_time, fingers=plan.grasp.opening),
         Step("rise", ascend),
         Step("settle", hold_s=c.settle_time),
     ), name)
@@ -157,7 +158,7 @@ class _Runner:
     def __init__(self, world: World, cfg: ExecuteConfig, body: int):
         self.w, self.cfg, self.body = world, cfg, body
         self.t = 0.0
-        self.fingers = panda.FINGER_OPEN
+        self.fingers = world.finger_opening()  # until a step commands them
         self.z0 = p.getBasePositionAndOrientation(body, physicsClientId=world.client)[0][2]
         self.max_z = self.z0
         self.track = 0.0
@@ -213,7 +214,8 @@ def execute(world: World, plan: PickPlan, *, seed: int = 0, config: ExecuteConfi
         return ExecutionResult(False, f"carry planning failed ({exc})", 0.0, (pos[0], pos[1]),
                                math.dist(pos[:2], config.zone_xy), 0.0)
 
-    world.set_arm(plan.start, fingers=panda.FINGER_OPEN)
+    # The fingers open as far as the plan's grasp was checked with, no further.
+    world.set_arm(plan.start, fingers=plan.grasp.opening)
     with world.frozen_blocks(plan.object_id):
         run = _Runner(world, config, body)
         q, lift = plan.start, 0.0

@@ -53,7 +53,9 @@ def pose_error(world: World, q: np.ndarray, pos: np.ndarray, orn: np.ndarray) ->
 
 def _pybullet_ik(world: World, seed: np.ndarray, pos, orn, cfg: IKConfig) -> np.ndarray:
     c, r = world.checker_client, world.checker_robot
-    world.set_checker_arm(seed, fingers=panda.FINGER_OPEN)
+    # The fingers stay as the caller set them: they do not move the grasp point, and
+    # the collision checks of the solutions (``accept``) use the planned opening.
+    world.set_checker_arm(seed)
     lower = [*world.q_min, 0.0, 0.0]
     upper = [*world.q_max, panda.FINGER_OPEN, panda.FINGER_OPEN]
     ranges = [u - lo for u, lo in zip(upper, lower)]

@@ -16,7 +16,7 @@ from ompl import geometric as og
 from ompl import util as ou
 
 from planner import panda
-from planner.grasp import APPROACH_DISTANCE, Grasp, reachable, top_down_grasps
+from planner.grasp import APPROACH_DISTANCE, Grasp, GraspConfig, grasp_candidates, grasp_height, reachable
 from planner.ik import IKConfig, cartesian_path, solve_ik
 from planner.trajectory import CurveSegment, TimingConfig, Trajectory, polyline_segments
 from planner.world import World
@@ -26,7 +26,10 @@ ou.setLogLevel(ou.LOG_WARN)
 
 # goal_out_of_limits: a joint goal of plan_motion beyond Franka's limits (IK
 # solutions are always within them).
-REASONS = ("unreachable", "no_ik", "timeout", "start_in_collision", "start_out_of_limits", "goal_out_of_limits")
+# blocked: every top-down grasp's approach hits a neighbouring block (the detail
+# names the neighbour and its distance).
+REASONS = ("unreachable", "no_ik", "blocked", "timeout", "start_in_collision", "start_out_of_limits",
+           "goal_out_of_limits")
 
 
 class PlanningError(RuntimeError):
@@ -53,6 +56,7 @@ class PlanConfig:
     direct_first : check the straight joint-space motion with OMPL's motion
         validator before growing RRTConnect trees (most transfers over a free
         table are straight lines; RRTConnect runs when that motion is blocked).
+    grasp : which grasp yaws and finger openings are tried (planner.grasp.GraspConfig).
     """
 
     time_limit: float = 1.0
@@ -64,6 +68,7 @@ class PlanConfig:
     direct_first: bool = True
     ik: IKConfig = field(default_factory=IKConfig)
     timing: TimingConfig = field(default_factory=TimingConfig)
+    grasp: GraspConfig = field(default_factory=GraspConfig)
 
 
 @dataclass
@@ -117,11 +122,17 @@ def first_collision(world: World, path: np.ndarray, max_step: float = 0.01, **co
 
 
 # -- the stages ---------------------------------------------------------------------
-def _curve_collision_free(world: World, curve: CurveSegment, max_step: float) -> bool:
+def _curve_hits(world: World, curve: CurveSegment, max_step: float) -> list[int] | None:
+    """None when ``curve`` is within the limits and collision free at ``max_step``; else the
+    bodies touched at its first bad state (empty: out of limits or a self collision)."""
     d1, _ = curve.bounds()
     n = max(2, int(math.ceil(d1.max() / max_step)) + 1)
-    qs = curve.position(np.linspace(0.0, 1.0, n))
-    return all(world.within_limits(q) and world.collision_free(q) for q in qs)
+    for q in curve.position(np.linspace(0.0, 1.0, n)):
+        if not world.within_limits(q):
+            return []
+        if not world.collision_free(q):
+            return sorted({h[0] for h in world.collisions(q) if h[0] != world.robot})
+    return None
 
 
 def _rrt_connect(world: World, q_start: np.ndarray, q_goal: np.ndarray, seed: int, cfg: PlanConfig, free):
@@ -205,14 +216,33 @@ def _check_limits(world: World, q: np.ndarray, name: str) -> None:
         raise PlanningError(f"{name}_out_of_limits", f"{name} {np.round(q, 4).tolist()}: {problem}")
 
 
+def _blocked_detail(world: World, object_id: str, blockers: dict[str, int], n_grasps: int) -> str:
+    """Which neighbours stood in the way of how many grasps, and how far away they are."""
+    pos, _ = world.object_pose(object_id)
+
+    def describe(oid: str) -> str:
+        other, _ = world.object_pose(oid)
+        geo = world.geometry_of(oid)
+        d = float(np.linalg.norm(other[:2] - pos[:2]))
+        return f"{oid} ({geo.size} {geo.shape}, {100 * d:.1f} cm centre to centre) in {blockers[oid]}"
+
+    geo = world.geometry_of(object_id)
+    names = sorted(blockers, key=lambda o: (-blockers[o], o))
+    return (f"every top-down grasp of {object_id} ({geo.size} {geo.shape}) hits a neighbour on the way down: "
+            + ", ".join(describe(o) for o in names) + f" of {n_grasps} grasps")
+
+
 def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config: PlanConfig = PlanConfig()) -> PickPlan:
     """Plans a top-down pick of ``object_id`` from ``start`` (default ``world.home``).
 
     Uses the blocks' current poses in the physics world; the physics world is not
-    changed.  Raises :class:`PlanningError` (reason ``unreachable``, ``no_ik``,
-    ``timeout``, ``start_in_collision`` or ``start_out_of_limits``, naming the
-    joint and its limit) and
-    KeyError for an unknown object.
+    changed.  The grasps of ``config.grasp`` are tried in
+    :func:`planner.grasp.top_down_grasps`'s order (those whose fingertips would land on
+    a neighbour are not tried); the first whose IK, approach and
+    transfer exist is planned.  Raises :class:`PlanningError` (reason
+    ``unreachable``, ``no_ik``, ``blocked`` naming the neighbours in the way and
+    their distance, ``timeout``, ``start_in_collision`` or ``start_out_of_limits``,
+    naming the joint and its limit) and KeyError for an unknown object.
     """
     t_begin = time.perf_counter()
     world.body_of(object_id)
@@ -224,13 +254,20 @@ def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config
     if hits:
         raise PlanningError("start_in_collision", f"start touches body {hits[0][0]} (robot link {hits[0][1]})")
 
-    grasps = top_down_grasps(world, object_id)
-    if not reachable(world, grasps[0].position):
-        raise PlanningError("unreachable", f"{object_id} at {np.round(grasps[0].position, 3).tolist()} is beyond the arm's reach")
+    position = np.array([*world.object_pose(object_id)[0][:2], grasp_height(world, object_id)])
+    if not reachable(world, position):
+        raise PlanningError("unreachable", f"{object_id} at {np.round(position, 3).tolist()} is beyond the arm's reach")
 
     rng = np.random.default_rng(seed)
     chosen = None
-    for g in grasps:
+    blockers: dict[str, int] = {}  # neighbour -> grasps it stands in the way of
+    tried = 0
+    for g in grasp_candidates(world, object_id, config.grasp):
+        tried += 1
+        if g.blocked_by is not None:  # the fingertips alone would land on it
+            blockers[g.blocked_by] = blockers.get(g.blocked_by, 0) + 1
+            continue
+        world.set_checker_arm(q_start, fingers=g.opening)  # the fingers open before the arm moves
         pre = g.pregrasp(config.approach_distance)
         q_pre = solve_ik(world, pre, g.orientation, q_start, rng=rng, config=config.ik, accept=world.collision_free)
         if q_pre is None:
@@ -240,11 +277,22 @@ def plan_pick(world: World, object_id: str, start=None, seed: int = 0, *, config
         if approach is None:
             continue
         curve = CurveSegment(approach)
-        if not _curve_collision_free(world, curve, config.check_resolution):
+        hits = _curve_hits(world, curve, config.check_resolution)
+        if hits is not None:
+            for oid in world.object_ids:
+                if oid != str(object_id) and world.body_of(oid) in hits:
+                    blockers[oid] = blockers.get(oid, 0) + 1
             continue
+        if not world.collision_free(q_start):  # with these fingers' opening
+            raise PlanningError("start_in_collision", f"start touches an obstacle with the fingers open "
+                                f"{g.opening:.3f} m for {object_id}")
         chosen = g, q_pre, approach, curve
         break
     if chosen is None:
+        if not tried:
+            raise PlanningError("no_ik", f"the gripper (0.08 m) cannot span {object_id} across any of its sides")
+        if blockers:
+            raise PlanningError("blocked", _blocked_detail(world, object_id, blockers, tried))
         raise PlanningError("no_ik", f"no collision-free IK for a top-down grasp of {object_id} and its approach")
     g, q_pre, approach, curve = chosen
     t_ik = time.perf_counter()
@@ -297,9 +345,12 @@ def plan_motion(world: World, q_from, q_to, seed: int = 0, *, config: PlanConfig
 
 
 def plan_home(world: World, start, seed: int = 0, *, config: PlanConfig = PlanConfig()) -> dict:
-    """Cost of the motion from ``start`` back to ``world.home``: planning time, lengths and duration."""
+    """Cost of the motion from ``start`` back to ``world.home``: planning time, lengths and
+    duration.  Checked with the fingers as open as the physics world's are now."""
     t0 = time.perf_counter()
     world.sync_checker()
+    start = _as_configuration(start, "start")
+    world.set_checker_arm(start, fingers=world.finger_opening())
     path, traj, name = plan_motion(world, start, world.home, seed, config=config)
     elapsed = time.perf_counter() - t0
     times, qs = traj.sample(config.timing.sample_dt)

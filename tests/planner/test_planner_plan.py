@@ -9,7 +9,7 @@ import pytest
 
 from demo.participants.scene import make_scene
 from planner import REASONS, PlanConfig, PlanningError, World, first_collision, plan_pick
-from planner.grasp import reachable, top_down_grasps
+from planner.grasp import FINGER_MARGINS, reachable, top_down_grasps
 from planner.plan import densify, plan_motion
 from planner.trajectory import TimingConfig
 from robot_assets import catalog
@@ -36,13 +36,14 @@ def plans(world, rows):
     return {oid: plan_pick(world, oid, seed=1) for oid in set(picked.values())}
 
 
-def _collision_free_dense(world, qs, step=0.01):
-    """Independent re-check: every joint moves at most ``step`` between checked states."""
+def _collision_free_dense(world, qs, step=0.01, fingers=None):
+    """Independent re-check: every joint moves at most ``step`` between checked states,
+    with the fingers open ``fingers`` (m each; None: as they are)."""
     for a, b in zip(qs[:-1], qs[1:]):
         n = max(1, math.ceil(np.abs(b - a).max() / step))
         for k in range(n + 1):
             q = a + (b - a) * k / n
-            if world.collisions(q) or not world.within_limits(q):
+            if world.collisions(q, fingers=fingers) or not world.within_limits(q):
                 return False
     return True
 
@@ -64,16 +65,19 @@ def test_plans_end_at_a_top_down_grasp_aligned_with_the_block(world, plans):
         np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=2e-3)  # pointing down
         closing = R[:, 1]  # the fingers move along the hand's y axis
         if world.objects[oid]["shape"] != "cylinder":
+            # On these roomy tables every box is gripped across its width (its local y).
             block_y = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
             assert abs(closing @ block_y) > 0.999
-        # Opening 0.08 m clears the block's width.
-        assert geo.width < 2 * 0.04
+        # The fingers open just beyond the block's side, by the roomier margin.
+        assert plan.grasp.span == geo.width
+        assert plan.grasp.opening == pytest.approx(0.5 * geo.width + FINGER_MARGINS[0])
 
 
 def test_plans_are_collision_free_at_001_rad_and_within_limits(world, plans):
     for plan in plans.values():
-        assert _collision_free_dense(world, plan.waypoints)
-        assert first_collision(world, plan.waypoints, 0.01) is None
+        # With the fingers as open as the plan opens them (execute does the same).
+        assert _collision_free_dense(world, plan.waypoints, fingers=plan.grasp.opening)
+        assert first_collision(world, plan.waypoints, 0.01, fingers=plan.grasp.opening) is None
         # The sampled waypoints follow the trajectory itself.
         np.testing.assert_allclose(plan.trajectory.position(plan.times), plan.waypoints, atol=1e-12)
 
@@ -123,7 +127,7 @@ def test_same_seed_same_plan(world, rows):
     b = plan_pick(world, oid, seed=7, config=cfg)
     assert a.planner == "RRTConnect"
     np.testing.assert_array_equal(a.waypoints, b.waypoints)
-    assert _collision_free_dense(world, a.waypoints)
+    assert _collision_free_dense(world, a.waypoints, fingers=a.grasp.opening)
 
 
 def test_physics_world_is_untouched_by_planning(world, rows):
@@ -169,8 +173,8 @@ def test_planner_goes_around_the_thin_obstacle(plate_world):
 
 # -- failure reasons ---------------------------------------------------------------------
 def test_failure_reasons_are_the_documented_ones():
-    assert set(REASONS) == {"unreachable", "no_ik", "timeout", "start_in_collision", "start_out_of_limits",
-                            "goal_out_of_limits"}
+    assert set(REASONS) == {"unreachable", "no_ik", "blocked", "timeout", "start_in_collision",
+                            "start_out_of_limits", "goal_out_of_limits"}
     with pytest.raises(ValueError):
         PlanningError("bad luck")
 
