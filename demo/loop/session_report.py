@@ -55,6 +55,10 @@ def outcome_line(req: RequestResult) -> str:
              f"{req.wrong_ee_path_length_m:.2f} m)"]
     if req.execution:
         parts.append(f"pick {req.execution['reason']} in {req.execution['sim_time_s']:.2f} s")
+    elif req.outcome == "pick_failed" and req.attempts[-1].plan_error:
+        parts.append(f"no plan for the right guess ({req.attempts[-1].plan_error})")
+    if req.return_home and "error" in req.return_home:
+        parts.append(f"return home failed ({req.return_home['error']})")
     return "; ".join(parts)
 
 

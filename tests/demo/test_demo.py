@@ -18,15 +18,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import planner
 from demo.loop import robot_cost
 from demo.loop.session import SessionConfig, fit_filter, run_session
 from demo.loop.session_report import SUMMARY_JSON, write_summary
-from fusion.data.head_pose import head_pose_from_row
+from demo.participants.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
 from fusion.config import FilterConfig
+from fusion.data.dataset import Dataset, Table
+from fusion.data.head_pose import head_pose_from_row
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import ReplayBatch, replay
-from demo.participants.simulation_config import SimulationConfig
-from demo.participants.simulate import simulate
+from planner import PlanningError, panda
 from planner import preview as pv
 from tests.planner.preview.pixels import threshold_marks
 
@@ -38,10 +41,11 @@ SMALL = dict(size=(240, 180), clip_frames=3, planning_time_s=0.05)  # fast, and 
 
 class Nudge:
     """A stand-in temporal scorer: adds NUDGE for object slots at given rows of the
-    ``which``-th request it sees ({row index: slot}); records resolve() calls."""
+    requests it sees ({request index in order seen: {row index: slot}}); records
+    resolve() calls."""
 
-    def __init__(self, n: int, at: dict[int, int], which: int = 0):
-        self.n, self.at, self.which = n, dict(at), which
+    def __init__(self, n: int, at: dict[int, dict[int, int]]):
+        self.n, self.at = n, {k: dict(v) for k, v in at.items()}
         self.seen = -1
         self.resolved: list[str] = []
 
@@ -51,8 +55,9 @@ class Nudge:
 
     def observe(self, t, row, points):
         ll = np.zeros(self.n)
-        if self.seen == self.which and self._row in self.at:
-            ll[self.at[self._row]] = NUDGE
+        slot = self.at.get(self.seen, {}).get(self._row)
+        if slot is not None:
+            ll[slot] = NUDGE
         self._row += 1
         return ll
 
@@ -87,7 +92,7 @@ def session(small, tmp_path_factory):
     target = str(ds.request_rows(k0)["target_id"][0])
     twin = _twin(objs, target)
     ids = [o["object_id"] for o in objs]
-    filt.temporal = Nudge(len(objs), {0: ids.index(twin), 1: ids.index(target)})
+    filt.temporal = Nudge(len(objs), {0: {0: ids.index(twin), 1: ids.index(target)}})
     out = tmp_path_factory.mktemp("demo")
     res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
     return ds, pid, filt, res, target, twin
@@ -218,6 +223,110 @@ def test_demo_plans_cost_what_the_evaluation_cost_model_says(session):
     req = res.requests[0]
     assert req.execution["success"]  # physics' simulated time equals the estimate without physics
     assert costs[target].execution_s == pytest.approx(req.execution["sim_time_s"], abs=1e-6)
+
+
+# -- the fault paths: a guess the robot cannot plan, a right guess it cannot pick, a failed way home
+OUT_OF_REACH_X = -0.47  # the participant's edge of the table: 0.95 m from the robot's base
+
+
+def _moved_out_of_reach(ds, pid, object_ids):
+    """The dataset with the scene edited: ``object_ids`` of ``pid`` stand at the
+    participant's edge of the table, beyond the arm's reach."""
+    cols = {k: v.copy() for k, v in ds.objects.columns.items()}
+    for oid in object_ids:
+        (i,) = np.flatnonzero((cols["participant_id"] == pid) & (cols["object_id"] == oid))
+        cols["x"][i] = OUT_OF_REACH_X
+    return Dataset(dict(ds.meta), Table(cols), ds.datapoints, ds.calibration, ds.source)
+
+
+@pytest.fixture(scope="module")
+def faults(small, tmp_path_factory):
+    """The participant's two requests with the scene edited.  Request 1: its twin (the
+    first, wrong guess, nudged at row 0) is out of reach, the target (nudged at row 1)
+    is not; the way home after the handover fails (plan_home forced to).  Request 2:
+    its target, nudged at row 0 (a right first guess), is out of reach."""
+    pid = small.participants[0]
+    k0, k1 = (int(k) for k in small.requests.of_participant(pid))
+    target = str(small.request_rows(k0)["target_id"][0])
+    objects = small.objects_of(pid)
+    twin = _twin([objects.row(i) for i in range(len(objects))], target)
+    target2 = str(small.request_rows(k1)["target_id"][0])
+    assert target2 not in (target, twin), "the second request needs a target of its own"
+    ds = _moved_out_of_reach(small, pid, (twin, target2))
+    filt = fit_filter(ds, pid, "bf")
+    ids = [o["object_id"] for o in filt.objects]
+    filt.temporal = Nudge(len(ids), {0: {0: ids.index(twin), 1: ids.index(target)}, 1: {0: ids.index(target2)}})
+    home_calls = []
+
+    def failing_home(world, start, seed=0, **kw):
+        home_calls.append(np.array(start, float))
+        raise PlanningError("timeout", "forced by the test")
+
+    out = tmp_path_factory.mktemp("faults")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(planner, "plan_home", failing_home)
+        res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
+    js, md = write_summary(res, {o["object_id"]: o for o in filt.objects})
+    return dict(res=res, target=target, twin=twin, target2=target2, home_calls=home_calls,
+                doc=json.loads(js.read_text()), md=md.read_text())
+
+
+def test_a_guess_that_cannot_be_planned_is_recorded_counted_and_disambiguation_goes_on(faults):
+    req = faults["res"].requests[0]
+    twin, target = faults["twin"], faults["target"]
+    first = req.attempts[0]
+    assert first.object_id == twin and not first.correct and first.row == 0
+    assert first.plan_error.startswith("unreachable: ") and twin in first.plan_error
+    assert first.planner == "" and first.plan_npz == ""
+    assert (first.duration_s, first.ee_path_length_m, first.joint_path_length_rad) == (0.0, 0.0, 0.0)
+    # The attempt costs its planning time, and the participant answers after it.
+    assert first.planning_time_s == SMALL["planning_time_s"]
+    assert first.answer_t == pytest.approx(first.t + SMALL["planning_time_s"])
+    assert Path(first.preview_png).is_file() and Path(first.overview_png).is_file()
+    # Counted, excluded, and the filter goes on to the target.
+    assert req.n_wrong == 1 and len(req.attempts) == 2
+    second = req.attempts[1]
+    assert second.object_id == target and second.correct and not second.plan_error
+    assert second.t >= first.answer_t and Path(second.plan_npz).is_file()
+    assert req.outcome == "handed_over" and req.execution["success"]
+
+
+def test_a_failed_way_home_is_reported_and_the_session_goes_on(faults):
+    req, req2 = faults["res"].requests
+    assert req.return_home == {"error": "timeout: forced by the test"}
+    # plan_home was asked once, from where the handover left the arm (not from home).
+    (start,) = faults["home_calls"]
+    assert np.abs(start - panda.HOME).max() > 0.1
+    assert req2.attempts, "the next request still runs"
+
+
+def test_a_right_guess_that_cannot_be_planned_is_pick_failed(faults):
+    req2 = faults["res"].requests[1]
+    (a,) = req2.attempts
+    assert a.object_id == faults["target2"] and a.correct and a.plan_error.startswith("unreachable: ")
+    assert req2.outcome == "pick_failed"
+    assert req2.execution is None and req2.return_home is None and req2.clip == ""
+    assert req2.robot_time_s == pytest.approx(SMALL["planning_time_s"])
+
+
+def test_the_summary_says_what_went_wrong(faults):
+    doc, md = faults["doc"], faults["md"]
+    r1, r2 = doc["requests"]
+    assert r1["outcome"] == "handed_over" and r2["outcome"] == "pick_failed"
+    assert r1["attempts"][0]["plan_error"].startswith("unreachable: ") and r1["attempts"][0]["plan_npz"] == ""
+    assert r1["n_attempts"] == 2 and r1["n_wrong"] == 1
+    assert r1["return_home"] == {"error": "timeout: forced by the test"}
+    assert r2["attempts"][0]["plan_error"].startswith("unreachable: ") and r2["execution"] is None
+    assert doc["totals"]["outcomes"] == {"handed_over": 1, "pick_failed": 1}
+    assert doc["totals"]["n_attempts"] == 3 and doc["totals"]["n_wrong"] == 1
+    # The Markdown says it in words: the failed plans, why the pick failed, the way home.
+    lines = md.splitlines()
+    rows = [ln for ln in lines if ln.startswith("| 1 |")]
+    assert len(rows) == 2 and all("[unreachable: " in ln for ln in rows)
+    outcome = [ln for ln in lines if ln.startswith("outcome: ")]
+    assert len(outcome) == 2
+    assert "return home failed (timeout: forced by the test)" in outcome[0]
+    assert "outcome: pick_failed" in outcome[1] and "no plan for the right guess (unreachable: " in outcome[1]
 
 
 def _batch(t, disc, target=0) -> ReplayBatch:
