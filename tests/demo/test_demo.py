@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -25,13 +26,14 @@ from demo.loop.session_report import SUMMARY_JSON, write_summary
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
 from fusion.config import FilterConfig
-from fusion.data.dataset import Dataset, Table
 from fusion.data.head_pose import head_pose_from_row
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import ReplayBatch, replay
 from planner import PlanningError, panda
 from planner import preview as pv
+from tests.demo.scene_edits import moved_out_of_reach
 from tests.planner.preview.pixels import threshold_marks
+from tests.planner.preview.saved_marks import assert_marks_guess_and_target
 
 NUDGE = 40.0  # log-likelihood added for the twin: belief ~1 after one row
 ATTEMPT_KEYS = {"object_id", "t", "belief", "voluntary", "correct", "planning_time_s", "duration_s",
@@ -41,7 +43,7 @@ SMALL = dict(size=(240, 180), clip_frames=3, planning_time_s=0.05)  # fast, and 
 
 class Nudge:
     """A stand-in temporal scorer: adds NUDGE for object slots at given rows of the
-    requests it sees ({request index in order seen: {row index: slot}}); records
+    requests it sees ({request index in order seen: {row index: [slots]}}); records
     resolve() calls."""
 
     def __init__(self, n: int, at: dict[int, dict[int, int]]):
@@ -55,9 +57,7 @@ class Nudge:
 
     def observe(self, t, row, points):
         ll = np.zeros(self.n)
-        slot = self.at.get(self.seen, {}).get(self._row)
-        if slot is not None:
-            ll[slot] = NUDGE
+        ll[self.at.get(self.seen, {}).get(self._row, [])] = NUDGE
         self._row += 1
         return ll
 
@@ -79,11 +79,17 @@ def small():
     return ds
 
 
+def _session_nudges(twin: str, target: str) -> dict[int, list[str]]:
+    """Rows of the first request nudged, and for which objects: the twin at row 0 (the
+    first guess, wrong) and again at row 1, with the target, while the robot is still
+    busy with the first preview.  Only the twin's exclusion lets the target win then."""
+    return {0: [twin], 1: [twin, target]}
+
+
 @pytest.fixture(scope="module")
 def session(small, tmp_path_factory):
-    """The participant's two requests.  In the first, the twin is nudged at row 0
-    (first guess wrong) and the target at row 1, while the robot is still busy
-    with the first preview: the second, right guess must wait for the answer."""
+    """The participant's two requests, the first nudged as :func:`_session_nudges`
+    says: the second, right guess must wait for the answer to the first."""
     ds = small
     pid = ds.participants[0]
     filt = fit_filter(ds, pid, "bf")
@@ -92,7 +98,8 @@ def session(small, tmp_path_factory):
     target = str(ds.request_rows(k0)["target_id"][0])
     twin = _twin(objs, target)
     ids = [o["object_id"] for o in objs]
-    filt.temporal = Nudge(len(objs), {0: {0: ids.index(twin), 1: ids.index(target)}})
+    nudges = {row: [ids.index(o) for o in oids] for row, oids in _session_nudges(twin, target).items()}
+    filt.temporal = Nudge(len(objs), {0: nudges})
     out = tmp_path_factory.mktemp("demo")
     res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
     return ds, pid, filt, res, target, twin
@@ -164,30 +171,30 @@ def test_summary_counts_and_shape_match_the_attempts(session, tmp_path):
     assert text.count("_first_person.png)") == n_att
 
 
-def test_preview_marks_the_guess_not_the_target(session):
-    """The white guess marker of the first (wrong) preview sits at the twin: the
-    image differs from one rendered without a guess near the twin, not near the target."""
+def test_saved_previews_mark_the_guess_white_and_the_target_orange(session):
+    """The files the session wrote for its first (wrong) attempt: the white cylinder over
+    the guessed twin, the orange ring around the target, in both views."""
     from planner import World
 
     ds, pid, filt, res, target, twin = session
     a = res.requests[0].attempts[0]
+    assert a.object_id == twin != target
     row = ds.request_rows(int(ds.requests.of_participant(pid)[0])).row(a.row)
     head = head_pose_from_row(row)
-    saved = pv.load_png(a.preview_png)
+    saved = np.load(a.plan_npz)
+    plan = SimpleNamespace(waypoints=saved["waypoints"], times=saved["times"], ee_path=saved["ee_path"])
+    checked = []
     with World(filt.objects) as world, pv.PreviewStage(world) as stage:
-        kw = dict(target_id=target, plan=None, head_pose=head, size=SMALL["size"], show_overlays=False)
-        with_guess = pv.render_preview(stage, guess_id=twin, **kw).astype(int)
-        without = pv.render_preview(stage, guess_id=None, **kw).astype(int)
-        cam = pv.make_camera("first_person", head_pose=head, size=SMALL["size"])
-        uv = pv.project(cam, np.array([world.object_pose(o)[0] for o in (twin, target)]))
-    assert saved.shape == (SMALL["size"][1], SMALL["size"][0], 3) and saved.std() > 5
-    diff = np.abs(with_guess - without).sum(axis=2)
-
-    def near(u, v, r=8):
-        h, w = diff.shape
-        return diff[max(0, int(v) - r):min(h, int(v) + r), max(0, int(u) - r):min(w, int(u) + r)].mean()
-
-    assert near(*uv[0]) > 10 * max(near(*uv[1]), 1.0)
+        for camera, png in (("first_person", a.preview_png), ("overview", a.overview_png)):
+            img = pv.load_png(png)
+            assert img.shape == (SMALL["size"][1], SMALL["size"][0], 3)
+            # The same preview without the guess: what the white cylinder whitened.
+            without = pv.render_preview(stage, guess_id=None, target_id=target, plan=plan, beliefs=a.beliefs,
+                                        speech_text=str(row.get("speech_text") or ""), head_pose=head,
+                                        camera=camera, size=SMALL["size"], threshold=filt.config.threshold)
+            cam = pv.make_camera(camera, head_pose=head, size=SMALL["size"])
+            checked.append(assert_marks_guess_and_target(img, without, cam, world, twin, target))
+    assert len(checked) == 2
 
 
 def test_session_decisions_equal_the_evaluation_replay_with_the_same_busy_times(session):
@@ -197,8 +204,8 @@ def test_session_decisions_equal_the_evaluation_replay_with_the_same_busy_times(
     part = prepare_participant(ds, pid)
     batch = filt.model.batch([part])
     extra = np.zeros_like(batch.disc)
-    extra[part.offsets[0], list(part.object_ids).index(twin)] = NUDGE
-    extra[part.offsets[0] + 1, list(part.object_ids).index(target)] = NUDGE
+    for row, oids in _session_nudges(twin, target).items():
+        extra[part.offsets[0] + row, [list(part.object_ids).index(o) for o in oids]] = NUDGE
     batch = batch.with_disc(extra)
     busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
     out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, part.object_ids[s])])
@@ -226,19 +233,6 @@ def test_demo_plans_cost_what_the_evaluation_cost_model_says(session):
 
 
 # -- the fault paths: a guess the robot cannot plan, a right guess it cannot pick, a failed way home
-OUT_OF_REACH_X = -0.47  # the participant's edge of the table: 0.95 m from the robot's base
-
-
-def _moved_out_of_reach(ds, pid, object_ids):
-    """The dataset with the scene edited: ``object_ids`` of ``pid`` stand at the
-    participant's edge of the table, beyond the arm's reach."""
-    cols = {k: v.copy() for k, v in ds.objects.columns.items()}
-    for oid in object_ids:
-        (i,) = np.flatnonzero((cols["participant_id"] == pid) & (cols["object_id"] == oid))
-        cols["x"][i] = OUT_OF_REACH_X
-    return Dataset(dict(ds.meta), Table(cols), ds.datapoints, ds.calibration, ds.source)
-
-
 @pytest.fixture(scope="module")
 def faults(small, tmp_path_factory):
     """The participant's two requests with the scene edited.  Request 1: its twin (the
@@ -252,10 +246,10 @@ def faults(small, tmp_path_factory):
     twin = _twin([objects.row(i) for i in range(len(objects))], target)
     target2 = str(small.request_rows(k1)["target_id"][0])
     assert target2 not in (target, twin), "the second request needs a target of its own"
-    ds = _moved_out_of_reach(small, pid, (twin, target2))
+    ds = moved_out_of_reach(small, pid, (twin, target2))
     filt = fit_filter(ds, pid, "bf")
     ids = [o["object_id"] for o in filt.objects]
-    filt.temporal = Nudge(len(ids), {0: {0: ids.index(twin), 1: ids.index(target)}, 1: {0: ids.index(target2)}})
+    filt.temporal = Nudge(len(ids), {0: {0: [ids.index(twin)], 1: [ids.index(target)]}, 1: {0: [ids.index(target2)]}})
     home_calls = []
 
     def failing_home(world, start, seed=0, **kw):

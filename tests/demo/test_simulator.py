@@ -153,6 +153,7 @@ def test_intended_events_are_on_the_target_in_the_signals():
 
 def test_intended_events_follow_the_person_lags(event_run):
     _, truth = event_run
+    lags = means = 0
     for p in truth["participants"].values():
         for req in p["requests"]:
             for inst in req["patterns"]:
@@ -160,6 +161,7 @@ def test_intended_events_follow_the_person_lags(event_run):
                     ev = req["events"][inst["head_event"]]
                     assert ev["intended"] and inst["head_event"] in range(len(req["events"]))
                     assert inst["head_lag"] == pytest.approx(inst["speech_time"] - ev["onset"], abs=1e-3)
+                    lags += 1
     # planned lags scatter around the person's lag by the per-event jitter
     for p in truth["participants"].values():
         for key, pattern in (("P1_head", "P1"), ("P3_head", "P3")):
@@ -167,6 +169,9 @@ def test_intended_events_follow_the_person_lags(event_run):
                        if i["pattern"] == pattern and "head_lag_planned" in i]
             if len(planned) >= 4:
                 assert abs(np.mean(planned) - p["lags"][key]) < 4 * 0.15 / np.sqrt(len(planned)) + 0.06
+                means += 1
+    # The guards leave enough cases (seeded: 40 lags, 3 person means) for this to mean something.
+    assert lags >= 30 and means >= 3, (lags, means)
 
 
 def _lag_stats(truth, pattern="P1"):

@@ -14,9 +14,10 @@ from scipy import stats
 from sklearn.exceptions import ConvergenceWarning
 
 from demo.cli import main
-from fusion.config import MODELS
+from fusion.config import MODELS, FilterConfig
+from fusion.data.dataset import Dataset, Table
 from fusion.data.io import read_dataset
-from fusion.evaluation.folds import prepare
+from fusion.evaluation.folds import fold_batches, prepare
 from fusion.evaluation.metrics import (
     PROTOCOLS,
     evaluate_results,
@@ -279,15 +280,68 @@ def test_fold_warnings_reach_the_caller_from_workers(prepared):
         "hello from fold 0 [fold(s) holding out p01]", "hello from fold 1 [fold(s) holding out p02]"]
 
 
+def _after_first_wrong_voluntary(log):
+    """Per request with a wrong voluntary guess: the indices of the attempts after the first one."""
+    out = []
+    for r in np.unique(log["request"]):
+        sel = np.flatnonzero(log["request"] == r)
+        wrong_vol = np.flatnonzero(log["voluntary"][sel] & ~log["correct"][sel])
+        if wrong_vol.size:
+            out.append(sel[wrong_vol[0] + 1:])
+    return out
+
+
 def test_busy_time_hook_blocks_voluntary_decisions(prepared):
     res = run_folds(prepared, ("bf",), thresholds=[0.5], busy_time_for=_never_free_again, progress=False)
+    free = run_folds(prepared, ("bf",), thresholds=[0.5], progress=False)
+    checked = 0
     for per in res.values():
         log = per["bf"][0.5].attempts
-        for r in np.unique(log["request"]):
-            sel = np.flatnonzero(log["request"] == r)
-            wrong_vol = np.flatnonzero(log["voluntary"][sel] & ~log["correct"][sel])
-            if wrong_vol.size:  # the robot is busy for ever: only the final forced guess may follow
-                assert not log["voluntary"][sel[wrong_vol[0] + 1:]].any()
+        for after in _after_first_wrong_voluntary(log):
+            # The robot is busy for ever: only the final forced guess may follow.
+            assert len(after) <= 1 and not log["voluntary"][after].any()
+            checked += 1
+    # Enough cases, and without the hook a voluntary guess does follow a wrong one in some.
+    unblocked = sum(per["bf"][0.5].attempts["voluntary"][after].any() for per in free.values()
+                    for after in _after_first_wrong_voluntary(per["bf"][0.5].attempts))
+    assert checked >= 3 and unblocked >= 1, (checked, unblocked)
+
+
+def _perturbed_last_request(dataset, pid):
+    """The dataset with participant ``pid``'s last request changed (head turned, time stretched)."""
+    cols = {k: v.copy() for k, v in dataset.datapoints.columns.items()}
+    mine = cols["participant_id"] == pid
+    sel = mine & (cols["request_id"] == cols["request_id"][mine].max())
+    cols["head_yaw"][sel] += 0.3
+    cols["t"][sel] *= 1.5
+    return Dataset(dict(dataset.meta), dataset.objects, Table(cols), dataset.calibration, dataset.source)
+
+
+def test_no_fold_learns_from_the_participant_it_holds_out(folder):
+    """Leave-one-participant-out: changing participant k's rows changes what every other
+    fold learns (its batch of evidence differs), but not what fold k learns: k's
+    requests before the changed one get exactly the same evidence."""
+    dataset = read_dataset(folder)
+    base = prepare(dataset)
+    pids = dataset.participants
+    compared = 0
+    with quiet_priors():
+        batches = [fold_batches(base, j, MODELS, FilterConfig()) for j in range(len(pids))]
+        for k, pid in enumerate(pids):
+            changed = prepare(_perturbed_last_request(dataset, pid))
+            for j in range(len(pids)):
+                other = fold_batches(changed, j, MODELS, FilterConfig())
+                for m in MODELS:
+                    a, b = batches[j][m], other[m]
+                    if j == k:
+                        n = a.offsets[-2]  # rows of k's requests before the last
+                        assert n > 0
+                        np.testing.assert_array_equal(a.cont[:n], b.cont[:n], err_msg=f"fold {k} {m}")
+                        np.testing.assert_array_equal(a.disc[:n], b.disc[:n], err_msg=f"fold {k} {m}")
+                    else:
+                        assert not (np.array_equal(a.cont, b.cont) and np.array_equal(a.disc, b.disc)), (k, j, m)
+                    compared += 1
+    assert compared == len(pids) ** 2 * len(MODELS) and len(pids) >= 3
 
 
 def test_runner_rejects_bad_arguments(prepared):

@@ -255,7 +255,14 @@ def test_decreasing_t(ds):
 
 
 def test_equal_t_is_fine(ds):
-    read_dataset(ds)  # alice's request 1 has two rows at t = 1.2
+    dataset, found = inspect_dataset(ds)
+    assert found == [] and dataset is not None
+    # alice's request 1 has two rows at t = 1.2: both are read, in file order.
+    (k,) = [k for k in dataset.requests.of_participant("alice") if dataset.requests.request_id[k] == 1]
+    rows = dataset.request_rows(int(k))
+    same = rows["t"] == 1.2
+    assert same.sum() == 2 and list(rows["speech_text"][same]) == ["blue", "blue cylinder"]
+    assert read_dataset(ds).datapoints.equals(dataset.datapoints)
 
 
 def test_target_not_in_scene(ds):
