@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import math
 import os
 import time
 
@@ -27,11 +26,7 @@ import numpy as np
 
 from demo.participants.scene import make_scene
 from planner import PlanConfig, PlanningError, World, execute, plan_pick
-from planner.grasp import GraspConfig
-from tests.planner.tight_scenes import tight_scene
-
-# The grasps before yaw sampling and fitted openings (same planner otherwise).
-PREVIOUS_GRASPS = GraspConfig(round_yaw_step=math.pi / 2, both_axes=False, finger_margins=(None,))
+from tests.planner.tight_scenes import PREVIOUS_GRASPS, tight_scene
 
 
 def simulator_scenes(n: int):

@@ -28,11 +28,14 @@ from planner.grasp import (
     top_down_grasps,
 )
 from robot_assets import catalog
-from tests.planner.tight_scenes import MIN_CENTRE_DISTANCE, FingerOracle, nearest_neighbour_distance, tight_scene
+from tests.planner.tight_scenes import (
+    MIN_CENTRE_DISTANCE,
+    PREVIOUS_GRASPS,
+    FingerOracle,
+    nearest_neighbour_distance,
+    tight_scene,
+)
 
-# The planner's grasps before this change: fingers fully open, a box only across
-# its width, a round brick at quarter turns from the arm's natural yaw.
-PREVIOUS_GRASPS = GraspConfig(round_yaw_step=math.pi / 2, both_axes=False, finger_margins=(None,))
 TIGHT_SEEDS = range(6)
 
 

@@ -12,12 +12,17 @@ import pybullet as p
 import pybullet_data
 
 from demo.participants.scene import footprint, separated
+from planner.grasp import GraspConfig
 from robot_assets import block_path, catalog
 
 MIN_CENTRE_DISTANCE = 0.05  # m, centre to centre: the tightest the planner is asked to handle
 MAX_CENTRE_DISTANCE = 0.075
 MIN_GAP = 0.002  # footprints never touch (a resting contact would move the blocks in physics)
 TRIES = 400
+# The planner's grasps before yaw sampling and fitted openings (the baseline of the
+# benchmark and the tests): fingers fully open, a box only across its width, a round
+# brick at quarter turns from the arm's natural yaw.
+PREVIOUS_GRASPS = GraspConfig(round_yaw_step=math.pi / 2, both_axes=False, finger_margins=(None,))
 
 
 def _fits(x, y, yaw, shape, size, placed) -> bool:

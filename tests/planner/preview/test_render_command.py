@@ -9,8 +9,8 @@ from demo.cli import main
 from demo.cli import render as render_cli
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
-from fusion.data.io import read_dataset, write_dataset
 from fusion.data.head_pose import head_pose_from_row
+from fusion.data.io import read_dataset, write_dataset
 from planner import World, plan_pick
 from planner import preview as pv
 from tests.demo.scene_edits import moved_out_of_reach
