@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from demo.cli.args import read_dataset_arg
+from fusion.data import atomic
 from fusion.evaluation.report import is_finite, nan_to_none
 from fusion.filter.calibration import INPUTS, MODALITIES, CalibrationConfig, loo_report
 
@@ -102,6 +103,5 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         doc = {"dataset": str(args.dataset), "config": asdict(config), "participants": per,
                "summary": summary, "fallbacks": fallbacks}
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(nan_to_none(doc), indent=2) + "\n")
+        atomic.write_text(args.json, json.dumps(nan_to_none(doc), indent=2) + "\n")
     return 0

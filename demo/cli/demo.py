@@ -82,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(summary.request_text(req, objects) + f"  ({req.wall_s:.1f} s)\n\n")
         sys.stdout.flush()
 
+    summary.remove_summary(args.out)  # until this session's summary is written, there is none
     session = run_session(dataset, pid, filt, args.out, requests=args.requests, config=scfg, model=args.model,
                           on_request=show)
     session.meta.update(dataset=str(folder), seed=args.seed, total_wall_s=time.perf_counter() - t0)

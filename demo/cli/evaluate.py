@@ -14,6 +14,7 @@ from pathlib import Path
 from demo.cli.args import jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
 from demo.loop.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
 from fusion.config import MODELS, FilterConfig
+from fusion.data import atomic
 from fusion.evaluation.folds import prepare
 from fusion.evaluation.metrics import evaluate_results
 from fusion.evaluation.report import json_text, markdown_report, text_report
@@ -135,7 +136,6 @@ def _run(args: argparse.Namespace) -> int:
         ev.extra["robot"] = rob
     for path, text in ((args.markdown, markdown_report), (args.json, json_text)):
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text(ev), encoding="utf-8")
+            atomic.write_text(path, text(ev))  # a reader finds the whole file or the old one
             print(f"wrote {path}")
     return 0

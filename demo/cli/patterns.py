@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from demo.cli.args import read_dataset_arg
+from fusion.data import atomic
 from fusion.evaluation.folds import prepare
 from fusion.temporal.features import recognition_delay
 from fusion.temporal.patterns import describe_patterns, person_report, plot_timeline, population_priors
@@ -76,6 +77,6 @@ def run(args) -> int:
         shifts = np.array([row["shift_s"] for row in rows])
         print(f"  mean |shift| {np.nanmean(np.abs(shifts)):.2f} s over {len(rows)} person-patterns")
     if args.json_out:
-        Path(args.json_out).write_text(json.dumps(doc, indent=2))
+        atomic.write_text(args.json_out, json.dumps(doc, indent=2))
         print(f"JSON: {args.json_out}")
     return 0

@@ -24,7 +24,8 @@ def sampling_arg(value: str):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("out", metavar="OUT", help="dataset folder to write (created if needed)")
+    parser.add_argument("out", metavar="OUT", help="dataset folder to write (created; an existing dataset folder "
+                                                   "there is replaced whole, any other non-empty folder refused)")
     parser.add_argument("--participants", type=int, default=30, help="number of participants (default 30)")
     parser.add_argument("--requests", type=int, default=20, help="requests per participant (default 20)")
     parser.add_argument("--seed", type=seed_arg, default=0, help="random seed (default 0); same seed, same bytes")
@@ -49,7 +50,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"mrfetch simulate: error: {exc}", file=sys.stderr)
         return 2
     start = time.perf_counter()
-    folder = simulate_to(args.out, cfg, args.seed, compress=args.compress)
+    try:  # all or nothing: killed midway, OUT is left absent, as it was, or complete
+        folder = simulate_to(args.out, cfg, args.seed, compress=args.compress)
+    except ValueError as exc:  # e.g. OUT holds files that are not a dataset
+        print(f"mrfetch simulate: error: {exc}", file=sys.stderr)
+        return 2
     print(f"wrote {folder} ({cfg.participants} participants x {cfg.requests} requests, sampling "
           f"{cfg.sampling}, seed {args.seed}) in {time.perf_counter() - start:.1f} s")
     return 0

@@ -34,6 +34,7 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from fusion.config import MODELS, FilterConfig, check_models
+from fusion.data import atomic
 from fusion.evaluation.metrics import mean_se
 from fusion.evaluation.report import is_finite, plus_minus
 from fusion.evaluation.runner import by_threshold, run_folds
@@ -346,7 +347,7 @@ def plot_robot_costs(result: dict, path) -> Path:
     fig.suptitle(f"what guesses cost the robot ({result['n_participants']} participants)", fontsize=11)
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic.replacing(path) as tmp:  # a reader finds the whole PNG or the old one
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path

@@ -26,7 +26,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import pickle
 import time
 import warnings
@@ -39,6 +38,7 @@ import numpy as np
 import fusion
 from demo.default_data import cache_dir
 from fusion.config import FilterConfig, check_models
+from fusion.data import atomic
 from fusion.data.head_pose import head_pose_from_row
 from fusion.data.schema import row_flag
 from fusion.filter.belief_filter import BeliefFilter
@@ -306,11 +306,10 @@ def _load(path: Path | None):
 def _store(path: Path | None, fitted) -> None:
     if path is None:
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    with tmp.open("wb") as fh:
-        pickle.dump(fitted, fh, protocol=pickle.HIGHEST_PROTOCOL)
-    os.replace(tmp, path)  # atomic: a reader never sees half a file
+    atomic.remove_temporaries(path)  # what a writer killed mid-write left
+    # Written beside, then renamed: a reader never sees half a file.  Two processes
+    # storing the same model write the same bytes; the last rename wins.
+    atomic.write_bytes(path, pickle.dumps(fitted, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 def _objects(dataset, pid: str) -> list[dict]:
@@ -386,7 +385,8 @@ class _Robot:
                                                     pv.render_preview(self.stage, camera="overview", **common)))
         if plan is not None:
             npz = self.out / f"{stem}_plan.npz"
-            np.savez_compressed(npz, waypoints=plan.waypoints, times=plan.times, ee_path=plan.ee_path)
+            with atomic.replacing(npz) as tmp:
+                np.savez_compressed(tmp, waypoints=plan.waypoints, times=plan.times, ee_path=plan.ee_path)
             files["plan_npz"] = str(npz)
         return plan, cost, files
 

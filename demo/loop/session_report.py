@@ -19,6 +19,7 @@ import os
 from pathlib import Path
 
 from demo.loop.session import RequestResult, SessionResult
+from fusion.data import atomic
 from fusion.evaluation.report import nan_to_none
 
 SUMMARY_JSON = "summary.json"
@@ -134,13 +135,19 @@ def markdown(session: SessionResult, objects: dict | None = None) -> str:
     return "\n".join(lines)
 
 
+def remove_summary(out) -> None:
+    """Removes the summary files of an earlier session in ``out``: while a new session
+    runs (or after it was interrupted) they would describe previews that are gone."""
+    for name in (SUMMARY_JSON, SUMMARY_MD):
+        (Path(out) / name).unlink(missing_ok=True)
+
+
 def write_summary(session: SessionResult, objects: dict | None = None) -> tuple[Path, Path]:
-    """Writes summary.json and summary.md into the session folder; returns their paths.
-    ``session.meta`` goes into the JSON's "session" object."""
+    """Writes summary.json and summary.md into the session folder, each atomically
+    (beside, then renamed: a reader finds the whole file or none); returns their
+    paths.  ``session.meta`` goes into the JSON's "session" object."""
     out = Path(session.out)
-    out.mkdir(parents=True, exist_ok=True)
-    js = out / SUMMARY_JSON
-    js.write_text(json.dumps(nan_to_none(to_dict(session)), indent=2, default=_json_default) + "\n", encoding="utf-8")
-    md = out / SUMMARY_MD
-    md.write_text(markdown(session, objects) + "\n", encoding="utf-8")
+    js = atomic.write_text(out / SUMMARY_JSON,
+                           json.dumps(nan_to_none(to_dict(session)), indent=2, default=_json_default) + "\n")
+    md = atomic.write_text(out / SUMMARY_MD, markdown(session, objects) + "\n")
     return js, md

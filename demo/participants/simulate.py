@@ -170,12 +170,10 @@ def truth_json(truth: dict) -> str:
 def simulate_to(folder, config: SimulationConfig | None = None, seed: int = 0, *,
                 compress: bool = False) -> Path:
     """Simulate and write the dataset folder with ``truth.json`` beside the
-    CSV files (readers ignore it).  Returns the folder."""
+    CSV files (readers ignore it), all or nothing (see :func:`write_dataset`).
+    Returns the folder."""
     dataset, truth = simulate(config, seed)
-    folder = Path(folder)
-    write_dataset(dataset, folder, compress=compress)
-    (folder / TRUTH_FILE).write_text(truth_json(truth), encoding="utf-8")
-    return folder
+    return write_dataset(dataset, folder, compress=compress, extra={TRUTH_FILE: truth_json(truth)})
 
 
 def read_truth(folder) -> dict:

@@ -2,18 +2,22 @@
 
 Writing is deterministic: the same Dataset gives the same bytes (columns in
 schema order, floats in shortest round-trip form, gzip with mtime 0 and no
-file name in the header).  Each file is written beside its final name and then
-renamed, so a reader never sees half a file.
+file name in the header).  The folder is built as a temporary sibling and
+renamed into place when complete (:mod:`fusion.data.atomic`), so a reader, or
+the next run after a killed one, finds no folder, the old one or the whole new
+one, never half a dataset.
 """
 from __future__ import annotations
 
 import gzip
 import json
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from fusion.data import schema
+from fusion.data.atomic import remove_temporaries, replacing_folder
 from fusion.data.dataset import Dataset, Table
 from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA
 
@@ -69,8 +73,7 @@ def _csv_bytes_chunks(table: Table, name: str):
 
 
 def _write_csv(table: Table, name: str, path: Path) -> None:
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "wb") as raw:
+    with open(path, "wb") as raw:
         if path.name.endswith(".gz"):
             with gzip.GzipFile(filename="", mode="wb", fileobj=raw, mtime=0, compresslevel=GZIP_LEVEL) as gz:
                 for chunk in _csv_bytes_chunks(table, name):
@@ -78,16 +81,34 @@ def _write_csv(table: Table, name: str, path: Path) -> None:
         else:
             for chunk in _csv_bytes_chunks(table, name):
                 raw.write(chunk)
-    tmp.replace(path)
 
 
-def write_dataset(dataset: Dataset, folder, *, compress: bool | set[str] = False) -> Path:
-    """Write ``dataset`` as a ``mrfetch-dataset/1`` folder (created if needed)
-    and return its path.  ``compress``: True gzips every CSV, or a set of file
-    names (``{"datapoints"}``) to gzip only those.  A stale sibling (``NAME.csv``
-    when writing ``NAME.csv.gz`` and vice versa, or a calibration file when the
-    dataset has none) is removed so the folder holds exactly this dataset.
-    The content is not validated: use :func:`read_dataset` to check it."""
+def _check_replaceable(folder: Path) -> None:
+    """``folder`` may be replaced by a dataset: absent, empty, or a dataset folder."""
+    if not folder.exists():
+        return
+    if not folder.is_dir():
+        raise ValueError(f"cannot write a dataset to {folder}: it is a file; choose a folder path")
+    if (folder / "meta.json").is_file() or not any(folder.iterdir()):
+        return
+    raise ValueError(f"cannot write a dataset to {folder}: it holds files but no meta.json, so it is not a "
+                     "dataset folder this writer may replace; choose a new or empty folder")
+
+
+def write_dataset(dataset: Dataset, folder, *, compress: bool | set[str] = False,
+                  extra: Mapping[str, str] | None = None) -> Path:
+    """Write ``dataset`` as a ``mrfetch-dataset/1`` folder and return its path.
+    ``compress``: True gzips every CSV, or a set of file names (``{"datapoints"}``)
+    to gzip only those.  ``extra``: more text files to put in the folder (name ->
+    text, e.g. the simulator's truth.json), written with the dataset.
+
+    All or nothing: the files are written into a temporary sibling folder that is
+    renamed to ``folder`` when complete.  An existing ``folder`` must be empty or a
+    dataset folder (it holds a meta.json); it is replaced whole, its other files
+    included, so it holds exactly this dataset.  Anything else is refused with a
+    ValueError before writing.  Temporaries of ``folder`` left by a writer that was
+    killed are removed.  The content is not validated: use :func:`read_dataset`
+    to check it."""
     folder = Path(folder)
     if compress is True:
         packed = set(schema.FILES)
@@ -102,20 +123,19 @@ def write_dataset(dataset: Dataset, folder, *, compress: bool | set[str] = False
     if meta.get("schema", SCHEMA) != SCHEMA:
         raise ValueError(f"dataset meta names schema {meta['schema']!r}; this writer writes {SCHEMA!r}")
     meta = {"schema": SCHEMA, **meta}
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "meta.json"
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
-    tmp.replace(path)  # as every file here: a reader never sees half of it
+    extra = dict(extra or {})
+    taken = {"meta.json"} | {f"{n}.csv{gz}" for n in schema.FILES for gz in ("", ".gz")}
+    clash = sorted(set(extra) & taken)
+    if clash or any(Path(n).name != n or n.startswith(".") for n in extra):
+        raise ValueError(f"extra file names must be plain names other than the dataset's files, got {sorted(extra)}")
+    _check_replaceable(folder)
+    remove_temporaries(folder)
     tables = {"objects": dataset.objects, "datapoints": dataset.datapoints, "calibration": dataset.calibration}
-    for name, table in tables.items():
-        plain, gz = folder / f"{name}.csv", folder / f"{name}.csv.gz"
-        target, stale = (gz, plain) if name in packed else (plain, gz)
-        if stale.exists():
-            stale.unlink()
-        if table is None:
-            if target.exists():
-                target.unlink()
-            continue
-        _write_csv(table, name, target)
+    with replacing_folder(folder) as tmp:
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
+        for name, table in tables.items():
+            if table is not None:
+                _write_csv(table, name, tmp / (f"{name}.csv.gz" if name in packed else f"{name}.csv"))
+        for name, text in extra.items():
+            (tmp / name).write_text(text, encoding="utf-8")
     return folder

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fusion.data import atomic
 from fusion.evaluation.metrics import PROTOCOLS, evaluate_results
 from fusion.evaluation.report import MODEL_NAMES
 from fusion.evaluation.runner import FoldResults, by_threshold
@@ -82,4 +83,5 @@ def plot_sweep(table: dict, path, mark: float | None = None, title: str = "") ->
     axes[0].legend(loc="best")
     fig.suptitle(title or f"threshold sweep {ths[0]:g}..{ths[-1]:g}" + (f" (circled: {mark:g})" if mark else ""))
     fig.tight_layout()
-    fig.savefig(path, format="png")
+    with atomic.replacing(path) as tmp:  # a reader finds the whole PNG or the old one
+        fig.savefig(tmp, format="png")

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fusion.config import FilterConfig
+from fusion.data import atomic
 from fusion.temporal.features import EVENT_TYPES, TIMING_MODALITIES, speech_events
 from fusion.temporal.tp_model import TPModel
 
@@ -210,6 +211,7 @@ def plot_timeline(part, feat, r: int, tp: TPModel, delay: float, path, patterns=
     ax.set_title(f"participant {part.participant_id}, request {part.request_ids[r]}: black = on the target, "
                  "white = elsewhere, grey = expected pattern timing", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic.replacing(path) as tmp:  # a reader finds the whole PNG or the old one
+        fig.savefig(tmp)
     plt.close(fig)
     return path

@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from fusion.config import DEFAULT_THRESHOLD
+from fusion.data import atomic
 from planner.preview.camera import DEFAULT_SIZE, make_camera
 from planner.preview.compose import compose, scene_image, virtual_layer
 from planner.preview.plan_sampling import configurations_at, plan_arrays, plan_ee_path
@@ -105,7 +106,7 @@ def write_clip(images: Sequence[np.ndarray], path, fps: float = DEFAULT_FPS) -> 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix.lower() != ".gif":
-        tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # OpenCV needs the suffix
+        tmp = atomic.temporary_sibling(path)  # it keeps the suffix, which OpenCV needs
         try:
             if _write_mp4(tmp, images, fps):
                 os.replace(tmp, path)
@@ -113,12 +114,8 @@ def write_clip(images: Sequence[np.ndarray], path, fps: float = DEFAULT_FPS) -> 
         finally:
             tmp.unlink(missing_ok=True)
         path = path.with_suffix(".gif")
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.gif")
-    try:
+    with atomic.replacing(path) as tmp:
         _write_gif(tmp, images, fps)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -1,11 +1,12 @@
 """PNG files of preview images (RGB in memory, written atomically)."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from fusion.data import atomic
 
 
 def save_png(path, image: np.ndarray) -> Path:
@@ -15,14 +16,9 @@ def save_png(path, image: np.ndarray) -> Path:
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"save_png: expected an (H, W, 3) uint8 RGB image, got {image.shape} {image.dtype}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")  # OpenCV picks the format by the suffix
-    try:
+    with atomic.replacing(path) as tmp:  # the temporary keeps the suffix: OpenCV picks the format by it
         if not cv2.imwrite(str(tmp), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
             raise OSError(f"save_png: could not write {path}")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -260,7 +260,8 @@ def test_default_dataset_is_cached_and_written_atomically(tmp_path, monkeypatch)
     monkeypatch.setattr(sim, "simulate_to", interrupted)
     with pytest.raises(KeyboardInterrupt):
         dd.default_dataset("60")
-    assert sorted(p.name for p in (tmp_path / "cache").iterdir()) == [first.name]  # nothing half-written
+    left = sorted(p.name for p in (tmp_path / "cache").iterdir() if not p.name.endswith(".lock"))
+    assert left == [first.name]  # nothing half-written (the lock files stay, see docs/reliability.md)
     with pytest.raises(ValueError, match="kind"):
         dd.default_dataset("fast")
 
