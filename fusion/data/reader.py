@@ -38,6 +38,8 @@ _FLOAT_RE = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)
 _INT_RE = re.compile(r"[+-]?[0-9]+", re.ASCII)
 _INT64_MAX = np.iinfo(np.int64).max
 _INT64_MIN = np.iinfo(np.int64).min
+_UNQUOTED = re.compile(r"[^,\r\n]*")
+_ALL_COLUMNS = frozenset(col for decl in COLUMNS.values() for col, _, _ in decl)
 
 
 def _show(value: str, limit: int = 40) -> str:
@@ -82,6 +84,89 @@ def _read_text(path: Path, problems: Problems) -> str | None:
     return text[1:] if text.startswith("\ufeff") else text  # tolerate a UTF-8 byte-order mark
 
 
+def _line_start(text: str, line: int) -> int:
+    """Offset in ``text`` where physical ``line`` (1-based; CR, LF or CRLF breaks) starts."""
+    if line <= 1:
+        return 0
+    for k, m in enumerate(re.finditer(r"\r\n|\r|\n", text), 2):
+        if k == line:
+            return m.end()
+    return len(text)
+
+
+def _long_field(text: str, limit: int) -> tuple[int, int | None]:
+    """Where the csv module's field limit was hit: the physical line the row starts on
+    and the 0-based index of the first field longer than ``limit`` (None if not found).
+    Only run after that error, so it may be slow."""
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    start = 1
+    try:
+        for _ in reader:
+            start = reader.line_num + 1
+    except csv.Error:
+        pass
+    pos, n, j = _line_start(text, start), len(text), 0
+    while pos < n:
+        if text[pos] == '"':  # quoted: runs to the next quote not doubled
+            end, length = pos + 1, 0
+            while True:
+                q = text.find('"', end)
+                if q < 0:
+                    length, end = length + n - end, n
+                    break
+                length += q - end
+                if text.startswith('""', q):
+                    length, end = length + 1, q + 2
+                    continue
+                end = q + 1
+                break
+        else:
+            end = _UNQUOTED.match(text, pos).end()
+            length = end - pos
+        if length > limit:
+            return start, j
+        if end < n and text[end] == ",":
+            pos, j = end + 1, j + 1
+        else:
+            break
+    return start, None
+
+
+def _csv_error(file: str, text: str, header: list[str] | None, line: int, err: csv.Error,
+               problems: Problems) -> None:
+    limit = csv.field_size_limit()
+    if "field larger than field limit" not in str(err):
+        problems.add(file, line, "-", f"malformed CSV: {err}")
+        return
+    start, j = _long_field(text, limit)
+    col = header[j] if header is not None and j is not None and j < len(header) else "-"
+    where = f"field {j + 1}" if j is not None else "a field"
+    problems.add(file, start, col if col in _ALL_COLUMNS else "-",
+                 f"{where} is longer than {limit} characters, the most a CSV field may hold here "
+                 "(a damaged file? a quote that never closes?)")
+
+
+def _nul_fields(flat: list, header: list[str], wanted: set[str], starts: np.ndarray, file: str,
+                problems: Problems) -> dict[str, np.ndarray]:
+    """Reports every field holding a NUL byte (text never does: a damaged or binary
+    file) and blanks it in ``flat`` to a harmless placeholder, so it is reported once.
+    Returns, per schema column, the mask of rows whose value was such a field."""
+    nfields, masks = len(header), {}
+    for j, name in enumerate(header):
+        hits = [i for i, v in enumerate(flat[j::nfields]) if "\x00" in v]
+        if not hits:
+            continue
+        col = name if name in wanted else "-"
+        for i in hits:
+            problems.add(file, starts[i], col, f"a NUL byte in field {j + 1} ({_show(flat[i * nfields + j])}); "
+                                               "a CSV file holds text: is it damaged or binary?")
+            flat[i * nfields + j] = "0"  # converts as every kind; the mask keeps it out of the checks
+        if col != "-":
+            masks[col] = np.zeros(len(starts), bool)
+            masks[col][hits] = True
+    return masks
+
+
 def _line_breaks(value: str) -> int:
     # Physical line breaks inside a (quoted) field, as io's universal newlines count them.
     return value.count("\n") + value.count("\r") - value.count("\r\n")
@@ -113,11 +198,17 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
         problems.add(file, 1, "-", "empty file (no header row)")
         return None
     except csv.Error as e:
-        problems.add(file, max(reader.line_num, 1), "-", f"malformed CSV: {e}")
+        _csv_error(file, text, None, max(reader.line_num, 1), e, problems)
         return None
     if not header:
         problems.add(file, 1, "-", "empty header row")
         return None
+    has_nul = "\x00" in text  # rare: then every field is searched for it
+    if has_nul:
+        for j, field in enumerate(header):
+            if "\x00" in field:
+                problems.add(file, 1, "-", f"a NUL byte in header field {j + 1} ({_show(field)}); a CSV file "
+                                           "holds text: is it damaged or binary?")
     decl = {col: (kind, required) for col, kind, required in COLUMNS[name]}
     position: dict[str, int] = {}
     for j, col in enumerate(header):
@@ -142,7 +233,7 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
             rows = list(islice(reader, CHUNK_ROWS))
         except csv.Error as e:
             # The rest of the file cannot be trusted: report, and skip the cross-row checks.
-            problems.add(file, reader.line_num, "-", f"malformed CSV: {e}")
+            _csv_error(file, text, header, reader.line_num, e, problems)
             return None
         if not rows:
             break
@@ -170,8 +261,11 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
         flat = list(chain.from_iterable(rows))  # then a column is a strided slice: cheaper than zip(*rows)
         del rows
         line_chunks.append(starts)
+        nul = _nul_fields(flat, header, set(decl), starts, file, problems) if has_nul else {}
         for col, j, kind in wanted:
             arr, bad = _convert(flat[j::nfields], kind, col in non_empty, starts, file, col, problems)
+            if col in nul:
+                bad |= nul[col]
             chunks[col].append(arr)
             bad_chunks[col].append(bad)
 
@@ -261,6 +355,16 @@ def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: 
                     arr[i] = float(v)
                 else:
                     problems.add(file, lines[i], col, f"expected a number, found {_show(v)}")
+                    bad[i] = True
+        # inf and overflow (1e999) are refused everywhere; NaN ("nan", or empty) is a
+        # missing value, refused where the column must not be empty
+        nonfinite = np.isinf(arr)
+        if non_empty:
+            nonfinite |= np.isnan(arr)
+        if nonfinite.any():
+            for i in np.flatnonzero(nonfinite & ~bad).tolist():
+                if values[i] != "":
+                    problems.add(file, lines[i], col, f"must be a finite number, found {_show(values[i])}")
                     bad[i] = True
         if non_empty and "" in values:
             for i in [i for i, v in enumerate(values) if v == ""]:

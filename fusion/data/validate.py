@@ -65,11 +65,8 @@ def check_datapoints(dp: ParsedTable, scene: dict[str, set[str]] | None, problem
     structure_ok = {"participant_id", "request_id"} <= dp.present and not (
         "participant_id" in dp.bad or "request_id" in dp.bad)
 
-    # t: finite, and non-decreasing inside a request
-    if "t" in dp.present:
-        t_ok = dp.ok("t")
-        for i in np.flatnonzero(t_ok & ~np.isfinite(t)).tolist():
-            problems.add(f, lines[i], "t", f"must be a finite number, found {t[i]!r}")
+    # t: non-decreasing inside a request (the reader refused a t that is not finite)
+    t_ok = dp.ok("t")
     participants = set(pid.tolist())
     if not structure_ok:
         return participants
@@ -165,8 +162,6 @@ def check_calibration(cal: ParsedTable, problems: Problems) -> None:
     if "t" in cal.present:
         t = cal.columns["t"]
         t_ok = cal.ok("t")
-        for i in np.flatnonzero(t_ok & ~np.isfinite(t)).tolist():
-            problems.add(f, lines[i], "t", f"must be a finite number, found {t[i]!r}")
         same = _prev_same(cal.columns["participant_id"], cal.columns["modality"], cal.columns["point_id"])
         fin = t_ok & np.isfinite(t)
         dec = np.zeros(len(t), bool)

@@ -6,6 +6,7 @@ in :func:`fusion.filter.replay.replay` gives the same beliefs (tested to 1e-9).
 """
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Mapping
 
@@ -17,7 +18,47 @@ from fusion.config import FilterConfig
 from fusion.filter.bf_model import BFModel, spatial_evidence
 from fusion.filter.replay import step as filter_step
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
-from fusion.data.schema import row_flag
+from fusion.data.schema import MISSING_BOOL, SENSOR_COLUMNS, row_flag, row_value
+
+_NUMBERS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "float")
+_FLAGS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "bool") + ("speaking",)
+_FLAG_VALUES = {0.0, 1.0, float(MISSING_BOOL)}
+_MAX = np.finfo(float).max
+
+
+def _field(row: Mapping, column: str) -> float:
+    try:
+        return row_value(row.get(column))
+    except ValueError:
+        raise ValueError(f"BeliefFilter.step: {column} must be a number or empty, found {row.get(column)!r}") from None
+
+
+def check_row(row: Mapping) -> float:
+    """The ``t`` of a datapoints row the filter can fuse; a ValueError naming the
+    column otherwise.  ``t`` must be a finite number; a sensor value a number, NaN
+    or empty (not tracked), never infinite; a flag 0, 1, empty or MISSING_BOOL;
+    ``speech_text`` text or empty.  Columns the row lacks are unobserved."""
+    if row.get("t") is None or row.get("t") == "":
+        raise ValueError("BeliefFilter.step: the row has no t (seconds since the request started)")
+    t = _field(row, "t")
+    if not math.isfinite(t):
+        raise ValueError(f"BeliefFilter.step: t must be a finite number, found {row.get('t')!r}")
+    for column in _NUMBERS:
+        v = row.get(column)
+        if math.isinf(v if v.__class__ is float else _field(row, column)):  # a float, as Table.row gives: fast
+            raise ValueError(f"BeliefFilter.step: {column} must be finite (NaN or empty when not tracked), "
+                             f"found {row.get(column)!r}")
+    for column in _FLAGS:
+        v = row.get(column)
+        if v.__class__ is int and v in _FLAG_VALUES:  # as Table.row gives them: fast
+            continue
+        v = _field(row, column)
+        if not (v in _FLAG_VALUES or math.isnan(v)):
+            raise ValueError(f"BeliefFilter.step: {column} must be 0, 1 or empty, found {row.get(column)!r}")
+    text = row.get("speech_text")
+    if text is not None and not isinstance(text, str):
+        raise ValueError(f"BeliefFilter.step: speech_text must be text, found {type(text).__name__} {text!r}")
+    return t
 
 
 class BeliefFilter:
@@ -73,18 +114,29 @@ class BeliefFilter:
 
     def step(self, row: Mapping) -> np.ndarray:
         """Fuse one datapoint row (a mapping of datapoints.csv columns; empty or
-        missing fields are unobserved) and return the belief (N,)."""
+        missing fields are unobserved) and return the belief (N,).  A row that
+        :func:`check_row` refuses, or whose t is before the previous row's, raises
+        ValueError and leaves the filter as it was."""
+        t = check_row(row)
         if not hasattr(self, "log_belief_"):
             self.reset()
-        t = float(row["t"])
         dt = 0.0 if self._t is None else t - self._t
         if dt < 0:
-            raise ValueError(f"BeliefFilter.step: t={t} is before the previous row's t={self._t}")
-        cont = self._held * (dt / self.config.evidence_time_s)
-        pts = self._points(row)
-        fixation = np.array([row_flag(row.get("head_fixation"))])
-        ll = spatial_evidence({m: p[None] for m, p in pts.items()}, fixation, self.xy_, self.model.precision_,
-                              self.config)[0]
+            raise ValueError(f"BeliefFilter.step: t={t} is before the previous row's t={self._t}; rows of a "
+                             "request come in time order (reset() starts a new request)")
+        # Sensor values far beyond any table (1e308) overflow: to an undefined point
+        # (inf - inf, unobserved), or to one infinitely far, whose likelihood is 0
+        # everywhere (which the update ignores); a t near 1e308 to an infinite weight.
+        # Results, not faults, so without a warning; the belief stays finite.
+        with np.errstate(over="ignore", invalid="ignore"):
+            dt = min(dt, _MAX)
+            # No time held, no evidence (also when the held evidence is -inf: -inf * 0 is NaN).
+            w = min(dt / self.config.evidence_time_s, _MAX)
+            cont = self._held * w if w > 0 else np.zeros_like(self._held)
+            pts = self._points(row)
+            fixation = np.array([row_flag(row.get("head_fixation"))])
+            ll = spatial_evidence({m: p[None] for m, p in pts.items()}, fixation, self.xy_,
+                                  self.model.precision_, self.config)[0]
         disc = self._speech(str(row.get("speech_text") or ""))
         if self.temporal is not None:
             disc = disc + self.temporal.observe(t, row, pts)
