@@ -34,9 +34,14 @@ def temporary_sibling(path) -> Path:
 
 def parse_temporary(entry: str) -> tuple[str, int] | None:
     """``(NAME, PID)`` when ``entry`` (a file or folder name) is a temporary of NAME
-    made by process PID (see :func:`temporary_sibling`), else None."""
+    made by process PID (see :func:`temporary_sibling`), else None.  A temporary of
+    a temporary (a dataset written into a folder that is itself being built) is
+    one of the same NAME."""
     m = _TEMPORARY.fullmatch(entry)
-    return (m["name"], int(m["pid"])) if m else None
+    if not m:
+        return None
+    inner = parse_temporary(m["name"])
+    return (inner[0] if inner else m["name"]), int(m["pid"])
 
 
 def pid_alive(pid: int) -> bool:

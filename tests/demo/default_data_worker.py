@@ -9,6 +9,8 @@ requests, so that a run takes seconds; prints the folder it returns.
 ``--log``: appends ``generating PID`` before and ``generated PID`` after each
 generation.  ``--hold S``: the generator then sleeps S seconds (its data written,
 not yet marked or renamed; the lock held), a window in which to kill it.
+``--hold-writing S``: it sleeps S seconds after writing the first CSV file instead
+(logging ``writing PID``), the dataset's own temporary folder half full.
 ``--pause-after-check DIR``: after the first completeness check that finds no
 dataset, creates DIR/checked and waits for DIR/go (the check-then-act point).
 """
@@ -21,12 +23,14 @@ from pathlib import Path
 
 import demo.default_data as dd
 import demo.participants.simulate as sim
+import fusion.data.writer as writer
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--log", required=True, type=Path)
     ap.add_argument("--hold", type=float, default=0.0)
+    ap.add_argument("--hold-writing", type=float, default=0.0)
     ap.add_argument("--pause-after-check", type=Path)
     ap.add_argument("--kind", default="event")
     args = ap.parse_args()
@@ -55,6 +59,15 @@ def main() -> None:
         return done
 
     sim.simulate_to = small
+    if args.hold_writing:
+        real_write_csv = writer._write_csv
+
+        def slow_write_csv(table, name, path):
+            real_write_csv(table, name, path)
+            log("writing")
+            time.sleep(args.hold_writing)
+
+        writer._write_csv = slow_write_csv
     dd.is_complete = is_complete
     print(dd.default_dataset(args.kind))
 

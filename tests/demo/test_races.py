@@ -104,19 +104,22 @@ def test_processes_generating_at_once_one_killed_at_a_random_moment(tmp_path, rn
     assert len([p for w, p in _log(log) if w == "generating" and p != victim.pid]) == len(by_others)
 
 
-def test_generator_killed_while_holding_the_lock_is_cleaned_up(tmp_path):
+@pytest.mark.parametrize("when", ["generated", "writing"])
+def test_generator_killed_while_holding_the_lock_is_cleaned_up(tmp_path, when):
+    """Killed with its data written but not renamed, or halfway through writing it
+    (then a temporary of the dataset sits inside the cache's temporary folder's place)."""
     cache, log = tmp_path / "cache", tmp_path / "log"
-    victim = _worker(cache, log, "--hold", 60)
-    _wait_for(lambda: ("generated", victim.pid) in _log(log), "the victim to write its data")
+    victim = _worker(cache, log, "--hold" if when == "generated" else "--hold-writing", 60)
+    _wait_for(lambda: (when, victim.pid) in _log(log), f"the victim to be {when}")
     victim.send_signal(signal.SIGKILL)
     victim.communicate(timeout=WAIT_S)
     left = [p for p in cache.iterdir() if _owner(p) == victim.pid]
-    assert left and (left[0] / "datapoints.csv").is_file()  # its whole data, never renamed into place
+    assert left and any(list(p.rglob("*.csv")) for p in left)  # its data, never renamed into place
     assert not any(p.name.startswith("sim-") for p in cache.iterdir())
     results = [_finish(p) for p in [_worker(cache, log) for _ in range(2)]]
     assert [rc for rc, _ in results] == [0, 0] and results[0][1] == results[1][1]
     _assert_cache_holds_one_complete_dataset(cache, Path(results[0][1]))
-    assert not left[0].exists()
+    assert not any(p.exists() for p in left)
     assert len([p for w, p in _log(log) if w == "generating" and p != victim.pid]) == 1
 
 
@@ -157,7 +160,7 @@ def test_simulate_killed_while_writing_leaves_no_half_dataset(tmp_path, rng):
     env = _env(tmp_path / "cache")
     proc = subprocess.Popen(_simulate_cmd(out), cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     _wait_for(lambda: _has_meta(parent) or proc.poll() is not None, "simulate to start writing", timeout=WAIT_S)
-    time.sleep(rng.uniform(0.0, 0.2))  # writing the CSVs takes ~0.5 s here
+    time.sleep(rng.uniform(0.0, 0.1))  # writing the CSVs takes ~0.3-1 s here
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=WAIT_S)
     assert proc.returncode == -signal.SIGKILL, "simulate finished before it was killed: make the data larger"

@@ -35,6 +35,8 @@ def test_temporaries_keep_the_suffix_and_are_recognised(tmp_path):
     assert atomic.parse_temporary(tmp.name) == ("a_plan.npz", os.getpid())
     folder = atomic.temporary_sibling(tmp_path / "sim-7.5hz-seed0")
     assert atomic.parse_temporary(folder.name) == ("sim-7.5hz-seed0", os.getpid())
+    inner = atomic.temporary_sibling(folder)  # a dataset written into a folder being built
+    assert atomic.parse_temporary(inner.name) == ("sim-7.5hz-seed0", os.getpid())
     for name in ("a_plan.npz", ".a_plan.npz", ".a.12.tmp", ".x.lock"):
         assert atomic.parse_temporary(name) is None
 
