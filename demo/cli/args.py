@@ -53,6 +53,17 @@ def models_arg(text: str) -> tuple[str, ...]:
     return tuple(m for m in MODELS if m in models)  # the paper's order
 
 
+def positive_float_arg(text: str) -> float:
+    """A finite number > 0 (a tolerance: dB, pixels)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (0.0 < v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
 def jobs_arg(text: str) -> int:
     try:
         v = int(text)
