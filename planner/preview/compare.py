@@ -26,8 +26,14 @@ from fusion.config import DEFAULT_THRESHOLD
 from fusion.data.head_pose import check_head_pose, head_rotation
 from planner.preview.camera import BOX_CORNER_BITS, DEFAULT_SIZE, is_first_person, make_camera, project
 from planner.preview.lines import circle_points
-from planner.preview.markers import (CYLINDER_GAP, HEAD_BOX_HALF_EXTENTS, RING_GAP, RING_LIFT, RING_WIDTH,
-                                     guess_cylinder_height)
+from planner.preview.markers import (
+    CYLINDER_GAP,
+    HEAD_BOX_HALF_EXTENTS,
+    RING_GAP,
+    RING_LIFT,
+    RING_WIDTH,
+    guess_cylinder_height,
+)
 from planner.preview.mirror import SceneMirror
 from planner.preview.overlay import check_threshold, draw_overlays
 from planner.preview.renderer import connect, disconnect
@@ -161,10 +167,10 @@ def diff_image(image: np.ndarray, reference: np.ndarray, comparison: ImageCompar
     for m in markers:
         if m.ok or m.expected_uv is None:
             continue
-        c = tuple(int(round(x)) for x in m.expected_uv)
-        cv2.circle(out, c, max(2, int(round(m.max_offset_px))), EXPECTED_RGB, 1)
+        c = tuple(round(x) for x in m.expected_uv)
+        cv2.circle(out, c, max(2, round(m.max_offset_px)), EXPECTED_RGB, 1)
         if m.found_uv is not None:
-            cv2.line(out, c, tuple(int(round(x)) for x in m.found_uv), EXPECTED_RGB, 1)
+            cv2.line(out, c, tuple(round(x) for x in m.found_uv), EXPECTED_RGB, 1)
     return out
 
 
@@ -224,7 +230,7 @@ def marker_template(camera, world, object_id: str, marker: str):
         hull = cv2.convexHull(np.vstack(pix))
         cv2.polylines(kernel, [*pix, hull], True, 1, t, cv2.LINE_8, shift=4)
     anchor = uv_centre - 0.5 - origin  # pixel centres at +0.5
-    return kernel.astype(np.float32), (int(round(anchor[0])), int(round(anchor[1]))), (int(origin[0]), int(origin[1]))
+    return kernel.astype(np.float32), (round(anchor[0]), round(anchor[1])), (int(origin[0]), int(origin[1]))
 
 
 def marker_mask(image: np.ndarray, rgb, tolerance: int = MARKER_COLOUR_TOLERANCE) -> np.ndarray:
@@ -350,7 +356,7 @@ def check_markers(image: np.ndarray, camera, world, *, guess_id, target_id, excl
     for marker, oid, rgb in (("ring", target_id, style.ring_rgb), ("guess", guess_id, style.guess_rgb)):
         mask = marker_mask(image, rgb) & ~exclude
 
-        def marked(o: str) -> bool:
+        def marked(o: str, mask=mask, marker=marker) -> bool:
             expected, found, seen = find_around(mask, camera, world, o, marker, exclude)
             return found is not None and seen >= MIN_VISIBLE_FRACTION and math.dist(expected, found) <= tol
 

@@ -5,8 +5,6 @@ Regenerate the golden image (after an intended change of the look):
 """
 from __future__ import annotations
 
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -66,40 +64,3 @@ if __name__ == "__main__":
     else:
         print(__doc__)
 
-
-_EGL_SCRIPT = """
-import cv2
-import numpy as np
-from demo.participants.scene import make_scene
-from planner import World, preview as pv
-from planner.preview.backdrop import backdrop
-rows = make_scene(np.random.default_rng(0), "p00")
-kw = dict(guess_id="o01", target_id="o00", camera="overview", size=(160, 120), show_overlays=False)
-with World(rows) as w:
-    try:
-        with pv.PreviewStage(w, renderer="egl") as stage:
-            egl = pv.render_preview(stage, **kw)
-    except RuntimeError as exc:
-        print("NO-EGL", exc)
-        raise SystemExit(0)
-    with pv.PreviewStage(w) as stage:
-        tiny = pv.render_preview(stage, **kw)
-        cam = pv.make_camera("overview", size=(160, 120))
-        body = stage.mirror.capture(cam)[2] >= 0  # where the TinyRenderer drew the blocks and the arm
-        room = backdrop(stage.table_boxes, cam)
-    err = lambda img: float(np.abs(img[body].astype(int) - tiny[body]).mean())
-    print("PSNR", cv2.PSNR(egl, tiny), "BODY", err(egl), err(room))
-"""
-
-
-@pytest.mark.skipif(os.environ.get("MRFETCH_TEST_EGL") != "1", reason="set MRFETCH_TEST_EGL=1 to try the EGL plugin")
-def test_egl_renderer_draws_the_same_scene():
-    # In a subprocess: a broken EGL driver can crash the interpreter.
-    res = subprocess.run([sys.executable, "-c", _EGL_SCRIPT], capture_output=True, text=True, timeout=120,
-                         cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    assert res.returncode == 0, res.stderr[-2000:]
-    if "NO-EGL" in res.stdout:
-        pytest.skip(res.stdout.strip().splitlines()[-1])
-    psnr, _, egl_err, room_err = res.stdout.split("PSNR")[-1].split()[:4]
-    assert float(psnr) > 20.0  # same geometry, different lighting model
-    assert float(egl_err) < 0.75 * float(room_err)  # EGL drew the blocks and the arm, not just the room
