@@ -131,9 +131,11 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
                    frames: int = 30, renderer: str = "tiny", seed: int = 0,
                    threshold: float = DEFAULT_THRESHOLD, cameras=pv.CAMERAS, inspect: Callable | None = None) -> dict:
     """Renders the first decision of one request; returns ``{"decision", "t", "plan_error", "files",
-    "inspected"}``.  ``cameras``: the stills, in this order.  ``inspect(stage, camera, image,
-    render_kwargs)``, when given, is called on each still while the stage is open; its
-    results are ``inspected[camera]``."""
+    "inspected", "planner"}`` (planner: "direct", "RRTConnect" or None without a plan).
+
+    ``cameras``: the stills, in this order.  ``inspect(stage, camera, image, render_kwargs)``,
+    when given, is called on each still while the stage is open; its results are
+    ``inspected[camera]``."""
     # The filter learns leave-one-participant-out, so it needs another participant.
     name = decision or ("filter" if "filter" in DECISIONS and len(dataset.participants) > 1 else "wizard")
     if name not in DECISIONS:
@@ -161,7 +163,8 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
                 inspected[camera] = inspect(stage, camera, img, dict(common, plan=plan, camera=camera))
         if plan is not None and frames > 0:
             files.append(pv.render_clip(stage, plan, out / f"{stem}_clip.mp4", frames=frames, **common))
-    return {"decision": dec, "t": float(row["t"]), "plan_error": plan_error, "files": files, "inspected": inspected}
+    return {"decision": dec, "t": float(row["t"]), "plan_error": plan_error, "files": files, "inspected": inspected,
+            "planner": plan.planner if plan is not None else None}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -295,6 +298,10 @@ def render_check(check: RenderCheck, dataset, out, *, update: bool = False, all_
     except (KeyError, ValueError) as exc:
         raise BadInput(exc.args[0] if isinstance(exc, KeyError) else str(exc)) from None
     image, markers = result["inspected"][check.view]
+    # RRTConnect's shortcutting is time-bounded (PlanConfig.simplify_time): its plans, drawn as
+    # the ghosts and the path, can differ from run to run.
+    caveat = ("; planned by RRTConnect, which can differ run to run (docs/ci.md)"
+              if result["planner"] == "RRTConnect" else "")
     if update:
         ok, line = compare.verdict_line(check.name, None, markers, min_psnr_db=check.min_psnr)
         if ok:
@@ -302,13 +309,13 @@ def render_check(check: RenderCheck, dataset, out, *, update: bool = False, all_
             line = f"UPDATED {check.reference}: {line.split(': ', 1)[1]}"
         else:
             line += f"; {check.reference} not written"
-        return CheckResult(ok, line, result)
+        return CheckResult(ok, line + caveat, result)
     comparison = compare.compare_images(image, reference)
     png = next(f for f in result["files"] if f.name.endswith(f"_{check.view}.png"))
     diff = pv.save_png(png.with_name(f"{png.stem}_diff.png"),
                        compare.diff_image(image, reference, comparison, markers))
     ok, line = compare.verdict_line(check.name, comparison, markers, min_psnr_db=check.min_psnr, diff_path=diff)
-    return CheckResult(ok, line, result)
+    return CheckResult(ok, line + caveat, result)
 
 
 def run_single_check(args: argparse.Namespace) -> int:

@@ -160,6 +160,15 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert not out.exists()  # nothing rendered on bad input
 
 
+def test_a_plan_that_may_differ_run_to_run_is_flagged(tmp_path, capsys):
+    """bob's request 1 needs RRTConnect, whose time-bounded shortcutting can change the
+    ghosts and the path from run to run: the verdict says so."""
+    ref = tmp_path / "bob.png"
+    assert main(["render", str(HANDMADE), "--participant", "bob", "--request", "1", "--decision", "wizard",
+                 "--frames", "0", "--size", "160x120", "--out", str(tmp_path / "out"), "--update", str(ref)]) == 0
+    assert verdict(capsys.readouterr().out).endswith("; planned by RRTConnect, which can differ run to run (docs/ci.md)")
+
+
 def test_renders_are_byte_identical_run_to_run(tmp_path):
     """Two processes, the same inputs and seed: the same PNG bytes, both views."""
     digests = []

@@ -46,6 +46,7 @@ def test_the_golden_renders_pass_through_the_command(tmp_path, capsys):
     assert len(checks) >= 3 and {c.view for c in checks} == {"first_person", "overview"}
     assert [s.split(":")[0] for s in lines[:-1]] == [f"PASS {c.name}" for c in checks]
     assert all("PSNR inf dB (identical" in s for s in lines[:-1])  # same machine: the same bytes
+    assert not any("RRTConnect" in s for s in lines)  # direct plans only: the same on every run
     assert lines[-1] == f"{len(checks)} checks: {len(checks)} passed, 0 failed, 0 bad input"
     for c in checks:  # the render and its diff, in a folder per entry
         stem = f"{c.participant}_r{c.request}_{c.view}"
@@ -94,7 +95,8 @@ def test_update_rewrites_every_reference_on_purpose(tmp_path, capsys):
     assert check(path, tmp_path / "out", "--update") == render_cli.EXIT_PASS
     assert capsys.readouterr().out.startswith(f"UPDATED {refs / 'fp.png'}: ring ")
     for new, golden in (("fp.png", "handmade_alice_r0_first_person.png"), ("ov.png", "handmade_alice_r0_overview.png")):
-        assert hashlib.sha256((refs / new).read_bytes()).digest() == hashlib.sha256((GOLDEN / golden).read_bytes()).digest()
+        digests = [hashlib.sha256(p.read_bytes()).digest() for p in (refs / new, GOLDEN / golden)]
+        assert digests[0] == digests[1]  # the same bytes
     assert check(path, tmp_path / "out") == render_cli.EXIT_PASS
 
 
