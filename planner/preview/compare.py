@@ -356,13 +356,15 @@ def check_markers(image: np.ndarray, camera, world, *, guess_id, target_id, excl
     for marker, oid, rgb in (("ring", target_id, style.ring_rgb), ("guess", guess_id, style.guess_rgb)):
         mask = marker_mask(image, rgb) & ~exclude
 
-        def marked(o: str, mask=mask, marker=marker) -> bool:
+        def marker_on(o: str, mask=mask, marker=marker):
+            """The centre of the marker found around ``o`` (None: none there)."""
             expected, found, seen = find_around(mask, camera, world, o, marker, exclude)
-            return found is not None and seen >= MIN_VISIBLE_FRACTION and math.dist(expected, found) <= tol
+            ok = found is not None and seen >= MIN_VISIBLE_FRACTION and math.dist(expected, found) <= tol
+            return found if ok else None
 
         oid = oid or None
         if oid is None:
-            others = [o for o in world.objects if marked(o)]
+            others = [o for o in world.objects if marker_on(o) is not None]
             checks.append(MarkerCheck(marker, None, None, None, math.nan, tol, others[0] if others else None,
                                       not others, "none expected" + (f", but one is on {others[0]}" if others else "")))
             continue
@@ -371,14 +373,18 @@ def check_markers(image: np.ndarray, camera, world, *, guess_id, target_id, excl
             checks.append(MarkerCheck(marker, oid, expected, None, math.nan, tol, None, True,
                                       f"of {oid} mostly out of view or under the overlay, not checked"))
             continue
-        off = math.dist(expected, found) if found is not None else math.nan
-        ok = off <= tol
-        on = None if ok else next((o for o in world.objects if o != oid and marked(o)), None)
+        if found is not None and math.dist(expected, found) <= tol:
+            checks.append(MarkerCheck(marker, oid, expected, found, math.dist(expected, found), tol, oid, True))
+            continue
+        # Not on its block: on which one, if any?
+        on = next(((o, c) for o in world.objects if o != oid and (c := marker_on(o)) is not None), None)
+        if on is not None:
+            found = on[1]
         if found is None:
-            checks.append(MarkerCheck(marker, oid, expected, None, off, tol, on, False,
-                                      f"of {oid} not found" + (f", one is on {on}" if on else "")))
+            checks.append(MarkerCheck(marker, oid, expected, None, math.nan, tol, None, False, f"of {oid} not found"))
         else:
-            checks.append(MarkerCheck(marker, oid, expected, found, off, tol, oid if ok else on, ok))
+            checks.append(MarkerCheck(marker, oid, expected, found, math.dist(expected, found), tol,
+                                      on[0] if on else None, False))
     return tuple(checks)
 
 
