@@ -504,11 +504,12 @@ class ReactivePerson:
             end = rnd(spans[-1][1] + rc.repeat_after)
         phase.end = end
         req.phases.append(phase)
-        if look is not None:  # it lasts as long as it takes to acknowledge
-            look.end = rnd(max(look.onset + hc.fixation_min, spans[0][1] + rng["head"].uniform(*rc.look_hold)))
+        if look is not None:  # it lasts as long as it takes to acknowledge: until "yes" or "no" is said
+            look.end = rnd(max(look.onset + hc.fixation_min, words[0].end + rng["head"].uniform(*rc.look_hold)))
             look.end = rnd(min(look.end, end - 0.05)) if kind in ENDING else look.end
+        if shown is not None:
             req.reactions.append({"object_id": scene.ids[shown], "start": start, "end": req.shows[-1]["end"],
-                                  "right": shown == target, "look_onset": look.onset,
+                                  "right": shown == target, "look_onset": look.onset if look is not None else None,
                                   "said": " ".join(words[i].text for i in range(len(phrases[0]))),
                                   "said_at": words[0].start,
                                   "then": {"confirmation": "confirmed", "give_up": "gave_up"}.get(kind, "clarified")})
@@ -521,8 +522,8 @@ class ReactivePerson:
                 floor = look.onset + hc.fixation_min + hc.refixation_gap[1]
             elif kind == "request":
                 floor = cfg.patterns.min_onset
-            else:
-                floor = prev_head_end + hc.gap_min
+            else:  # a phase plans nothing before its start: a preview before it leaves no trace of it
+                floor = max(start, prev_head_end + hc.gap_min)
             point_floor = {s: max(start if kind != "request" else cfg.patterns.min_onset,
                                   (req.pointing[s][-1].end + 2 * nc.raise_time) if req.pointing[s] else 0.0)
                            for s in ("left", "right")}
@@ -542,7 +543,7 @@ class ReactivePerson:
                 seen = look.end if (look is not None and k == len(req.shows) - 1) else sh["start"]
                 guess_windows.append((seen, min(stop, sh["end"]), scene.index[sh["object_id"]]))
         # after a preview appears the person looks at it first; otherwise they go on from their last fixation
-        fill_from = look.onset if look is not None else (prev_head_end if req.head else 0.0)
+        fill_from = look.onset if look is not None else (max(start, prev_head_end) if req.head else 0.0)
         distract = fill_head(rng["head"], person, scene, target, req.prev, new_head, fill_from, end, guess_windows,
                              cfg)
         new_head = sorted(new_head + distract, key=lambda e: e.onset)

@@ -68,7 +68,7 @@ def _twin(objects: list[dict], target: str) -> str:
 
 @pytest.fixture(scope="module")
 def small():
-    ds, _ = simulate(SimulationConfig(participants=3, requests=2), seed=5)
+    ds, _ = simulate(SimulationConfig(participants=3, requests=2), seed=8)
     return ds
 
 

@@ -219,14 +219,15 @@ def test_waiting_person_repeats_then_gives_up_after_the_documented_time():
     assert person.utterances[0]["end"] + RC.forced_after <= due < person.utterances[1]["start"]
 
 
-def _scripted(person_factory, target_id, sampling=None):
-    """The simulated wizard driving a live person through the protocol: it
-    shows its guess before the first row after its guess time."""
-    person = person_factory()
-    seq = person.request_seed(0)
+def _scripted(person, request_id: int):
+    """The simulated wizard driving a live person through request ``request_id``
+    of the study by the protocol: it shows its guess before the first row after
+    its guess time."""
+    target_id = person.targets(request_id + 1)[request_id]
+    seq = person.request_seed(request_id)
     wizard = SimulatedWizard(np.random.default_rng(child_seed(seq, WIZARD_STREAM)), person.scene, target_id,
                              person.config.wizard)
-    person.start(0, target_id)
+    person.start(request_id, target_id)
     rows = []
     while True:
         t_next = person.next_time()
@@ -241,19 +242,18 @@ def _scripted(person_factory, target_id, sampling=None):
 
 @pytest.mark.parametrize("index, seed", [(0, 0), (5, 2), (11, 4)])
 def test_the_live_person_behaves_as_in_the_recording(index, seed):
-    cfg = SimulationConfig(participants=index + 1, requests=1)
-    recorded = ReactivePerson(index, seed, cfg)
-    target = recorded.targets(1)[0]
-    seq = recorded.request_seed(0)
-    record_request(recorded, SimulatedWizard(np.random.default_rng(child_seed(seq, WIZARD_STREAM)), recorded.scene,
-                                             target, cfg.wizard), 0, target)
-    live_event, _ = _scripted(lambda: ReactivePerson(index, seed, cfg), target)
-    live_60, rows_60 = _scripted(lambda: ReactivePerson(index, seed, cfg.with_(sampling=60)), target)
-    assert live_event.truth() == recorded.truth() == live_60.truth()  # one behaviour, whatever the sampling
+    n = 4
+    cfg = SimulationConfig(participants=index + 1, requests=n)
     _, truth = simulate(cfg, seed=seed)
-    assert truth["participants"][recorded.participant_id]["requests"][0] == recorded.truth()
-    t60 = np.array([r["t"] for r in rows_60])
-    assert np.allclose(np.diff(t60)[:-1], 1 / 60, atol=1e-4) and t60[-1] == live_60.end
+    recorded = truth["participants"][f"p{index + 1:02d}"]["requests"]
+    event, hz60 = ReactivePerson(index, seed, cfg), ReactivePerson(index, seed, cfg.with_(sampling=60))
+    for k in range(n):
+        live_event, _ = _scripted(event, k)
+        live_60, rows_60 = _scripted(hz60, k)
+        # one behaviour, whatever the sampling and whether rows were pulled
+        assert live_event.truth() == recorded[k] == live_60.truth(), k
+        t60 = np.array([r["t"] for r in rows_60])
+        assert np.allclose(np.diff(t60)[:-1], 1 / 60, atol=1e-4) and t60[-1] == live_60.end
 
 
 def test_same_seed_same_rows_and_time_order():
