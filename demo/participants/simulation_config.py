@@ -148,7 +148,7 @@ class SpeechConfig:
     latency: tuple[float, float] = (0.3, 0.8)  # recogniser latency after the word ends, uniform
     p_canonical: float = 0.7  # an attribute is said in its catalogue word, else a synonym (fusion.filter.vocabulary)
     p_deictic_same_phrase: float = 0.5  # "the red block this one" without a pause, else a separate phrase
-    first_attribute_scale: float = 0.5  # P(mention) of each attribute in a request's first utterance is scaled by this
+    first_attribute_scale: float = 0.55  # P(mention) of each attribute in a request's first utterance is scaled by this
     clarification_attribute_boost: float = 1.6  # P(mention) becomes 1 - (1 - p) ** boost in clarifications
     clarification_deictic_boost: float = 1.3  # P(deictic) is multiplied by this in clarifications
     p_substitute: float = 0.07  # a word is shown as a sound-alike (speech.CONFUSIONS) or a function word
@@ -172,16 +172,16 @@ class ReactionConfig:
     repeat_after: float = 20.0  # no preview this long after their last word: the person repeats or clarifies
     give_up_wrong: int = 8  # the person gives up at this wrong preview ...
     give_up_after: float = 180.0  # ... or when a repeat or a clarification would start after this much request time
-    forced_after: float = 12.5  # the robot's rule: forced decision once the person has been silent this long
+    forced_after: float = 15.0  # the robot's rule: forced decision once the person has been silent this long
 
 
 @dataclass(frozen=True)
 class WizardConfig:
-    deliberation_median: float = 12.5  # wizard guesses this long after the utterance's last hypothesis
+    deliberation_median: float = 15.0  # wizard guesses this long after the utterance's last hypothesis
     deliberation_sigma: float = 0.45  # (log)
     after_repeat: float = 0.5  # a repeat heard while deliberating: the guess comes this long after its last word
     preview_s: float = 7.5  # the robot's preview motion shown with a guess (show's end - start)
-    p_base: float = 0.27  # P(correct guess) from speech and head alone
+    p_base: float = 0.4  # P(correct guess) from speech and head alone
     p_per_attribute: float = 0.05  # per attribute mentioned in the round
     p_pointed: float = 0.25  # the person pointed at the target in this round
     p_per_round: float = 0.08  # clarifications help

@@ -47,12 +47,6 @@ def evaluate(folder: Path, out: Path, jobs: int) -> None:
         raise SystemExit(f"mrfetch evaluate {folder} failed with exit status {rc}")
 
 
-def null_dataset(seed: int) -> Path:
-    """The study of ``seed`` with the timing link removed, cached beside the default data."""
-    folder = cache_dir() / f"results-null-seed{seed}-{os.getpid()}"
-    return simulate_to(folder, SimulationConfig(timing_link=False), seed)
-
-
 def summarise(docs: dict[int, dict]) -> dict:
     """{model: {protocol: {metric: {"mean", "sd", "seeds": {seed: value}}}}} across seeds."""
     models = [m for m in next(iter(docs.values()))["models"]]
@@ -72,8 +66,8 @@ def summarise(docs: dict[int, dict]) -> dict:
 
 def markdown(summary: dict, seeds: list[int], title: str) -> str:
     lines = [f"### {title}", "",
-             f"Mean ± sd across seeds {', '.join(map(str, seeds))} (each seed: 30 participants x 20 requests, "
-             "leave one participant out); per seed in brackets. Paper: mean ± SE (Tables 1 and 2).", ""]
+             (f"Mean ± sd across seeds {', '.join(map(str, seeds))} (each seed: 30 participants x 20 requests, "
+              "leave one participant out); per seed in brackets. Paper: mean ± SE (Tables 1 and 2)."), ""]
     for proto, pname in PROTOCOLS.items():
         head = ["Model", "Time (s), ours", "Time (s), paper", "Accuracy, ours", "Accuracy, paper"]
         if proto == "multiple":
@@ -84,7 +78,7 @@ def markdown(summary: dict, seeds: list[int], title: str) -> str:
             s = protos[proto]
             paper = PAPER[proto].get(m)
 
-            def cell(key, fmt, pct=""):
+            def cell(key, fmt, pct="", s=s):
                 v = s[key]
                 per = ", ".join(fmt.format(v["seeds"][k]) for k in seeds)
                 return f"{fmt.format(v['mean'])}{pct} ± {fmt.format(v['sd'])} [{per}]"
@@ -113,7 +107,9 @@ def significant_tests(docs: dict[int, dict]) -> list[str]:
                                                                                                  metric))
             ps.append(t["p"])
         sig = sum(p is not None and p < 0.05 for p in ps)
-        cmp = f"{NAMES.get(a, a)} {'>' if metric == 'accuracy' else '<'} {NAMES.get(b, b)}"
+        alt = next(t["alternative"] for t in docs[seeds[0]]["tests"]
+                   if (t["a"], t["b"], t["protocol"], t["metric"]) == (a, b, proto, metric))
+        cmp = f"{NAMES.get(b, b)} {'>' if alt == 'greater' else '<'} {NAMES.get(a, a)}"  # H1: b beats a
         lines.append(f"| {cmp} | {proto} | {metric} | {', '.join('-' if p is None else f'{p:.2g}' for p in ps)} | "
                      f"{sig} of {len(ps)} |")
     return lines
