@@ -21,8 +21,10 @@ DEICTIC_PHRASES = ("this one", "that one", "the one here", "the one there", "rig
 # {colour} is filled with a random colour: it names a neighbour, not the target.
 SPATIAL_PHRASES = ("to the left", "on the right", "in the corner", "near the robot", "close to me",
                    "in the middle", "at the back", "the same as the previous one", "next to the {colour} one")
-REJECTIONS = ("no the other one", "no not that one", "no", "no the other", "nope the other one")
-CONFIRMATIONS = ("yes", "yes thanks", "yes thank you", "yes perfect", "yes that is it")
+# Acknowledgements of a preview carry no deictic or attribute word: said while looking
+# at the previewed block, "yes that one" would be a speech-locked look the truth does not list.
+REJECTIONS = ("no the other one", "no wrong one", "no", "no the other", "nope the other one")
+CONFIRMATIONS = ("yes", "yes thanks", "yes thank you", "yes perfect", "yes exactly")
 GIVE_UPS = ("never mind", "forget it", "ok never mind", "let us skip it")  # no attribute or deictic word
 # Recogniser confusions: sound-alike substitutions (others become a short function word).
 CONFUSIONS = {

@@ -4,6 +4,7 @@ recordings that come from the same people talking to the simulated wizard."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from demo.participants.reactive import (
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.utterances import CONFIRMATIONS, GIVE_UPS, REJECTIONS
-from demo.participants.wizard import SimulatedWizard, record_request
+from demo.participants.wizard import SimulatedWizard
 from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS, OBJECT_COLUMNS
 
 CFG = SimulationConfig()
@@ -113,8 +114,9 @@ def test_a_right_preview_is_confirmed_and_the_request_ends():
     look = [e for e in truth["events"] if e["role"] == "preview"]
     assert len(look) == 1 and look[0]["object_id"] == target
     assert shown_at < look[0]["onset"] < reaction["said_at"]
-    yes_end = max(w[2] for w in truth["words"] if w[1] >= reaction["said_at"])
-    assert look[0]["end"] >= min(yes_end, person.end - 0.05)
+    yes_end = next(w[2] for w in truth["words"] if w[1] >= reaction["said_at"])  # the word "yes"
+    assert min(yes_end + RC.look_hold[0], person.end - 0.05) - 1e-3 <= look[0]["end"] <= yes_end + RC.look_hold[1] + 1e-3
+    assert reaction["said_at"] >= look[0]["onset"] + RC.speech_after_look - 1e-3
     assert _head_on(person, rest, look[0]["onset"] + 0.15, look[0]["end"] - 0.05, target) > 0.9
 
 
@@ -161,11 +163,15 @@ def test_a_wrong_preview_is_rejected_and_clarified_with_the_patterns():
     offsets = {"P2": [], "P3": []}
     for person, truth, reactions in truths:
         wrong, right = reactions
+        for r in reactions:  # the person speaks only once they have looked at the preview
+            assert r["said_at"] >= r["look_onset"] + RC.speech_after_look - 1e-3
         assert not wrong["right"] and wrong["then"] == "clarified" and wrong["said"] in REJECTIONS
         assert right["right"] and truth["outcome"] == "confirmed"
         rejected = [e for e in truth["events"] if e["role"] == "rejected"]
         assert len(rejected) == 1 and rejected[0]["object_id"] == wrong["object_id"]
         assert wrong["start"] < rejected[0]["onset"] < wrong["said_at"]
+        no_end = next(w[2] for w in truth["words"] if w[1] >= wrong["said_at"])  # the word "no" (or "nope")
+        assert rejected[0]["end"] <= no_end + RC.look_hold[1] + 1e-3  # looked at until it is rejected
         clar = next(u for u in truth["utterances"] if u["kind"] == "clarification")
         assert clar["text"].startswith(wrong["said"])
         for inst in truth["patterns"]:
@@ -242,7 +248,7 @@ def _scripted(person, request_id: int):
 
 @pytest.mark.parametrize("index, seed", [(0, 0), (5, 2), (11, 4)])
 def test_the_live_person_behaves_as_in_the_recording(index, seed):
-    n = 4
+    n = 8
     cfg = SimulationConfig(participants=index + 1, requests=n)
     _, truth = simulate(cfg, seed=seed)
     recorded = truth["participants"][f"p{index + 1:02d}"]["requests"]
@@ -299,3 +305,38 @@ def test_show_before_the_last_row_or_out_of_turn_is_refused():
         person.show(target, person.end + 1, person.end + 2)
     with pytest.raises(ValueError, match="no block"):
         person.start(1, "zz")
+
+
+def test_a_preview_leaves_no_trace_of_what_was_planned_after_it():
+    # a live person has planned their repeat before the preview comes, just before it
+    # would start; a person shown the same preview without any row pulled never planned it
+    for k in range(6):
+        live, direct = make_participant(2, k), make_participant(2, k)
+        target = live.targets(1)[0]
+        live.start(0, target)
+        direct.start(0, target)
+        at = direct.planned_until - 0.05  # when the repeat would start
+        rows_until(live, at)
+        assert live.planned_until > direct.planned_until  # the live one has planned the repeat
+        for p in (live, direct):
+            p.show(twin_of(p, target), at, at + 3.0)
+        assert live.truth() == direct.truth()
+
+
+def test_the_acknowledgement_waits_for_the_look():
+    cfg = SimulationConfig()
+    quick = cfg.with_(reaction=replace(cfg.reaction, confirm_median=0.2, reject_median=0.2))
+    n = 0
+    for k in range(5):
+        person = ReactivePerson(k, 0, quick)
+        for r, target in enumerate(person.targets(3)):
+            person.start(r, target)
+            rows = rows_until(person, silent_after_request(person))
+            show_now(person, twin_of(person, target), rows)
+            rows += rows_until(person, rows[-1]["t"] + 2.0)
+            show_now(person, target, rows)
+            drain(person)
+            for reaction in person.reactions:
+                assert reaction["said_at"] >= reaction["look_onset"] + quick.reaction.speech_after_look - 1e-3
+                n += 1
+    assert n >= 25
