@@ -14,6 +14,7 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "validate": ("demo.cli.validate", "check a dataset folder against mrfetch-dataset/1"),
     "simulate": ("demo.cli.simulate", "write a simulated dataset of participants"),
+    "convert": ("demo.cli.convert", "the same dataset stored as Parquet or as CSV"),
     "calibrate": ("demo.cli.calibrate", "per-participant calibration error (leave-one-point-out)"),
     "evaluate": ("demo.cli.evaluate", "leave-one-participant-out evaluation (Tables 1 and 2)"),
     "patterns": ("demo.cli.patterns", "temporal patterns of the GMM priors and a request timeline"),

@@ -13,7 +13,8 @@ _KEEP_PROBLEMS = 20000  # problems stored per file before only counting (sorted,
 
 
 class Problems:
-    """Collects ``FILE:LINE: COLUMN: message`` problems; :meth:`lines` sorts them
+    """Collects ``FILE:LINE: COLUMN: message`` problems (``FILE:row N: ...`` for a
+    Parquet file's data row N); :meth:`lines` sorts them
     by file order then line and cuts each file to ``cap`` with a ``... N more`` line."""
 
     def __init__(self, cap: int = MAX_PROBLEMS_PER_FILE):
@@ -39,8 +40,9 @@ class Problems:
         out = []
         for file, items in self._items.items():
             items = sorted(items)
+            where = "row " if file.endswith(".parquet") else ""  # Parquet has rows, not lines
             for line, _, column, message in items[: self.cap]:
-                out.append(f"{file}:{line}: {column}: {message}")
+                out.append(f"{file}:{where if line else ''}{line}: {column}: {message}")
             more = self._counts[file] - min(self.cap, len(items))
             if more > 0:
                 out.append(f"{file}:0: -: ... {more} more problems in this file")

@@ -1,6 +1,8 @@
 """Reader of ``mrfetch-dataset/1`` folders (docs/dataset.md).
 
-Reading parses each CSV with the :mod:`csv` module in chunks and converts whole
+A plainly valid CSV file is parsed by the columnar fast path
+(:mod:`fusion.data.columnar`, whole columns at a time with numpy); any file it
+declines is parsed here with the :mod:`csv` module in chunks, converting whole
 columns with numpy; a per-value scan runs only on a chunk whose fast conversion
 failed, to name the bad value's line.  Every problem is reported as
 ``FILE:LINE: COLUMN: message`` and :func:`read_dataset` raises
@@ -22,7 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from fusion.data import schema
+from fusion.data.columnar import missing_column, parse_fast
 from fusion.data.dataset import Dataset, Table
+from fusion.data.parquet import PARQUET_FILES, read_parquet
+from fusion.data.parquet import SUFFIX as PARQUET_SUFFIX
 from fusion.data.parsed import ParsedTable, Problems
 from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA, DatasetError
 from fusion.data.validate import check_tables
@@ -46,15 +51,20 @@ def _show(value: str, limit: int = 40) -> str:
 
 def _locate(folder: Path, name: str, required: bool, problems: Problems) -> Path | None:
     plain, packed = folder / f"{name}.csv", folder / f"{name}.csv.gz"
-    has_plain, has_packed = plain.exists(), packed.exists()
-    if has_plain and has_packed:
-        problems.add(plain.name, 0, "-", f"both {plain.name} and {packed.name} are present; keep only one")
+    forms = [plain, packed] + ([folder / f"{name}{PARQUET_SUFFIX}"] if name in PARQUET_FILES else [])
+    found = [p for p in forms if p.exists()]
+    if len(found) > 1:
+        names = [p.name for p in found]
+        listed = " and ".join(names) if len(names) == 2 else f"{', '.join(names[:-1])} and {names[-1]}"
+        problems.add(found[0].name, 0, "-", f"{'both ' if len(names) == 2 else ''}{listed} are present; keep only one")
         return None
-    if not (has_plain or has_packed):
+    if not found:
         if required:
-            problems.add(plain.name, 0, "-", f"required file missing (expected {plain.name} or {packed.name})")
+            expected = " or ".join(p.name for p in forms) if len(forms) == 2 else \
+                f"{', '.join(p.name for p in forms[:-1])} or {forms[-1].name}"
+            problems.add(plain.name, 0, "-", f"required file missing (expected {expected})")
         return None
-    return plain if has_plain else packed
+    return found[0]
 
 
 def _read_text(path: Path, problems: Problems) -> str | None:
@@ -89,7 +99,12 @@ def _line_breaks(value: str) -> int:
 
 def parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
     """Parse one CSV file of the schema ``name``; None if it could not be parsed
-    at all (problems say why)."""
+    at all (problems say why).  A plainly valid file is parsed by the columnar fast
+    path (:mod:`fusion.data.columnar`); any other by the careful parser below,
+    which names every problem's line and column."""
+    fast = parse_fast(path, name)
+    if fast is not None:
+        return fast
     # The millions of row lists csv.reader makes trigger cyclic-GC passes that
     # cost about a third of the parse; none of them can form a cycle.
     was_enabled = gc.isenabled()
@@ -186,18 +201,8 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
             if b.any():
                 bad[col] = b
         else:
-            columns[col] = _missing_column(kind, n)
+            columns[col] = missing_column(kind, n)
     return ParsedTable(file, name, columns, lines, set(position) & set(decl), bad)
-
-
-def _missing_column(kind: str, n: int) -> np.ndarray:
-    if kind == "float":
-        return np.full(n, np.nan)
-    if kind == "int":
-        return np.zeros(n, np.int64)
-    if kind == "bool":
-        return np.full(n, MISSING_BOOL, np.int8)
-    return np.full(n, "", dtype=object)
 
 
 def _plain_numbers(values: list, allowed: bytes) -> bool:
@@ -348,7 +353,12 @@ def inspect_dataset(folder) -> tuple[Dataset | None, list[str]]:
     parsed: dict[str, ParsedTable | None] = {}
     for name in schema.FILES:
         path = _locate(folder, name, name in schema.REQUIRED_FILES, problems)
-        parsed[name] = parse_csv(path, name, problems) if path is not None else None
+        if path is None:
+            parsed[name] = None
+        elif path.suffix == PARQUET_SUFFIX:
+            parsed[name] = read_parquet(path, name, problems)
+        else:
+            parsed[name] = parse_csv(path, name, problems)
     check_tables(parsed, problems)
     if problems or meta is None or parsed["objects"] is None or parsed["datapoints"] is None:
         if not problems:  # pragma: no cover - every None above comes with a problem
