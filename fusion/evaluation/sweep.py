@@ -1,8 +1,9 @@
 """Threshold sweep: accuracy against decision time per model, the trade-off a
 user picks the decision threshold from.
 
-The models are fitted once per fold; only the replay is repeated per threshold
-(fusion.evaluation.folds.run_fold takes a list of thresholds).
+The models are fitted once per fold, and one replay per model serves every
+threshold (fusion.evaluation.folds.run_fold takes a list of thresholds and runs
+them side by side: fusion.filter.replay.replay_thresholds).
 """
 from __future__ import annotations
 

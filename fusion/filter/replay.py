@@ -117,11 +117,31 @@ def replay(
     is redone with the log-space :func:`fusion.filter.bayes.update`, so the result
     equals the log-space filter (tested against it and against filterpy).
     """
+    results, beliefs = _replay(batch, [float(threshold)], busy_time, record_beliefs)
+    return (results[0], beliefs) if record_beliefs else results[0]
+
+
+def replay_thresholds(batch: ReplayBatch, thresholds, busy_time: Callable[[int, int], float] | None = None,
+                      ) -> list[ReplayResult]:
+    """:func:`replay` at each of ``thresholds``, all in one pass: every request runs
+    once per threshold side by side in one batch (they share the evidence rows), so
+    a sweep of T thresholds costs one replay's steps on T times wider arrays instead
+    of T replays.  Each row's arithmetic is the same as in :func:`replay`, so each
+    result equals ``replay(batch, threshold, busy_time)`` bit for bit."""
+    return _replay(batch, [float(t) for t in thresholds], busy_time, False)[0]
+
+
+def _replay(batch: ReplayBatch, thresholds: list[float], busy_time, record_beliefs: bool):
     R, N = batch.active.shape
+    T = len(thresholds)
     lengths = batch.lengths
-    # Requests sorted by length (longest first): the requests still running at
-    # step k are then a prefix, so every step works on slices.
-    order = np.argsort(-lengths, kind="stable")
+    # Requests sorted by length (longest first), each once per threshold: the
+    # requests still running at step k are then a prefix, so every step works on
+    # slices.  Virtual request v = i * R + r is request r at threshold i.
+    request_of = np.tile(np.arange(R), T)
+    virtual = np.argsort(-lengths[request_of], kind="stable")  # sorted position -> v
+    order = request_of[virtual]  # sorted position -> request
+    threshold = np.repeat(np.asarray(thresholds, float), R)[virtual]
     L = lengths[order]
     starts = batch.offsets[:-1][order]
     active = batch.active[order].copy()
@@ -130,14 +150,15 @@ def replay(
     real_rows = np.repeat(batch.active, lengths, axis=0)
     Lc = _scaled(batch.cont, real_rows)
     Ld = _scaled(batch.disc, real_rows)
+    V = len(order)
     p_all = active / np.maximum(active.sum(axis=1, keepdims=True), 1)
     done = L == 0
-    blocked_until = np.full(R, -np.inf)
+    blocked_until = np.full(V, -np.inf)
     na = active.sum(axis=1)
     beta = np.where(na > 1, rate * na / np.maximum(na - 1, 1), 0.0)
     att = {k: [] for k in ("request", "t", "slot", "belief", "voluntary", "correct")}
     beliefs = np.zeros((len(batch.t), N)) if record_beliefs else None
-    max_len = int(L.max()) if R else 0
+    max_len = int(L.max()) if V else 0
     n_live = np.searchsorted(-L, -np.arange(max_len), side="left")  # requests with length > k
     for k in range(max_len):
         m = int(n_live[k])
@@ -168,7 +189,7 @@ def replay(
         pbest = p[np.arange(m), best]
         t_now = batch.t[rows]
         is_last = L[:m] == k + 1
-        vol = live & (pbest >= threshold) & (t_now >= blocked_until[:m])
+        vol = live & (pbest >= threshold[:m]) & (t_now >= blocked_until[:m])
         if vol.any():
             j = np.flatnonzero(vol)
             ok = best[j] == target[j]
@@ -192,18 +213,22 @@ def replay(
             slot = np.argmax(pf, axis=1)
             _log(att, f, t_now[f], slot, pf[np.arange(f.size), slot], False, slot == target[f])
             done[forced] = True
+    made = virtual[np.asarray(att["request"], dtype=np.int64)] if att["request"] else np.zeros(0, np.int64)
     arr = {
-        "request": order[np.asarray(att["request"], dtype=np.int64)] if att["request"] else np.zeros(0, np.int64),
         "t": np.asarray(att["t"], dtype=float),
         "slot": np.asarray(att["slot"], dtype=np.int64),
         "belief": np.asarray(att["belief"], dtype=float),
         "voluntary": np.asarray(att["voluntary"], dtype=bool),
         "correct": np.asarray(att["correct"], dtype=bool),
     }
-    final = np.empty((R, N))
-    final[order] = p_all
-    result = _summarise(arr, batch, R, final)
-    return (result, beliefs) if record_beliefs else result
+    final = np.empty((V, N))
+    final[virtual] = p_all
+    results = []
+    for i in range(T):
+        mine = (made >= i * R) & (made < (i + 1) * R)
+        log = {"request": made[mine] - i * R, **{k: v[mine] for k, v in arr.items()}}
+        results.append(_summarise(log, batch, R, final[i * R:(i + 1) * R]))
+    return results, beliefs
 
 
 def _log(att, r, t, slot, belief, voluntary, correct):

@@ -235,6 +235,20 @@ class MissingEMResult:
     mean_log_likelihood_history: tuple[float, ...]
 
 
+def _pattern_blocks(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Rows grouped by missingness pattern once for all EM iterations: the row order
+    (patterns contiguous), the patterns' observed masks (P, d), each row's pattern
+    index (in that order) and the blocks' start offsets (P + 1,)."""
+    observed = ~np.isnan(X)
+    codes = _pattern_codes(observed)
+    order = np.argsort(codes, kind="stable")  # small unsigned codes: a radix sort
+    present, first, counts = np.unique(codes[order], return_index=True, return_counts=True)
+    bits = np.arange(X.shape[1])
+    masks = ((present[:, None].astype(np.int64) >> bits) & 1).astype(bool)
+    pattern = np.repeat(np.arange(len(present)), counts)
+    return order, masks, pattern, np.append(first, len(X))
+
+
 def fit_gmm_missing(
     X: np.ndarray,
     weights_init: np.ndarray,
@@ -251,6 +265,15 @@ def fit_gmm_missing(
     complete data and from the same initialisation, the result equals
     ``GaussianMixture(weights_init=..., means_init=..., precisions_init=...)``.
     Does not warn; check ``converged``.
+
+    Vectorised over the missingness patterns (at most 2^d - 1): per pattern and
+    component, the covariance padded to full size (Sigma_oo on the observed block,
+    the identity on the missing one, zero between) has the marginal's precision
+    Cholesky on the observed block and the identity elsewhere, so with the missing
+    entries of x and mu set to 0 one (P, k) stack of d x d factorisations serves every
+    row: the Mahalanobis terms, log-determinants, conditional means and conditional
+    covariances of all patterns at once.  The same arithmetic as per pattern, summed
+    in another order (rows grouped by pattern): results agree to rounding.
     """
     X = check_samples(X, "fit_gmm_missing")
     weights, means, covs = _check_mixture_params(
@@ -259,16 +282,20 @@ def fit_gmm_missing(
     n, d = X.shape
     if means.shape[1] != d:
         raise ValueError(f"fit_gmm_missing: means have {means.shape[1]} features, X has {d}")
-    observed = ~np.isnan(X)
-    if not observed.any(axis=1).all():
+    if not (~np.isnan(X)).any(axis=1).all():
         raise ValueError("fit_gmm_missing: every row must observe at least one entry")
     k = weights.shape[0]
-    groups = []
-    for obs, rows in missingness_groups(observed):
-        mis = np.setdiff1d(np.arange(d), obs)
-        groups.append((obs, mis, rows, X[np.ix_(rows, obs)]))
-    # Per component, each row completed with its conditional expectation (E[x | x_o, k]).
-    x_hat = np.broadcast_to(np.nan_to_num(X), (k, n, d)).copy()
+    order, masks, pattern, starts = _pattern_blocks(X)
+    Xs = X[order]
+    seen = ~np.isnan(Xs)
+    X0 = np.where(seen, Xs, 0.0)
+    P = len(masks)
+    both = (masks[:, :, None] & masks[:, None, :])[:, None]  # (P, 1, d, d) observed block
+    gone = (~masks[:, :, None] & ~masks[:, None, :])[:, None]  # missing block
+    pad = np.zeros((P, 1, d, d))
+    pad[..., np.arange(d), np.arange(d)] = ~masks[:, None, :]
+    half_log_2pi = 0.5 * masks.sum(axis=1)[:, None] * LOG_2PI  # (P, 1)
+    any_missing = not seen.all()
     eye = np.eye(d)
     eps10 = 10 * np.finfo(float).eps  # sklearn's guard against empty components
 
@@ -276,31 +303,35 @@ def fit_gmm_missing(
     history: list[float] = []
     converged = False
     n_iter = 0
+    y = np.empty((n, k * d))
     for n_iter in range(1, max_iter + 1):
         prev = lower_bound
-        # E-step
-        resp = np.empty((n, k))
-        cond_cov_sum = np.zeros((k, d, d))
-        log_norm_total = 0.0
-        for obs, mis, rows, Xo in groups:
-            marginal = _marginal(weights, means, covs, obs, "fit_gmm_missing")
-            wlp = _log_gauss(Xo, *marginal)
-            prec_chol = marginal[1]
-            log_norm = _logsumexp_cols(wlp)
-            log_norm_total += log_norm.sum()
-            r = np.exp(wlp - log_norm).T
-            resp[rows] = r
-            if mis.size:
-                prec_oo = prec_chol @ np.swapaxes(prec_chol, 1, 2)  # inv(Sigma_oo)
-                cov_om = covs[:, obs][:, :, mis]
-                gain = prec_oo @ cov_om  # (k, p, q): inv(S_oo) S_om
-                cond_cov = covs[:, mis][:, :, mis] - np.swapaxes(cov_om, 1, 2) @ gain
-                r_sum = r.sum(axis=0)
-                for j in range(k):
-                    x_hat[j][np.ix_(rows, mis)] = means[j, mis] + (Xo - means[j, obs]) @ gain[j]
-                    cond_cov_sum[j][np.ix_(mis, mis)] += r_sum[j] * cond_cov[j]
-        lower_bound = log_norm_total / n
+        # E-step: marginal log-likelihoods of every row under every component
+        U = _precision_cholesky(np.where(both, covs[None], 0.0) + pad, "fit_gmm_missing")  # (P, k, d, d)
+        const = np.log(np.diagonal(U, axis1=-2, axis2=-1)).sum(axis=-1) - half_log_2pi + np.log(weights)
+        mu_u = np.einsum("pkd,pkde->pke", np.where(masks[:, None, :], means[None], 0.0), U).reshape(P, k * d)
+        u_all = np.swapaxes(U, 1, 2).reshape(P, d, k * d)  # x @ u_all[p]: (x U_j) for every j
+        for p in range(P):
+            a, b = starts[p], starts[p + 1]
+            np.matmul(X0[a:b], u_all[p], out=y[a:b])
+        y -= mu_u[pattern]
+        wlp = -0.5 * np.square(y).reshape(n, k, d).sum(axis=2).T + const[pattern].T  # (k, n)
+        log_norm = _logsumexp_cols(wlp)
+        lower_bound = log_norm.sum() / n
         history.append(lower_bound)
+        resp = np.exp(wlp - log_norm).T  # (n, k)
+        x_hat = np.broadcast_to(X0, (k, n, d))
+        cond_cov_sum = np.zeros((k, d, d))
+        if any_missing:
+            # conditional means: mu + (S^-1 (x - mu)) Sigma on the missing entries, S^-1 (x - mu) = y U^T
+            gain = np.swapaxes(U, -1, -2) @ covs[None]  # (P, k, d, d)
+            z = np.einsum("nkd,nkde->nke", y.reshape(n, k, d), gain[pattern])
+            x_hat = np.where(seen[None], X0[None], means[:, None, :] + np.swapaxes(z, 0, 1))
+            # conditional covariances: Sigma_mm - Sigma_mo inv(Sigma_oo) Sigma_om on the missing block
+            inv_oo = np.where(both, U @ np.swapaxes(U, -1, -2), 0.0)
+            cond = np.where(gone, covs[None] - covs[None] @ inv_oo @ covs[None], 0.0)
+            r_sum = np.add.reduceat(resp, starts[:-1], axis=0)  # (P, k)
+            cond_cov_sum = np.einsum("pk,pkde->kde", r_sum, cond)
         # M-step (sklearn's _estimate_gaussian_parameters plus the conditional covariance)
         nk = resp.sum(axis=0) + eps10
         means = np.einsum("nk,knd->kd", resp, x_hat) / nk[:, None]

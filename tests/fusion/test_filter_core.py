@@ -9,7 +9,7 @@ from filterpy.discrete_bayes import update as fp_update
 from fusion.filter import bayes
 from fusion.config import FilterConfig
 from fusion.filter.reference import reference_replay
-from fusion.filter.replay import ReplayBatch, replay
+from fusion.filter.replay import ReplayBatch, replay, replay_thresholds
 
 
 def _dense_predict(b, dt, rate, active):
@@ -154,3 +154,21 @@ def test_replay_never_produces_nan(rng):
     res, beliefs = replay(batch, record_beliefs=True)
     assert not np.isnan(beliefs).any()
     assert (res.n_attempts >= 1).all()
+
+
+def _same_result(a, b) -> bool:
+    fields = ("first_correct", "first_time", "first_voluntary", "multi_correct", "multi_time", "n_attempts",
+              "final_belief")
+    return (all(np.array_equal(a.attempts[k], b.attempts[k]) for k in a.attempts)
+            and all(np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True) for f in fields))
+
+
+def test_all_thresholds_in_one_replay_equal_one_replay_each_bit_for_bit(rng):
+    thresholds = [0.3, 0.5, 0.85, 0.99, 0.5]
+    for trial in range(4):
+        batch = _random_batch(rng, R=7, N=6, max_len=40)
+        busy = None if trial % 2 else (lambda r, slot: 0.4 + 0.1 * r + 0.05 * slot)  # the robot's cost
+        together = replay_thresholds(batch, thresholds, busy_time=busy)
+        assert len(together) == len(thresholds)
+        for th, res in zip(thresholds, together):
+            assert _same_result(res, replay(batch, th, busy_time=busy)), (trial, th)

@@ -72,6 +72,50 @@ def test_missing_em_equals_sklearn_on_complete_data(rng):
     assert res.mean_log_likelihood == pytest.approx(gm.lower_bound_, abs=1e-6)
 
 
+def _em_step_by_rows(X, weights, means, covs, reg_covar):
+    """Independent reference: one EM step for missing data written row by row
+    (scipy densities of each row's observed entries; conditional means and
+    covariances of its missing ones by linear solves)."""
+    n, d = X.shape
+    k = len(weights)
+    loglik = np.array([[math.log(weights[j]) + multivariate_normal(means[j][o], covs[j][np.ix_(o, o)]).logpdf(x[o])
+                        for j in range(k)] for x, o in ((x, ~np.isnan(x)) for x in X)])
+    norm = logsumexp(loglik, axis=1)
+    resp = np.exp(loglik - norm[:, None])
+    x_hat = np.zeros((k, n, d))
+    extra = np.zeros((k, n, d, d))
+    for i, x in enumerate(X):
+        o, m = ~np.isnan(x), np.isnan(x)
+        for j in range(k):
+            x_hat[j, i] = np.where(o, x, 0.0)
+            if m.any():
+                s_oo, s_mo = covs[j][np.ix_(o, o)], covs[j][np.ix_(m, o)]
+                x_hat[j, i, m] = means[j][m] + s_mo @ np.linalg.solve(s_oo, x[o] - means[j][o])
+                extra[j, i][np.ix_(m, m)] = covs[j][np.ix_(m, m)] - s_mo @ np.linalg.solve(s_oo, s_mo.T)
+    nk = resp.sum(axis=0) + 10 * np.finfo(float).eps
+    new_means = np.einsum("nk,knd->kd", resp, x_hat) / nk[:, None]
+    new_covs = np.array([
+        ((resp[:, j, None, None] * (np.einsum("nd,ne->nde", x_hat[j] - new_means[j], x_hat[j] - new_means[j])
+                                     + extra[j])).sum(axis=0)) / nk[j] + reg_covar * np.eye(d)
+        for j in range(k)])
+    return norm.mean(), nk / n, new_means, new_covs
+
+
+def test_missing_em_step_equals_a_row_by_row_em_step(rng):
+    X = knock_out(rng, two_clusters(rng, (120, 80)), 0.4)
+    w0, m0 = np.array([0.3, 0.7]), MEANS + 0.2
+    for steps in (1, 2):
+        w, m, c = w0, m0, COVS
+        for _ in range(steps):
+            ll, w, m, c = _em_step_by_rows(X, w, m, c, 1e-6)
+        res = fit_gmm_missing(X, w0, m0, COVS, reg_covar=1e-6, max_iter=steps, tol=0.0)
+        assert res.n_iter == steps
+        assert res.mean_log_likelihood == pytest.approx(ll, abs=1e-12)
+        np.testing.assert_allclose(res.weights, w, atol=1e-12)
+        np.testing.assert_allclose(res.means, m, atol=1e-12)
+        np.testing.assert_allclose(res.covariances, c, atol=1e-12)
+
+
 def _observed_nll(theta, groups, d):
     """Negative observed-data log-likelihood of one Gaussian; theta = mean, log-Cholesky.
     ``groups``: [(observed mask, rows restricted to it)]."""
