@@ -11,7 +11,7 @@ from pathlib import Path
 from tests.test_architecture import PACKAGES, ROOT, collect_modules
 
 CHECKED = ("fusion", "demo.participants", "demo.loop")
-DEFERRABLE = {"matplotlib", "dask", "distributed"}
+DEFERRABLE = {"matplotlib", "dask", "distributed", "numba"}
 REASON = "deferred on purpose"
 
 

@@ -100,7 +100,7 @@ def _run(args: argparse.Namespace) -> int:
                       f"found {len(dataset.participants)}")
 
     t0 = time.perf_counter()
-    prepared = prepare(dataset, config, progress=(progress is None and sys.stderr.isatty()))
+    prepared = prepare(dataset, config, progress=(progress is None and sys.stderr.isatty()), jobs=args.jobs)
     t1 = time.perf_counter()
     # --with-robot (robot cost of a wrong guess) plugs in here as busy_time_for.
     results = run_folds(prepared, args.models, config, thresholds, jobs=args.jobs, backend=args.backend,

@@ -97,14 +97,15 @@ def _line_breaks(value: str) -> int:
     return value.count("\n") + value.count("\r") - value.count("\r\n")
 
 
-def parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
+def parse_csv(path: Path, name: str, problems: Problems, fast: bool = True) -> ParsedTable | None:
     """Parse one CSV file of the schema ``name``; None if it could not be parsed
     at all (problems say why).  A plainly valid file is parsed by the columnar fast
     path (:mod:`fusion.data.columnar`); any other by the careful parser below,
     which names every problem's line and column."""
-    fast = parse_fast(path, name)
-    if fast is not None:
-        return fast
+    if fast:
+        table = parse_fast(path, name)
+        if table is not None:
+            return table
     # The millions of row lists csv.reader makes trigger cyclic-GC passes that
     # cost about a third of the parse; none of them can form a cycle.
     was_enabled = gc.isenabled()
@@ -340,9 +341,10 @@ def read_meta(folder: Path, problems: Problems) -> dict | None:
     return meta if ok else None
 
 
-def inspect_dataset(folder) -> tuple[Dataset | None, list[str]]:
+def inspect_dataset(folder, *, fast: bool = True) -> tuple[Dataset | None, list[str]]:
     """Read and check a dataset folder: ``(dataset, [])`` when it is valid,
-    ``(None, problems)`` otherwise.  Never raises for bad input."""
+    ``(None, problems)`` otherwise.  Never raises for bad input.  ``fast=False``
+    reads every CSV file with the careful parser (the same result, slower)."""
     folder = Path(folder)
     problems = Problems()
     if not folder.is_dir():
@@ -358,7 +360,7 @@ def inspect_dataset(folder) -> tuple[Dataset | None, list[str]]:
         elif path.suffix == PARQUET_SUFFIX:
             parsed[name] = read_parquet(path, name, problems)
         else:
-            parsed[name] = parse_csv(path, name, problems)
+            parsed[name] = parse_csv(path, name, problems, fast)
     check_tables(parsed, problems)
     if problems or meta is None or parsed["objects"] is None or parsed["datapoints"] is None:
         if not problems:  # pragma: no cover - every None above comes with a problem
@@ -375,10 +377,10 @@ def inspect_dataset(folder) -> tuple[Dataset | None, list[str]]:
     return dataset, []
 
 
-def read_dataset(folder) -> Dataset:
+def read_dataset(folder, *, fast: bool = True) -> Dataset:
     """Read a ``mrfetch-dataset/1`` folder.  Raises DatasetError listing every
     problem (``FILE:LINE: COLUMN: message``) if it does not follow the format."""
-    dataset, problems = inspect_dataset(folder)
+    dataset, problems = inspect_dataset(folder, fast=fast)
     if dataset is None:
         raise DatasetError(problems)
     return dataset

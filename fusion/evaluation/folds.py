@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
@@ -17,8 +18,8 @@ from fusion.filter.calibration import CalibrationConfig
 from fusion.config import MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel
-from fusion.filter.prepare import ParticipantRequests, prepare_participant
-from fusion.filter.replay import replay
+from fusion.filter.prepare import ParticipantRequests, participant_datasets, prepare_participant
+from fusion.filter.replay import replay_thresholds
 from fusion.temporal.features import TimingFeatures, timing_features
 from fusion.temporal.tp_model import TPModel
 
@@ -33,19 +34,30 @@ class Prepared:
         return [p.participant_id for p in self.parts]
 
 
+def _prepare_one(dataset: Dataset, pid: str, config: FilterConfig, calibration_config: CalibrationConfig):
+    # Single-threaded BLAS, in whatever process runs it: the same results everywhere.
+    with threadpool_limits(limits=1, user_api="blas"):
+        part = prepare_participant(dataset, pid, calibration_config)
+        return part, timing_features(part, config.tp_window_s, config.tp_after_s)
+
+
 def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
-            calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False) -> Prepared:
+            calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False,
+            jobs: int = 1) -> Prepared:
     """Per participant: calibration on their own calibration data, keyword changes
-    and lag vectors.  (Serial: a participant costs ~0.3 s, less than shipping the
-    data to a worker process.)"""
-    pids = dataset.participants
+    and lag vectors.  ``jobs`` > 1 (or -1: all cores) prepares participants in that
+    many joblib workers, each sent only its participant's rows (identical results)."""
+    subsets = participant_datasets(dataset)
+    pids = list(subsets)
     it = pids
     if progress:
         it = tqdm(pids, desc="calibrate + features", unit="participant", leave=False)
-    with threadpool_limits(limits=1, user_api="blas"):
-        parts = [prepare_participant(dataset, pid, calibration_config) for pid in it]
-        feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in parts]
-    return Prepared(parts, feats)
+    if jobs == 1:
+        done = [_prepare_one(subsets[pid], pid, config, calibration_config) for pid in it]
+    else:
+        par = Parallel(n_jobs=jobs, backend="loky", return_as="generator")
+        done = list(par(delayed(_prepare_one)(subsets[pid], pid, config, calibration_config) for pid in it))
+    return Prepared([p for p, _ in done], [f for _, f in done])
 
 
 def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, seed: int = 0):
@@ -77,4 +89,6 @@ def run_fold(prepared: Prepared, held: int, models=MODELS, config: FilterConfig 
     """{model: {threshold: ReplayResult}} for one held-out participant."""
     thresholds = [config.threshold] if thresholds is None else list(thresholds)
     batches = fold_batches(prepared, held, models, config, seed)
-    return {m: {th: replay(b, th, busy_time=busy_time) for th in thresholds} for m, b in batches.items()}
+    # every threshold in one replay per model (fusion.filter.replay.replay_thresholds)
+    return {m: dict(zip(thresholds, replay_thresholds(b, thresholds, busy_time=busy_time)))
+            for m, b in batches.items()}

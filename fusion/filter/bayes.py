@@ -48,7 +48,7 @@ def transition_matrix(dt: float, rate: float, active: np.ndarray) -> np.ndarray:
     return m
 
 
-def _log(x: np.ndarray) -> np.ndarray:
+def log(x: np.ndarray) -> np.ndarray:
     """log with log(0) = -inf and no floating-point warning (no errstate context,
     which costs more than the arithmetic on arrays this small)."""
     return np.log(x, out=np.full(np.shape(x), NEG_INF), where=x > 0)
@@ -69,7 +69,7 @@ def predict(log_belief: np.ndarray, dt, rate: float, active: np.ndarray) -> np.n
     beta = np.where(na > 1, np.asarray(rate, dtype=float) * na / np.maximum(na - 1, 1), 0.0)
     decay = np.exp(-beta * np.asarray(dt, dtype=float))
     jump = (1.0 - decay) / np.maximum(na, 1)
-    mixed = _log(np.where(active, decay[..., None] * np.exp(log_belief) + jump[..., None], 0.0))
+    mixed = log(np.where(active, decay[..., None] * np.exp(log_belief) + jump[..., None], 0.0))
     still = jump == 0.0
     if np.any(still):
         mixed = np.where(still[..., None], np.where(active, log_belief, NEG_INF), mixed)

@@ -1,13 +1,19 @@
 """Live filter: one datapoint row at a time, for sensors streaming in.
 
-``BeliefFilter.step(row)`` performs exactly the batched replay's step (same pure
-functions, same evidence weighting), so a recording replayed row by row here and
-in :func:`fusion.filter.replay.replay` gives the same beliefs (tested to 1e-9).
+``BeliefFilter.step(row)`` performs exactly the batched replay's step (the same
+scaled forward recursion, evidence weighting and exactness fallback), so a
+recording replayed row by row here and in :func:`fusion.filter.replay.replay`
+gives the same beliefs (tested to 1e-9).  The belief is kept as probabilities and
+the step is written for one scene's few objects: a handful of numpy calls a half
+step (numpy's fixed cost per call, not the arithmetic, is what a 16-object step
+pays).
 """
 from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping
+
+import math
 
 import numpy as np
 
@@ -15,7 +21,6 @@ from fusion.filter import bayes
 from fusion.filter.calibration import Calibration
 from fusion.config import FilterConfig
 from fusion.filter.bf_model import BFModel, spatial_evidence
-from fusion.filter.replay import step as filter_step
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.data.schema import row_flag
 
@@ -49,8 +54,8 @@ class BeliefFilter:
         self.tables_ = {k: self.model.unigram_.table(k, self.attributes_[k]) for k in ATTRIBUTE_KINDS}
         n = len(objs)
         self.active_ = np.ones(n, bool)
-        self.log_belief_ = bayes.uniform(self.active_)
         self.rate_ = bayes.switch_rate(self.config.stay_prob, n, self.config.stay_period_s)
+        self._p = np.exp(bayes.uniform(self.active_))
         self._t = None
         self._held = np.zeros(n)
         self._scored: Counter = Counter()
@@ -61,7 +66,12 @@ class BeliefFilter:
 
     @property
     def belief(self) -> np.ndarray:
-        return np.exp(self.log_belief_)
+        return self._p.copy()
+
+    @property
+    def log_belief_(self) -> np.ndarray:
+        """The belief's logarithm (-inf for an excluded object)."""
+        return bayes.log(self._p)
 
     def _points(self, row: Mapping) -> dict[str, np.ndarray]:
         pts = {"head": self.calibration.point_of("head", row)}
@@ -74,7 +84,7 @@ class BeliefFilter:
     def step(self, row: Mapping) -> np.ndarray:
         """Fuse one datapoint row (a mapping of datapoints.csv columns; empty or
         missing fields are unobserved) and return the belief (N,)."""
-        if not hasattr(self, "log_belief_"):
+        if not hasattr(self, "_p"):
             self.reset()
         t = float(row["t"])
         dt = 0.0 if self._t is None else t - self._t
@@ -88,10 +98,30 @@ class BeliefFilter:
         disc = self._speech(str(row.get("speech_text") or ""))
         if self.temporal is not None:
             disc = disc + self.temporal.observe(t, row, pts)
-        self.log_belief_ = filter_step(self.log_belief_, dt, cont, disc, self.rate_, self.active_)
+        self._p = self._advance(dt, cont, disc)
         self._held = ll
         self._t = t
         return self.belief
+
+    def _advance(self, dt: float, cont: np.ndarray, disc: np.ndarray) -> np.ndarray:
+        """predict(dt/2); update(cont); predict(dt/2); update(disc), as
+        fusion.filter.replay does it for one request."""
+        act = self.active_
+        na = int(act.sum())
+        beta = self.rate_ * na / max(na - 1, 1) if na > 1 else 0.0
+        decay = math.exp(-beta * (0.5 * dt))
+        jump = (1.0 - decay) / max(na, 1)
+        p = self._p
+        for ll in (cont, disc):
+            p = (decay * p + jump) * act
+            top = ll.max()  # the scaled likelihoods of the replay: the row's best at 1
+            q = p * np.exp(ll - top) if top > -math.inf else p * 0.0
+            s = q.sum()
+            if s > 1e-300:
+                p = q / s
+            else:  # the scaled product vanished: the log-space update, as the replay
+                p = np.exp(bayes.update(bayes.log(p), np.where(act, ll, -np.inf)))
+        return p
 
     def _speech(self, text: str) -> np.ndarray:
         if text == self._text:
@@ -107,7 +137,8 @@ class BeliefFilter:
         """Remove a wrongly guessed object: its belief stays 0 from now on."""
         i = self.object_ids_.index(object_id)
         self.active_[i] = False
-        self.log_belief_ = bayes.exclude(self.log_belief_, i)
+        p = self._p * self.active_  # as the replay renormalises after a wrong guess
+        self._p = p / p.sum() if p.sum() > 0 else p
         return self.belief
 
     def decision(self, threshold: float | None = None) -> tuple[str, float] | None:

@@ -96,9 +96,9 @@ class BFModel:
         disc = np.zeros((len(part.t), part.n_objects))
         tables = {k: self.unigram_.table(k, part.attributes[k]) for k in part.attributes}
         w = self.config.speech_weight
-        for k in range(len(part.t)):
-            if part.added[k] or part.removed[k]:
-                disc[k] = self.word_loglik(tables, part.attributes, part.added[k], part.removed[k], w)
+        for k in np.unique(part.change_row).tolist():  # the rows where the hypothesis changed
+            added, removed = part.changes(k)
+            disc[k] = self.word_loglik(tables, part.attributes, added, removed, w)
         return disc
 
     def batch(self, parts: list[ParticipantRequests], extra_disc: list[np.ndarray] | None = None) -> ReplayBatch:

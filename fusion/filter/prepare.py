@@ -19,6 +19,16 @@ from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier, hypothesi
 
 @dataclass
 class ParticipantRequests:
+    """One participant's requests, prepared: numpy arrays only, per row or per
+    request, so that they pickle (or are sent to a worker) as a few buffers.
+
+    The speech hypotheses' attribute-token changes are sparse (hmmlearn's X +
+    lengths style): change ``i`` adds ``change_count[i]`` (negative: retracts) of
+    token ``tokens[change_token[i]]`` at row ``change_row[i]``; rows ascending, and
+    within a row the added tokens, then the retracted ones, each in the order the
+    Counters of :func:`fusion.filter.keywords.hypothesis_changes` hold them.  The
+    texts are ``texts[text_code]``."""
+
     participant_id: str
     object_ids: np.ndarray  # (N,) str
     objects_xy: np.ndarray  # (N, 2)
@@ -33,20 +43,133 @@ class ParticipantRequests:
     target: np.ndarray  # (R,) slot of the target object
     onset: np.ndarray  # (R,) speech onset time (first rising edge of `speaking`; 0 if none)
     speaking: np.ndarray  # (n,) bool
-    added: list  # per row Counter of attribute tokens (kind, value) newly recognised
-    removed: list  # per row Counter of attribute tokens retracted by a revision
+    tokens: np.ndarray  # (V,) object: the (kind, value) attribute tokens that occur
+    change_row: np.ndarray  # (m,) int64
+    change_token: np.ndarray  # (m,) int64 index into tokens
+    change_count: np.ndarray  # (m,) int64, > 0 added, < 0 retracted
     deictic_new: np.ndarray  # (n,) number of deictic words newly recognised at the row
     final_tokens: list  # per request Counter of attribute tokens of the last hypothesis
-    speech_text: np.ndarray  # (n,) str
+    texts: np.ndarray  # (T,) str: the distinct hypotheses
+    text_code: np.ndarray  # (n,) int32 index into texts
     calibration_fallback: dict[str, bool]
 
     @property
     def n_objects(self) -> int:
         return len(self.object_ids)
 
+    @property
+    def speech_text(self) -> np.ndarray:
+        """(n,) str: each row's hypothesis."""
+        return self.texts[self.text_code]
+
+    @property
+    def n_added(self) -> np.ndarray:
+        """(n,) number of attribute tokens newly recognised at each row."""
+        return np.bincount(self.change_row, weights=np.maximum(self.change_count, 0),
+                           minlength=len(self.t)).astype(np.int64)
+
+    def changes(self, k: int) -> tuple[Counter, Counter]:
+        """(added, removed) Counters of row ``k``, as hypothesis_changes gives them."""
+        a, b = np.searchsorted(self.change_row, [k, k + 1])
+        added, removed = Counter(), Counter()
+        for tok, c in zip(self.change_token[a:b].tolist(), self.change_count[a:b].tolist()):
+            if c > 0:
+                added[self.tokens[tok]] = c
+            else:
+                removed[self.tokens[tok]] = -c
+        return added, removed
+
+    @property
+    def added(self) -> list:
+        """Per row, the Counter of attribute tokens newly recognised (built on demand)."""
+        return [self.changes(k)[0] for k in range(len(self.t))]
+
+    @property
+    def removed(self) -> list:
+        """Per row, the Counter of attribute tokens retracted by a revision (built on demand)."""
+        return [self.changes(k)[1] for k in range(len(self.t))]
+
     def target_attributes(self, r: int) -> dict[str, str]:
         s = self.target[r]
         return {k: self.attributes[k][s] for k in ATTRIBUTE_KINDS}
+
+
+def speech_changes(texts: np.ndarray, offsets: np.ndarray, classifier: KeywordClassifier):
+    """The speech arrays of :class:`ParticipantRequests` from each row's hypothesis:
+    (tokens, change_row, change_token, change_count, deictic_new, final_tokens,
+    distinct texts, text_code).  Only the rows where the hypothesis changes are
+    classified (at sensor rate most rows repeat the previous one); the changes are
+    :func:`fusion.filter.keywords.hypothesis_changes`' of those rows, which the
+    repeats between them would not change."""
+    n = len(texts)
+    new = np.ones(n, bool)
+    if n:
+        new[1:] = texts[1:] != texts[:-1]
+        new[offsets[:-1][offsets[:-1] < n]] = True  # every request starts afresh
+    runs = np.flatnonzero(new)
+    index: dict[str, int] = {}
+    code_of_run = np.fromiter((index.setdefault(x, len(index)) for x in texts[runs].tolist()), np.int32, len(runs))
+    distinct = np.empty(len(index), dtype=object)
+    distinct[:] = list(index)
+    text_code = np.repeat(code_of_run, np.diff(np.append(runs, n))) if n else np.zeros(0, np.int32)
+    token_id: dict[tuple, int] = {}
+    rows, toks, counts = [], [], []
+    deictic_new = np.zeros(n, dtype=np.int64)
+    final_tokens = []
+    for r in range(len(offsets) - 1):
+        a, b = offsets[r], offsets[r + 1]
+        lo, hi = np.searchsorted(runs, [a, b])
+        starts = runs[lo:hi]
+        run_texts = distinct[code_of_run[lo:hi]]
+        added, removed = hypothesis_changes(run_texts, classifier)
+        seen = 0
+        for k, text, ad, rm in zip(starts.tolist(), run_texts.tolist(), added, removed):
+            for sign, counter in ((1, ad), (-1, rm)):
+                for tok, c in counter.items():
+                    rows.append(k)
+                    toks.append(token_id.setdefault(tok, len(token_id)))
+                    counts.append(sign * c)
+            d = classifier.deictic_count(text)
+            deictic_new[k] = max(0, d - seen)
+            seen = max(seen, d)
+        final_tokens.append(classifier.attribute_tokens(texts[b - 1]) if b > a else Counter())
+    tokens = np.empty(len(token_id), dtype=object)
+    tokens[:] = list(token_id)
+    return (tokens, np.asarray(rows, np.int64), np.asarray(toks, np.int64), np.asarray(counts, np.int64),
+            deictic_new, final_tokens, distinct, text_code.astype(np.int32))
+
+
+def _runs_by_participant(pids: np.ndarray) -> dict[str, np.ndarray]:
+    """Row indices of each participant in a participant_id column, found in one
+    pass over the runs of equal ids (the rows of one participant are contiguous in
+    a valid dataset, but need not be here)."""
+    n = len(pids)
+    if n == 0:
+        return {}
+    new = np.ones(n, bool)
+    new[1:] = pids[1:] != pids[:-1]
+    starts = np.flatnonzero(new)
+    stops = np.append(starts[1:], n)
+    spans: dict[str, list] = {}
+    for p, a, b in zip(pids[starts].tolist(), starts.tolist(), stops.tolist()):
+        spans.setdefault(p, []).append(np.arange(a, b))
+    return {p: np.concatenate(v) for p, v in spans.items()}
+
+
+def participant_datasets(dataset: Dataset) -> dict[str, Dataset]:
+    """One Dataset per participant (their scene, rows and calibration), split in one
+    pass per table: what :func:`prepare_participant` reads of a participant, small
+    enough to send to a worker process."""
+    dp = _runs_by_participant(dataset.datapoints["participant_id"])
+    ob = _runs_by_participant(dataset.objects["participant_id"])
+    cal = _runs_by_participant(dataset.calibration["participant_id"]) if dataset.calibration is not None else {}
+    none = np.zeros(0, np.int64)
+    out = {}
+    for pid in dataset.participants:
+        calibration = dataset.calibration.take(cal[pid]) if pid in cal else None
+        out[pid] = Dataset(dataset.meta, dataset.objects.take(ob.get(pid, none)), dataset.datapoints.take(dp[pid]),
+                           calibration, dataset.source)
+    return out
 
 
 def _bool(col: np.ndarray) -> np.ndarray:
@@ -104,20 +227,8 @@ def prepare_participant(
     onset = speech_onsets(speaking, t, offsets)
 
     classifier = KeywordClassifier.for_scene(*(attributes[k] for k in ATTRIBUTE_KINDS))
-    texts = np.asarray(rows["speech_text"], dtype=object)
-    added, removed, final_tokens = [], [], []
-    deictic_new = np.zeros(len(t), dtype=np.int64)
-    for r in range(len(lengths)):
-        a, b = offsets[r], offsets[r + 1]
-        ad, rm = hypothesis_changes(texts[a:b], classifier)
-        added += ad
-        removed += rm
-        final_tokens.append(classifier.attribute_tokens(texts[b - 1]) if b > a else Counter())
-        seen = 0
-        for k in range(a, b):
-            n = classifier.deictic_count(texts[k])
-            deictic_new[k] = max(0, n - seen)
-            seen = max(seen, n)
+    tokens, change_row, change_token, change_count, deictic_new, final_tokens, texts, text_code = speech_changes(
+        np.asarray(rows["speech_text"], dtype=object), offsets, classifier)
     return ParticipantRequests(
         participant_id=pid,
         object_ids=object_ids,
@@ -133,10 +244,13 @@ def prepare_participant(
         target=target,
         onset=onset,
         speaking=speaking,
-        added=added,
-        removed=removed,
+        tokens=tokens,
+        change_row=change_row,
+        change_token=change_token,
+        change_count=change_count,
         deictic_new=deictic_new,
         final_tokens=final_tokens,
-        speech_text=texts,
+        texts=texts,
+        text_code=text_code,
         calibration_fallback=dict(calib.fallback_),
     )

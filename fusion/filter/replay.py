@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from fusion.config import DEFAULT_THRESHOLD
-from fusion.filter import bayes
+from fusion.filter import bayes, replay_kernel
 
 
 @dataclass
@@ -156,9 +156,32 @@ def _replay(batch: ReplayBatch, thresholds: list[float], busy_time, record_belie
     blocked_until = np.full(V, -np.inf)
     na = active.sum(axis=1)
     beta = np.where(na > 1, rate * na / np.maximum(na - 1, 1), 0.0)
-    att = {k: [] for k in ("request", "t", "slot", "belief", "voluntary", "correct")}
     beliefs = np.zeros((len(batch.t), N)) if record_beliefs else None
-    max_len = int(L.max()) if V else 0
+    if busy_time is None and replay_kernel.available():
+        position, *log = replay_kernel.run(starts, L, threshold, target, rate, Lc, Ld, batch.cont, batch.disc,
+                                           batch.t, batch.dt, p_all, active, na, beta, beliefs, bayes.update)
+    else:
+        position, *log = _numpy_loop(batch, starts, L, threshold, target, rate, Lc, Ld, p_all, active, na, beta,
+                                     done, blocked_until, order, busy_time, beliefs)
+    made = virtual[position]
+    arr = dict(zip(("t", "slot", "belief", "voluntary", "correct"), log))
+    final = np.empty((V, N))
+    final[virtual] = p_all
+    results = []
+    for i in range(T):
+        mine = (made >= i * R) & (made < (i + 1) * R)
+        log = {"request": made[mine] - i * R, **{k: v[mine] for k, v in arr.items()}}
+        results.append(_summarise(log, batch, R, final[i * R:(i + 1) * R]))
+    return results, beliefs
+
+
+def _numpy_loop(batch, starts, L, threshold, target, rate, Lc, Ld, p_all, active, na, beta, done, blocked_until,
+                order, busy_time, beliefs):
+    """The replay loop in numpy: all requests advance one row per step.  Returns the
+    attempt log (position, t, slot, belief, voluntary, correct) in time order."""
+    att = {k: [] for k in ("request", "t", "slot", "belief", "voluntary", "correct")}
+    record_beliefs = beliefs is not None
+    max_len = int(L.max()) if len(L) else 0
     n_live = np.searchsorted(-L, -np.arange(max_len), side="left")  # requests with length > k
     for k in range(max_len):
         m = int(n_live[k])
@@ -213,22 +236,9 @@ def _replay(batch: ReplayBatch, thresholds: list[float], busy_time, record_belie
             slot = np.argmax(pf, axis=1)
             _log(att, f, t_now[f], slot, pf[np.arange(f.size), slot], False, slot == target[f])
             done[forced] = True
-    made = virtual[np.asarray(att["request"], dtype=np.int64)] if att["request"] else np.zeros(0, np.int64)
-    arr = {
-        "t": np.asarray(att["t"], dtype=float),
-        "slot": np.asarray(att["slot"], dtype=np.int64),
-        "belief": np.asarray(att["belief"], dtype=float),
-        "voluntary": np.asarray(att["voluntary"], dtype=bool),
-        "correct": np.asarray(att["correct"], dtype=bool),
-    }
-    final = np.empty((V, N))
-    final[virtual] = p_all
-    results = []
-    for i in range(T):
-        mine = (made >= i * R) & (made < (i + 1) * R)
-        log = {"request": made[mine] - i * R, **{k: v[mine] for k, v in arr.items()}}
-        results.append(_summarise(log, batch, R, final[i * R:(i + 1) * R]))
-    return results, beliefs
+    return (np.asarray(att["request"], dtype=np.int64), np.asarray(att["t"], dtype=float),
+            np.asarray(att["slot"], dtype=np.int64), np.asarray(att["belief"], dtype=float),
+            np.asarray(att["voluntary"], dtype=bool), np.asarray(att["correct"], dtype=bool))
 
 
 def _log(att, r, t, slot, belief, voluntary, correct):

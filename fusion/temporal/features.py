@@ -97,18 +97,13 @@ def _runs(flag: np.ndarray, points: np.ndarray, a: int, b: int, jump_m: float) -
 def speech_events(part, r: int) -> list[tuple[int, int]]:
     """(event type index, row) of the speech events of request r, in row order."""
     a, b = part.offsets[r], part.offsets[r + 1]
-    out = []
-    spk = part.speaking[a:b]
-    hit = np.flatnonzero(spk)
-    onset_row = a + hit[0] if hit.size else -1
-    for k in range(a, b):
-        if k == onset_row:
-            out.append((0, k))
-        if part.deictic_new[k] > 0:
-            out.append((1, k))
-        if sum(part.added[k].values()) > 0:
-            out.append((2, k))
-    return out
+    hit = np.flatnonzero(part.speaking[a:b])
+    events = [(a + int(hit[0]), 0)] if hit.size else []
+    events += [(k, 1) for k in (a + np.flatnonzero(part.deictic_new[a:b] > 0)).tolist()]
+    lo, hi = np.searchsorted(part.change_row, [a, b])
+    added = part.change_row[lo:hi][part.change_count[lo:hi] > 0]
+    events += [(k, 2) for k in np.unique(added).tolist()]
+    return [(e, k) for k, e in sorted(events)]
 
 
 def timing_features(part, window_s: float = 3.0, after_s: float = 1.0, jump_m: dict | None = None) -> TimingFeatures:
@@ -168,9 +163,10 @@ def recognition_delay(parts) -> float:
     hypothesis (s): how late the recogniser shows a word, measured without labels."""
     d = []
     for p in parts:
+        said = (p.texts != "")[p.text_code]
         for r in range(len(p.target)):
             a, b = p.offsets[r], p.offsets[r + 1]
-            nonempty = np.flatnonzero(p.speech_text[a:b] != "")
+            nonempty = np.flatnonzero(said[a:b])
             if nonempty.size and np.any(p.speaking[a:b]):
                 d.append(p.t[a + nonempty[0]] - p.onset[r])
     d = np.asarray(d)

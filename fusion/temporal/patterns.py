@@ -183,7 +183,7 @@ def plot_timeline(part, feat, r: int, tp: TPModel, delay: float, path, patterns=
     # speech: words at the time they first appear in the hypothesis
     prev = ""
     for k in range(a, b):
-        text = part.speech_text[k]
+        text = part.texts[part.text_code[k]]
         if text != prev:
             new = text[len(prev):].strip() if text.startswith(prev) else text.split()[-1] if text else ""
             if new:

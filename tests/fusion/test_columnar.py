@@ -15,9 +15,7 @@ pytest.importorskip("pyarrow")
 
 
 def _careful(monkeypatch, folder):
-    with monkeypatch.context() as m:
-        m.setattr(columnar, "pa", None)  # the fast path off: every file takes the careful parser
-        return inspect_dataset(folder)
+    return inspect_dataset(folder, fast=False)  # every file by the careful parser
 
 
 @pytest.mark.parametrize("compress", [False, True])

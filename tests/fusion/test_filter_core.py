@@ -172,3 +172,20 @@ def test_all_thresholds_in_one_replay_equal_one_replay_each_bit_for_bit(rng):
         assert len(together) == len(thresholds)
         for th, res in zip(thresholds, together):
             assert _same_result(res, replay(batch, th, busy_time=busy)), (trial, th)
+
+
+def test_compiled_replay_equals_the_numpy_loop_bit_for_bit(rng, monkeypatch):
+    pytest.importorskip("numba")
+    from fusion.filter import replay_kernel
+
+    thresholds = [0.2, 0.5, 0.85, 0.97]
+    for trial in range(6):
+        batch = _random_batch(rng, R=9, N=(5, 16)[trial % 2], max_len=50, zero_rows=True)  # vanishing rows: the log step
+        compiled = replay_thresholds(batch, thresholds)
+        got, beliefs = replay(batch, 0.6, record_beliefs=True)
+        with monkeypatch.context() as m:
+            m.setattr(replay_kernel, "available", lambda: False)  # the numpy loop
+            want = replay_thresholds(batch, thresholds)
+            want_one, want_beliefs = replay(batch, 0.6, record_beliefs=True)
+        assert all(_same_result(a, b) for a, b in zip(compiled, want)), trial
+        assert _same_result(got, want_one) and np.array_equal(beliefs, want_beliefs), trial

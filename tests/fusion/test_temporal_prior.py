@@ -29,9 +29,11 @@ def _participant(t, head_xy, fix, speaking, deictic_new=None, left_xy=None, left
                 "right": nan2},
         fixation=np.asarray(fix, bool), pointing={"left": left_on, "right": np.zeros(n, bool)},
         target=np.array([0]), onset=np.array([t[np.flatnonzero(speaking)[0]]]), speaking=np.asarray(speaking, bool),
-        added=[Counter() for _ in range(n)], removed=[Counter() for _ in range(n)],
+        tokens=np.zeros(0, object), change_row=np.zeros(0, np.int64), change_token=np.zeros(0, np.int64),
+        change_count=np.zeros(0, np.int64),
         deictic_new=np.zeros(n, np.int64) if deictic_new is None else np.asarray(deictic_new),
-        final_tokens=[Counter()], speech_text=np.array([""] * n, dtype=object), calibration_fallback={},
+        final_tokens=[Counter()], texts=np.array([""], dtype=object), text_code=np.zeros(n, np.int32),
+        calibration_fallback={},
     )
 
 
