@@ -30,6 +30,10 @@ from fusion.temporal.gmm import TemporalGMM
 from fusion.temporal.map_adapt import MapAdapter
 
 MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
+# Intentional vectors too, in a large study (the 30-participant default has < 1000 per
+# type, so it is not subsampled): a fold's fit then costs the same however many
+# participants train it.
+MAX_INTENTIONAL_SAMPLES = 2000
 # A lag dimension enters an event type's prior only if it is observed at least
 # this often among both the intentional and the accidental training vectors;
 # otherwise that modality is left out of the prior (marginalised) for that type.
@@ -67,15 +71,18 @@ def learn_pairing_delays(parts, feats) -> np.ndarray:
     for e, name in enumerate(EVENT_TYPES):
         if name == "onset":
             continue
+        # the target's head-lag candidates of every event of the type, all participants at once
+        cand = []
+        for p, f in zip(parts, feats):
+            sel = np.flatnonzero(f.etype == e)
+            if sel.size and f.C is not None:
+                cand.append(f.C[sel, p.target[f.request[sel]], 0])
+        cand = np.concatenate(cand) if cand else np.zeros((0, 1))
         d = start
         for _ in range(PAIRING_REFINEMENTS):
-            h = []
-            for p, f in zip(parts, feats):
-                sel = np.flatnonzero(f.etype == e)
-                if sel.size and f.C is not None:
-                    X = pair_candidates(f.C[sel], np.full(len(sel), d))
-                    h.append(X[np.arange(len(sel)), p.target[f.request[sel]], 0])
-            h = np.concatenate(h) if h else np.zeros(0)
+            # pair_candidates' rule on the target's head lags (the nearest to d; ties: the earliest)
+            dist = np.abs(cand - d)
+            h = np.take_along_axis(cand, np.argmin(np.where(np.isnan(dist), np.inf, dist), axis=1)[:, None], 1)[:, 0]
             h = h[np.isfinite(h)]
             if len(h) < 10:
                 break
@@ -145,6 +152,8 @@ class TPModel:
             xa = xa[np.isfinite(xa).any(axis=1)]
             if len(xa) > MAX_BACKGROUND_SAMPLES:
                 xa = xa[np.sort(rng.choice(len(xa), MAX_BACKGROUND_SAMPLES, replace=False))]
+            if len(xi) > MAX_INTENTIONAL_SAMPLES:
+                xi = xi[np.sort(rng.choice(len(xi), MAX_INTENTIONAL_SAMPLES, replace=False))]
             try:
                 g = self._gmm().fit(xi)
                 q = self._gmm().fit(xa)
