@@ -59,14 +59,16 @@ COLD = ("import time; t = time.perf_counter(); from fusion.filter.replay import 
         "b = _random_batch(np.random.default_rng(0)); replay(b); print(time.perf_counter() - t)")
 
 
-def _cold_start() -> tuple[float, float]:
-    """Seconds to the first compiled replay in a fresh process: with an empty numba
-    cache (compiling), then with the cache it left (loading)."""
+def _cold_start() -> tuple[float, float, float]:
+    """Seconds to the first replay in a fresh process: compiled with an empty numba
+    cache (compiling), compiled with the cache it left (loading), and the baseline,
+    the numpy loop (MRFETCH_NUMBA=0)."""
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": os.pathsep.join(sys.path)}
-        times = [float(subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True, text=True,
-                                      check=True).stdout.split()[-1]) for _ in range(2)]
-    return times[0], times[1]
+        runs = [env, env, {**env, "MRFETCH_NUMBA": "0"}]
+        times = [float(subprocess.run([sys.executable, "-c", COLD], env=e, capture_output=True, text=True,
+                                      check=True).stdout.split()[-1]) for e in runs]
+    return times[0], times[1], times[2]
 
 
 def main(argv=None) -> None:
@@ -126,9 +128,9 @@ def main(argv=None) -> None:
         print(f"{name:<26} median wall {np.median(w) * 1e6:6.0f} us (cpu {np.median(c) * 1e6:4.0f} us), "
               f"p95 wall {np.percentile(w, 95) * 1e6:6.0f} us over {len(w)} rows")
     if replay_kernel.available():
-        cold, warm = _cold_start()
-        print(f"first replay in a fresh process (import + a small batch): {cold:.2f} s with an empty numba cache, "
-              f"{warm:.2f} s from the cache")
+        cold, warm, plain = _cold_start()
+        print(f"first replay in a fresh process (imports + a small batch): {cold:.2f} s with an empty numba cache, "
+              f"{warm:.2f} s from the cache; baseline without numba (MRFETCH_NUMBA=0) {plain:.2f} s")
     print(f"load average {load()} at the end")
 
 

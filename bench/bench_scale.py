@@ -18,7 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from bench.measure import in_child, load
-from demo.default_data import cache_dir, default_dataset
+from demo.default_data import cache_dir, default_dataset, fingerprint
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SimulationConfig
 from fusion.config import MODELS, FilterConfig
@@ -32,11 +32,12 @@ def study(participants: int) -> Path:
     """The default event-sampled study with ``participants`` participants (seed 0)."""
     if participants == SimulationConfig().participants:
         return default_dataset("event")
-    folder = cache_dir() / f"bench-scale-event-{participants}p-seed0"
+    config = replace(SimulationConfig(), participants=participants)
+    folder = cache_dir() / f"bench-scale-event-{participants}p-seed0-{fingerprint(config)}"
     if not folder.is_dir():
         part = folder.with_name(folder.name + ".part")  # renamed when complete
         shutil.rmtree(part, ignore_errors=True)
-        simulate_to(part, replace(SimulationConfig(), participants=participants), 0)
+        simulate_to(part, config, 0)
         part.rename(folder)
     return folder
 

@@ -88,9 +88,14 @@ def step(log_b, dt, cont, disc, rate, active):
     return bayes.update(log_b, disc)
 
 
-def _scaled(ll: np.ndarray, real: np.ndarray) -> np.ndarray:
+def _scaled(ll: np.ndarray, real: np.ndarray | None) -> np.ndarray:
     """exp(ll - max over the row's real objects): likelihoods in (0, 1], the row's
-    best at 1.  A row whose likelihoods are all zero gives all zeros."""
+    best at 1.  A row whose likelihoods are all zero gives all zeros.  ``real`` None:
+    every object of every row is real (the masks would change nothing)."""
+    if real is None:
+        top = np.max(ll, axis=1, keepdims=True)
+        top[~np.isfinite(top)] = 0.0
+        return np.exp(ll - top)
     top = np.max(np.where(real, ll, -np.inf), axis=1, keepdims=True)
     top = np.where(np.isfinite(top), top, 0.0)
     return np.exp(np.where(real, ll - top, -np.inf))
@@ -147,7 +152,7 @@ def _replay(batch: ReplayBatch, thresholds: list[float], busy_time, record_belie
     active = batch.active[order].copy()
     target = batch.target[order]
     rate = np.asarray(batch.rate, dtype=float)[order]
-    real_rows = np.repeat(batch.active, lengths, axis=0)
+    real_rows = None if batch.active.all() else np.repeat(batch.active, lengths, axis=0)
     Lc = _scaled(batch.cont, real_rows)
     Ld = _scaled(batch.disc, real_rows)
     V = len(order)

@@ -14,17 +14,21 @@ A request runs row after row by itself here; the numpy loop advances all request
 one row per step, so the attempt log is put back into its order at the end.
 
 numba compiles the kernel once and caches it on disk (``cache=True``): the first
-replay after installing (or changing this file) pays about a second or two, later
-processes load it in a fraction of that.
+replay after installing (or changing this file) pays the compilation (seconds),
+later processes load it from the cache (docs/benchmarks.md has the figures).  With
+``MRFETCH_NUMBA=0`` in the environment the numpy loop runs even where numba is
+installed (the same results).
 """
 from __future__ import annotations
 
 import importlib.util
+import os
 
 import numpy as np
 
 RUNNING, NEED_LOG, NEED_DECAY = 0, 1, 2
-_NUMBA = importlib.util.find_spec("numba") is not None  # optional: mrfetch[numba]
+# optional (mrfetch[numba]); MRFETCH_NUMBA=0 turns the compiled loop off
+_NUMBA = importlib.util.find_spec("numba") is not None and os.environ.get("MRFETCH_NUMBA", "1") != "0"
 _compiled = None
 
 
