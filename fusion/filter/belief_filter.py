@@ -113,12 +113,19 @@ class BeliefFilter:
         jump = (1.0 - decay) / max(na, 1)
         p = self._p
         for ll in (cont, disc):
-            p = (decay * p + jump) * act
+            p = p * decay  # in place from here: a few numpy calls on 16 numbers
+            p += jump
+            p *= act
             top = ll.max()  # the scaled likelihoods of the replay: the row's best at 1
-            q = p * np.exp(ll - top) if top > -math.inf else p * 0.0
-            s = q.sum()
+            if top > -math.inf:
+                lik = ll - top
+                q = p * np.exp(lik, out=lik)
+                s = q.sum()
+            else:
+                s = 0.0
             if s > 1e-300:
-                p = q / s
+                q /= s
+                p = q
             else:  # the scaled product vanished: the log-space update, as the replay
                 p = np.exp(bayes.update(bayes.log(p), np.where(act, ll, -np.inf)))
         return p
