@@ -10,7 +10,8 @@ control bytes, a number that only the careful parser may accept or refuse, such 
 ``inf``, ``nan`` or `` 1``) goes the careful way and gets exactly its verdict:
 
 * no ``"`` and no control byte but ``\\n`` anywhere (so a row is a line, a field is
-  what lies between two commas, and the rows' line numbers are known), valid UTF-8,
+  what lies between two commas, and the rows' line numbers are known), no line near
+  the csv module's field limit (whose fields the careful parser may refuse), valid UTF-8,
   the header with every required column once, every row with the header's number
   of fields (pyarrow refuses a row with another number, and a blank line);
 * spaces only inside the schema's string columns (counted: the file's spaces equal
@@ -22,6 +23,7 @@ control bytes, a number that only the careful parser may accept or refuse, such 
 from __future__ import annotations
 
 import codecs
+import csv
 import gzip
 import zlib
 from pathlib import Path
@@ -87,9 +89,14 @@ def _scan(path: Path) -> tuple[list[str], int]:
     utf8 = codecs.getincrementaldecoder("utf-8")()
     spaces = 0
     first = b""
+    # A line longer than the csv module's field limit may hold a field the careful parser
+    # refuses: such a line holds a whole aligned window of a quarter of the limit.
+    window = max(1, csv.field_size_limit() // 4)
     with _open(path) as f:
         while block := f.read(BLOCK_BYTES):
             if block.translate(None, _KEPT):
+                raise _Decline
+            if any(block.find(b"\n", a, a + window) < 0 for a in range(0, len(block) - window + 1, window)):
                 raise _Decline
             if not block.isascii():
                 utf8.decode(block)  # UnicodeDecodeError (a ValueError) declines

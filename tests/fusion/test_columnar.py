@@ -107,3 +107,18 @@ def test_byte_order_mark_and_missing_final_line_break_are_taken(tmp_path, monkey
     path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes().rstrip(b"\n"))
     assert columnar.parse_fast(path, "datapoints") is not None
     assert inspect_dataset(folder)[0].equals(ds)
+
+
+def test_a_line_near_the_csv_field_limit_is_declined(tmp_path, monkeypatch):
+    import csv
+
+    ds = random_dataset(np.random.default_rng(9), rows_per_request=20, tricky_text=False)
+    folder = write_dataset(ds, tmp_path / "ds")
+    limit = csv.field_size_limit()
+    try:
+        csv.field_size_limit(64)
+        _edit(folder, b"the", b"the" + b"e" * 100)  # a long word in a speech_text: a long field
+        assert columnar.parse_fast(folder / "datapoints.csv", "datapoints") is None
+        assert inspect_dataset(folder)[1] == _careful(monkeypatch, folder)[1] != []
+    finally:
+        csv.field_size_limit(limit)
