@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pybullet as p
@@ -169,6 +170,24 @@ def test_planner_goes_around_the_thin_obstacle(plate_world):
     assert name == "RRTConnect"  # the straight motion is blocked
     times, qs = traj.sample(0.02)
     assert _collision_free_dense(w, qs)
+
+
+def test_the_plan_does_not_depend_on_the_machines_speed(plate_world, monkeypatch):
+    """A time-bounded path simplification shortcuts less on a slow (or loaded) machine,
+    so the same seed gave another path there; the plan around the plate must be the
+    same however long each collision check takes."""
+    w, qa, qb = plate_world
+    fast, _, name = plan_motion(w, qa, qb, seed=3)
+    check = World.collision_free
+
+    def slow(self, q, *args, **kwargs):
+        time.sleep(1e-3)
+        return check(self, q, *args, **kwargs)
+
+    monkeypatch.setattr(World, "collision_free", slow)
+    slowed, _, name_slowed = plan_motion(w, qa, qb, seed=3)
+    assert name == name_slowed == "RRTConnect"
+    np.testing.assert_array_equal(fast, slowed)
 
 
 # -- failure reasons ---------------------------------------------------------------------
