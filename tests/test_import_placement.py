@@ -10,8 +10,8 @@ from pathlib import Path
 
 from tests.test_architecture import PACKAGES, ROOT, collect_modules
 
-CHECKED = ("fusion", "demo.participants", "demo.loop")
-DEFERRABLE = {"matplotlib", "dask", "distributed", "numba"}
+CHECKED = ("fusion", "planner", "demo", "robot_assets")
+DEFERRABLE = {"matplotlib", "dask", "distributed", "numba", "PIL"}
 REASON = "deferred on purpose"
 
 
@@ -40,7 +40,7 @@ def placement_problems(root: Path, checked=CHECKED) -> list[str]:
                 if isinstance(node, (ast.Import, ast.ImportFrom)):
                     mods = ([a.name for a in node.names] if isinstance(node, ast.Import)
                             else [_source_module(node, name, path.name == "__init__.py")])
-                    said = any(REASON in line for line in lines[fn.lineno - 1: node.lineno - 1])
+                    said = any(REASON in line.lower() for line in lines[fn.lineno - 1: node.lineno - 1])
                     if not (said and all(m.split(".")[0] in DEFERRABLE for m in mods)):
                         bad.append(f"{where}:{node.lineno}: import of {', '.join(mods)} inside {fn.name}()")
         for node in ast.walk(tree):
