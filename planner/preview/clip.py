@@ -60,7 +60,7 @@ def clip_frames(stage: PreviewStage, plan, *, frames: int = 30, camera="overview
             window = mirror.robot_window(cam)
             if window is not None:
                 u0, v0, u1, v1 = window
-                rgb, d, seg = mirror.capture(cam, window)
+                rgb, d, seg = stage.capture_scene(cam, window)
                 arm = (seg >= 0) & (d < depth[v0:v1, u0:u1])
                 img[v0:v1, u0:u1][arm] = rgb[arm]
                 depth[v0:v1, u0:u1][arm] = d[arm]

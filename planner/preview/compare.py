@@ -312,8 +312,7 @@ def marker_exclusions(world, camera="first_person", *, guess_id, target_id, beli
 
     The Panda's silhouette is that of a :class:`SceneMirror` of the world, the preview's
     own copy, rendered by the TinyRenderer in a client of its own, whatever renderer drew
-    the image: with EGL a stage's renders after its first draw the Panda wrong
-    (docs/rendering.md).
+    the image: the same exclusion for every renderer.
     """
     cam = make_camera(camera, head_pose=head_pose, size=size)
     out = np.zeros((cam.height, cam.width), bool)

@@ -1,8 +1,7 @@
 """Compositing, the one path shared by the still preview and every clip frame.
 
 1. the scene: the mirror's render pasted over the backdrop where it has a body;
-2. the holograms (markers, ghosts, head), rendered in their own client over the
-   screen rectangle they can cover at ``VIRTUAL_SCALE`` resolution, scaled up
+2. the holograms (markers, ghosts, head), rendered alone over the screen rectangle they can cover at ``VIRTUAL_SCALE`` resolution, scaled up
    with premultiplied alpha (no halo) and min-filtered depth, and blended with
    each body's opacity where nearer than the scene (both renders share the
    projection, so real blocks and the real arm occlude them);
@@ -63,7 +62,7 @@ class VirtualLayer:
 
 def scene_image(stage: PreviewStage, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
     """The mirror's render over the backdrop: RGB ``(H, W, 3) uint8`` and its depth buffer."""
-    rgb, depth, seg = stage.mirror.capture(cam)
+    rgb, depth, seg = stage.capture_scene(cam)
     img = backdrop(stage.table_boxes, cam)
     hit = seg >= 0
     img[hit] = rgb[hit]
@@ -81,7 +80,7 @@ def render_holograms(stage: PreviewStage, cam: Camera):
     if window is None:
         return None  # all out of view
     u0, v0, u1, v1 = window
-    rgb, depth, seg = holo.capture(cam, window, VIRTUAL_SCALE)
+    rgb, depth, seg = stage.capture_holograms(cam, window, VIRTUAL_SCALE)
     lut = np.zeros(max(holo.alpha_of) + 2, dtype=np.float32)
     for body, a in holo.alpha_of.items():
         lut[body + 1] = a

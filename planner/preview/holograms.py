@@ -1,9 +1,10 @@
-"""The preview's client for the virtual content (markers and ghost arms).
+"""The virtual content (markers and ghost arms) in the preview's client.
 
-The TinyRenderer ignores alpha, so the holograms are rendered in a PyBullet
-client of their own and composited semi-transparently over the scene
-(compose.py).  Bodies are created on first use and kept: each render parks them
-all, then places and gives an opacity to those it shows.
+The TinyRenderer ignores alpha, so the holograms are rendered apart from the
+scene (the stage hides the mirror's bodies meanwhile) and composited
+semi-transparently over it (compose.py).  Bodies are created on first use and
+kept: each render parks them all, then places and gives an opacity to those it
+shows.
 """
 from __future__ import annotations
 
@@ -55,8 +56,12 @@ class Holograms:
                                                           physicsClientId=self.client)
         return self.markers[(kind, key)]
 
+    def bodies(self) -> list[int]:
+        """Every hologram body made so far, shown or parked."""
+        return [*self.ghosts, *self.markers.values()]
+
     def park_all(self) -> None:
-        for body in [*self.ghosts, *self.markers.values()]:
+        for body in self.bodies():
             p.resetBasePositionAndOrientation(body, PARKED, IDENTITY, physicsClientId=self.client)
         self.alpha_of = {}
         self.extent_of = {}
@@ -93,5 +98,6 @@ class Holograms:
         return out
 
     def capture(self, cam: Camera, window=None, scale: float = 1.0):
-        """RGB, depth buffer and segmentation of the holograms (see :func:`renderer.capture`)."""
+        """RGB, depth buffer and segmentation of the holograms' client (see :func:`renderer.capture`);
+        in a :class:`PreviewStage` use its ``capture_holograms``, which hides the scene."""
         return capture(self.client, self.renderer, cam, window, scale)

@@ -1,12 +1,14 @@
-"""The preview's mirror of a World's scene: a PyBullet client of the preview's own
-with copies of the blocks, the Panda and the boxes added with ``World.add_box``
-(the table is drawn by backdrop.py), moved to match the world before each render.
+"""The preview's mirror of a World's scene: copies of the blocks, the Panda and the
+boxes added with ``World.add_box`` (the table is drawn by backdrop.py) in the
+preview's own PyBullet client, moved to match the world before each render.
 
 Rendering so never touches the world's own client beyond reading its poses, and
 the clip can move the mirror's arm without moving the world's.
 """
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +20,22 @@ from planner.preview.camera import Camera, box_corners, screen_window
 from planner.preview.renderer import capture
 from robot_assets import block_path, catalog
 
-PARKED = (0.0, 0.0, -50.0)  # where bodies out of the picture wait, far below the floor
+PARKED = (0.0, 0.0, 50.0)  # where bodies out of the picture wait, far above the room
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
+
+
+@contextmanager
+def parked(client: int, bodies: Sequence[int]) -> Iterator[None]:
+    """Moves ``bodies`` out of the picture for the duration of the block, then back where
+    they were (the scene and the holograms share one client, and each is rendered alone)."""
+    poses = [p.getBasePositionAndOrientation(b, physicsClientId=client) for b in bodies]
+    for b in bodies:
+        p.resetBasePositionAndOrientation(b, PARKED, IDENTITY, physicsClientId=client)
+    try:
+        yield
+    finally:
+        for b, (pos, orn) in zip(bodies, poses):
+            p.resetBasePositionAndOrientation(b, pos, orn, physicsClientId=client)
 
 
 class SceneMirror:
@@ -63,6 +79,10 @@ class SceneMirror:
                                  rgbaColor=list(shapes[0][7]), physicsClientId=self.client)
         return p.createMultiBody(0.0, -1, vs, physicsClientId=self.client)
 
+    def bodies(self) -> list[int]:
+        """Every body of the mirror: the Panda, the blocks and the mirrored boxes."""
+        return [self.robot, *self.blocks.values(), *(b for b in self.obstacles.values() if b is not None)]
+
     def show_only(self, robot: bool, blocks: bool) -> None:
         """Parks the robot and/or the blocks and obstacles out of view (the clip renders them apart);
         ``blocks=True`` leaves them where they are (:meth:`sync` brings them back)."""
@@ -83,5 +103,6 @@ class SceneMirror:
             p.resetJointState(self.robot, j, float(v), 0.0, physicsClientId=self.client)
 
     def capture(self, cam: Camera, window=None):
-        """RGB, depth buffer and segmentation of the mirror (see :func:`renderer.capture`)."""
+        """RGB, depth buffer and segmentation of the mirror's client (see :func:`renderer.capture`);
+        in a :class:`PreviewStage` use its ``capture_scene``, which hides the holograms."""
         return capture(self.client, self.renderer, cam, window)

@@ -21,6 +21,7 @@ RENDERERS = ("tiny", "egl", "auto")
 # TinyRenderer lighting, passed explicitly so the numpy-drawn table (backdrop.py) matches it.
 LIGHT_DIRECTION = (0.4, -0.3, 1.0)  # toward the light, world frame
 AMBIENT, DIFFUSE, SPECULAR = 0.6, 0.35, 0.05
+EGL_WARM_UP_IMAGES = 2  # see connect()
 
 
 def egl_plugin() -> str | None:
@@ -65,6 +66,11 @@ def connect(renderer: str) -> int:
             disconnect([c])
             raise RuntimeError("renderer='egl': loading PyBullet's eglRenderer plugin failed "
                                "(no EGL device?); use renderer='tiny'")
+        # The plugin's first two images of a client are lit differently from every later one
+        # (its shadows start with the third), so two throwaway images make every render of
+        # the client alike.
+        for _ in range(EGL_WARM_UP_IMAGES):
+            p.getCameraImage(4, 4, renderer=p.ER_BULLET_HARDWARE_OPENGL, physicsClientId=c)
     return c
 
 

@@ -1,19 +1,26 @@
 """The preview's own resources for one World: :class:`PreviewStage`.
 
-It owns two PyBullet clients (the scene mirror and the holograms), the
-generated asset files they load and the table's backdrop boxes; the World
-itself is only read.  Close it (or use it as a context manager) to disconnect
-the clients and remove the files; they are also freed when the stage is
-garbage-collected.
+It owns one PyBullet client holding both layers (the scene mirror and the
+holograms), the generated asset files they load and the table's backdrop boxes;
+the World itself is only read.  Close it (or use it as a context manager) to
+disconnect the client and remove the files; they are also freed when the stage
+is garbage-collected.
+
+One client, not one per layer: with PyBullet's eglRenderer plugin loaded in two
+DIRECT clients of a process, bodies created in one change what the other draws
+(bullet3 issues 3318 and 2507: EGL instances do not share a process), so after a
+stage's first render the mirror's Panda was drawn wrong.  Each layer is rendered
+alone, the other's bodies parked out of the picture meanwhile.
 """
 from __future__ import annotations
 
 import weakref
 
 from planner.preview.backdrop import table_boxes
+from planner.preview.camera import Camera
 from planner.preview.generated_assets import GeneratedAssets
 from planner.preview.holograms import Holograms
-from planner.preview.mirror import SceneMirror
+from planner.preview.mirror import SceneMirror, parked
 from planner.preview.renderer import connect, disconnect, resolve_renderer
 
 
@@ -36,12 +43,10 @@ class PreviewStage:
         clients: list[int] = []
         self._finalizer = weakref.finalize(self, _free, clients, self.assets)
         try:
-            # Both clients first, then bodies: the EGL plugin loaded into a second client after
-            # bodies exist in the first leaves the first one's renders empty.
-            for _ in range(2):
-                clients.append(connect(self.renderer))
-            self.mirror = SceneMirror(world, clients[0], self.renderer)
-            self.holograms = Holograms(clients[1], self.renderer, self.assets, self.mirror.base, world.arm_joints,
+            clients.append(connect(self.renderer))
+            self.client = clients[0]
+            self.mirror = SceneMirror(world, self.client, self.renderer)
+            self.holograms = Holograms(self.client, self.renderer, self.assets, self.mirror.base, world.arm_joints,
                                        world.grasp_link)
         except BaseException:
             self.close()
@@ -60,8 +65,19 @@ class PreviewStage:
             raise ValueError("render: the World is closed")
         self.mirror.sync(self.world)
 
+    def capture_scene(self, cam: Camera, window=None):
+        """RGB, depth buffer and segmentation of the mirror alone, the holograms parked
+        (see :func:`planner.preview.renderer.capture`)."""
+        with parked(self.client, self.holograms.bodies()):
+            return self.mirror.capture(cam, window)
+
+    def capture_holograms(self, cam: Camera, window=None, scale: float = 1.0):
+        """RGB, depth buffer and segmentation of the holograms alone, the mirror parked."""
+        with parked(self.client, self.mirror.bodies()):
+            return self.holograms.capture(cam, window, scale)
+
     def close(self) -> None:
-        """Disconnects the stage's PyBullet clients and removes its generated files (idempotent)."""
+        """Disconnects the stage's PyBullet client and removes its generated files (idempotent)."""
         self._finalizer()
 
     def __enter__(self) -> "PreviewStage":

@@ -44,7 +44,8 @@ def test_a_stage_frees_its_clients_and_files(rows, plan):
         stage = pv.PreviewStage(world)
         pv.render_preview(stage, guess_id=None, target_id=rows[0]["object_id"], plan=plan, size=(64, 48))
         assert vars(world) == attributes  # the stage holds the world, not the other way round
-        clients = [stage.mirror.client, stage.holograms.client]
+        clients = [stage.client]
+        assert stage.mirror.client == stage.holograms.client == stage.client  # one client, both layers
         folder = stage.assets.folder
         assert all(p.isConnected(physicsClientId=c) for c in clients)
         assert sorted(f.suffix for f in folder.iterdir()) == [".obj", ".urdf"]  # ring and ghost Panda
@@ -57,7 +58,7 @@ def test_a_stage_frees_its_clients_and_files(rows, plan):
             pv.render_preview(stage, guess_id=None, target_id=None, size=(64, 48))
         # Garbage collection frees them too.
         stage = pv.PreviewStage(world)
-        clients, folder = [stage.mirror.client, stage.holograms.client], stage.assets.folder
+        clients, folder = [stage.client], stage.assets.folder
         del stage
         assert not folder.exists() and not any(p.isConnected(physicsClientId=c) for c in clients)
         stage = pv.PreviewStage(world)
@@ -92,3 +93,40 @@ def test_bad_arguments_are_named(stage, world):
                           plan=SimpleNamespace(waypoints=np.zeros((3, 6)), times=np.zeros(3)))
     with pytest.raises(ValueError, match="frames"):
         list(pv.clip_frames(stage, SimpleNamespace(waypoints=np.zeros((3, 7)), times=np.zeros(3)), frames=0))
+
+
+def test_each_layer_is_rendered_alone_and_the_other_put_back(world, rows, plan):
+    """The scene and the holograms share the stage's client: the scene's image shows no
+    hologram, the holograms' image no body of the scene, and both come back where they were."""
+    with pv.PreviewStage(world) as stage:
+        kw = dict(guess_id=rows[6]["object_id"], target_id=rows[3]["object_id"], plan=plan, size=(160, 120),
+                  camera="overview", head_pose=pv.nominal_head_pose())
+        pv.render_preview(stage, **kw)  # leaves the ghosts and markers placed
+        cam = pv.make_camera("overview", size=(160, 120))
+        holograms, scene = set(stage.holograms.alpha_of), set(stage.mirror.bodies())
+        assert len(holograms) >= 6 and not holograms & scene  # 4 ghosts, ring, cylinder, head (and disc)
+
+        def poses():
+            return np.array([np.concatenate(p.getBasePositionAndOrientation(b, physicsClientId=stage.client))
+                             for b in sorted(holograms | scene)])
+        before = poses()
+        seen_in_scene = set(np.unique(stage.capture_scene(cam)[2])) - {-1}
+        seen_in_holograms = set(np.unique(stage.capture_holograms(cam)[2])) - {-1}
+        assert seen_in_scene and seen_in_scene <= scene
+        assert seen_in_holograms and seen_in_holograms <= holograms
+        np.testing.assert_allclose(poses(), before, rtol=0, atol=1e-15)  # the quaternions to their last bit
+
+
+@pytest.mark.parametrize("camera", ["first_person", "overview"])
+def test_a_later_render_of_a_stage_equals_its_first(world, rows, plan, camera):
+    """A view rendered by a stage that has already rendered the other view with ghosts (bodies made
+    after its first render) is the first render of a fresh stage, pixel for pixel."""
+    kw = dict(guess_id=rows[6]["object_id"], target_id=rows[3]["object_id"], size=(160, 120),
+              head_pose=pv.nominal_head_pose())
+    other = "overview" if camera == "first_person" else "first_person"
+    with pv.PreviewStage(world) as stage:
+        first = pv.render_preview(stage, camera=camera, **kw)
+    with pv.PreviewStage(world) as stage:
+        pv.render_preview(stage, camera=other, plan=plan, **kw)
+        later = pv.render_preview(stage, camera=camera, **kw)
+    np.testing.assert_array_equal(later, first)

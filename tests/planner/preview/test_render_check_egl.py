@@ -31,6 +31,7 @@ from demo.participants.scene import make_scene
 from planner import World, preview as pv
 from planner.preview import compare
 from planner.preview.backdrop import backdrop
+from tests.planner.preview.pixels import ik_plan
 
 out = {}
 rows = make_scene(np.random.default_rng(0), "p00")
@@ -49,7 +50,7 @@ with World(rows) as w:
     with pv.PreviewStage(w) as stage:
         tiny = pv.render_preview(stage, **kw)
         cam = pv.make_camera("overview", size=(160, 120))
-        body = stage.mirror.capture(cam)[2] >= 0
+        body = stage.capture_scene(cam)[2] >= 0
         room = backdrop(stage.table_boxes, cam)
     err = lambda img: float(np.abs(img[body].astype(int) - tiny[body]).mean())
     out["bodies"] = {"psnr": compare.psnr(egl, tiny), "egl_err": err(egl), "room_err": err(room)}
@@ -68,11 +69,23 @@ with World(rows) as w:
                 if renderer == "egl":
                     out[camera] = {"markers": [[m.ok, m.describe()] for m in marks]}
         out[camera]["psnr"] = compare.psnr(images["egl"], images["tiny"])
-    # A stage's second render (bullet3 issue 3318: the plugin mixes up the two clients' shapes).
+    # A stage's later renders equal its first: each view rendered by a stage that has already
+    # rendered the other view with a plan (ghost arms made after its first render), against the
+    # same view as the first render of a fresh stage (bullet3 issue 3318: with the plugin in two
+    # clients of one process, bodies made in one changed what the other drew).
+    plan = ik_plan(w, "o01")
+    kw = dict(guess_id="o01", target_id="o00", head_pose=head, size=(160, 120))
+    first = {}
+    for camera in pv.CAMERAS:
+        with pv.PreviewStage(w, renderer="egl") as stage:
+            first[camera] = pv.render_preview(stage, camera=camera, **kw)
+    later = {}
     with pv.PreviewStage(w, renderer="egl") as stage:
-        kw = dict(guess_id="o01", target_id="o00", camera="overview", size=(160, 120))
-        first, second = pv.render_preview(stage, **kw), pv.render_preview(stage, **kw)
-    out["second_render_psnr"] = compare.psnr(second, first)
+        for camera in pv.CAMERAS:
+            other = "overview" if camera == "first_person" else "first_person"
+            pv.render_preview(stage, camera=other, plan=plan, **kw)
+            later[camera] = pv.render_preview(stage, camera=camera, **kw)
+    out["later_render_psnr"] = {camera: compare.psnr(later[camera], first[camera]) for camera in pv.CAMERAS}
 # mrfetch's golden manifest, rendered with EGL, against the TinyRenderer's references.
 manifest = Path(sys.argv[1])
 text = manifest.read_text(encoding="utf-8")
@@ -128,8 +141,12 @@ def test_the_golden_manifest_passes_on_egl_at_the_cross_renderer_tolerance(egl):
     assert all(s.startswith("PASS ") for s in m["lines"][:-1]) and len(m["lines"]) >= 4
 
 
-@pytest.mark.xfail(strict=True, reason="bullet3 issue 3318: with the eglRenderer plugin in two DIRECT clients of "
-                                       "one process, bodies made in one change what the other draws; a "
-                                       "PreviewStage's renders after its first show the Panda's base wrong")
-def test_a_second_egl_render_of_a_stage_equals_the_first(egl):
-    assert egl["second_render_psnr"] >= compare.DEFAULT_MIN_PSNR_DB
+# The same renderer in the same process: 57-59 dB with llvmpipe (a few pixels at shadow edges
+# differ once ghost arms exist).  The plugin's unlit first two images of a client give 38 dB
+# and two clients in a stage gave 30 dB, both under it.
+SAME_STAGE_MIN_PSNR_DB = 50.0
+
+
+@pytest.mark.parametrize("camera", ["first_person", "overview"])
+def test_a_later_egl_render_of_a_stage_equals_its_first(egl, camera):
+    assert egl["later_render_psnr"][camera] >= SAME_STAGE_MIN_PSNR_DB, egl["later_render_psnr"]
