@@ -25,6 +25,7 @@ from fusion.config import DEFAULT_THRESHOLD
 from fusion.data import atomic
 from planner.preview.camera import DEFAULT_SIZE, make_camera
 from planner.preview.compose import compose, scene_image, virtual_layer
+from planner.preview.mirror import parked
 from planner.preview.plan_sampling import configurations_at, plan_arrays, plan_ee_path
 from planner.preview.stage import PreviewStage
 from planner.preview.still import request_content
@@ -50,26 +51,25 @@ def clip_frames(stage: PreviewStage, plan, *, frames: int = 30, camera="overview
     t_frames = np.linspace(times[0], times[-1], frames)
     q_frames = configurations_at(plan, t_frames)
     mirror = stage.mirror
-    try:
-        mirror.show_only(robot=False, blocks=True)
+    with parked(stage.client, [mirror.robot]):
         still, still_depth = scene_image(stage, cam)
-        mirror.show_only(robot=True, blocks=False)
-        for t, qt in zip(t_frames, q_frames):
-            mirror.set_robot(qt)
-            img, depth = still.copy(), still_depth.copy()
-            window = mirror.robot_window(cam)
-            if window is not None:
-                u0, v0, u1, v1 = window
-                rgb, d, seg = stage.capture_scene(cam, window)
-                arm = (seg >= 0) & (d < depth[v0:v1, u0:u1])
-                img[v0:v1, u0:u1][arm] = rgb[arm]
-                depth[v0:v1, u0:u1][arm] = d[arm]
-            compose(img, depth, cam, stage.world, content, layer, ee_path=ee, has_plan=False,
-                    caption=f"t = {t - times[0]:.2f} s of {times[-1] - times[0]:.2f} s")
-            yield float(t), img
+    try:
+        with parked(stage.client, mirror.scenery()):
+            for t, qt in zip(t_frames, q_frames):
+                mirror.set_robot(qt)
+                img, depth = still.copy(), still_depth.copy()
+                window = mirror.robot_window(cam)
+                if window is not None:
+                    u0, v0, u1, v1 = window
+                    rgb, d, seg = stage.capture_scene(cam, window)
+                    arm = (seg >= 0) & (d < depth[v0:v1, u0:u1])
+                    img[v0:v1, u0:u1][arm] = rgb[arm]
+                    depth[v0:v1, u0:u1][arm] = d[arm]
+                compose(img, depth, cam, stage.world, content, layer, ee_path=ee, has_plan=False,
+                        caption=f"t = {t - times[0]:.2f} s of {times[-1] - times[0]:.2f} s")
+                yield float(t), img
     finally:
-        mirror.show_only(robot=True, blocks=True)
-        stage.sync()  # the mirror follows the world again
+        stage.sync()  # the mirror's arm follows the world again
 
 
 def _write_mp4(path: Path, images: list[np.ndarray], fps: float) -> bool:

@@ -13,12 +13,13 @@ import pybullet as p
 
 from planner.preview.camera import Camera, box_corners
 from planner.preview.generated_assets import GeneratedAssets
-from planner.preview.mirror import IDENTITY, PARKED
+from planner.preview.mirror import IDENTITY, PARKED, reset_base_frame
 from planner.preview.renderer import capture
 
 
 class Holograms:
-    """Virtual bodies in the PyBullet ``client``; ``base`` is the robot base pose the ghosts stand on."""
+    """Virtual bodies in the PyBullet ``client``; ``base`` is the pose of the robot's base link
+    frame, where the ghosts stand."""
 
     def __init__(self, client: int, renderer: str, assets: GeneratedAssets, base, arm_joints, grasp_link: int):
         self.client, self.renderer, self.assets = client, renderer, assets
@@ -67,9 +68,10 @@ class Holograms:
         self.extent_of = {}
 
     def place(self, body: int, pos, orn=IDENTITY, alpha: float = 1.0, radius: float | None = None) -> None:
-        """Shows a body; ``radius`` bounds a marker's extent around ``pos`` (None: the
-        body's links' bounding boxes, exact for the ghosts whose visuals are their collision meshes)."""
-        p.resetBasePositionAndOrientation(body, [float(v) for v in pos], orn, physicsClientId=self.client)
+        """Shows a body, its base link frame at ``pos, orn``; ``radius`` bounds a marker's extent
+        around ``pos`` (None: the body's links' bounding boxes, exact for the ghosts whose visuals
+        are their collision meshes)."""
+        reset_base_frame(self.client, body, [float(v) for v in pos], orn)
         self.alpha_of[body] = float(alpha)
         self.extent_of[body] = None if radius is None else (np.asarray(pos, float), float(radius))
 
@@ -88,13 +90,16 @@ class Holograms:
 
     def ee_positions(self, qs: np.ndarray) -> np.ndarray:
         """Grasp-point positions of configurations, by the first ghost's forward kinematics
-        (the world's own client is not touched)."""
+        at the base, wherever the ghost stood (the world's own client is not touched)."""
         body = self.ghost(0)
+        pose = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        reset_base_frame(self.client, body, *self.base)
         out = np.empty((len(qs), 3))
         for k, q in enumerate(qs):
             self.set_joints(body, q)
             out[k] = p.getLinkState(body, self.grasp_link, computeForwardKinematics=True,
                                     physicsClientId=self.client)[4]
+        p.resetBasePositionAndOrientation(body, *pose, physicsClientId=self.client)
         return out
 
     def capture(self, cam: Camera, window=None, scale: float = 1.0):

@@ -24,6 +24,23 @@ PARKED = (0.0, 0.0, 50.0)  # where bodies out of the picture wait, far above the
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
+def base_frame(client: int, body: int) -> tuple[tuple, tuple]:
+    """Position and orientation of ``body``'s base link frame, its URDF origin, as ``loadURDF``
+    takes it.  ``getBasePositionAndOrientation`` gives the base's centre of mass instead: the
+    link frame times the base's local inertial frame (the Panda's is 0.05 m up)."""
+    com_pos, com_orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    local_pos, local_orn = p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]
+    return p.multiplyTransforms(com_pos, com_orn, *p.invertTransform(local_pos, local_orn))
+
+
+def reset_base_frame(client: int, body: int, pos, orn) -> None:
+    """Puts ``body``'s base link frame (see :func:`base_frame`) at ``pos, orn``;
+    ``resetBasePositionAndOrientation`` would put its centre of mass there."""
+    local_pos, local_orn = p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]
+    com_pos, com_orn = p.multiplyTransforms(pos, orn, local_pos, local_orn)
+    p.resetBasePositionAndOrientation(body, com_pos, com_orn, physicsClientId=client)
+
+
 @contextmanager
 def parked(client: int, bodies: Sequence[int]) -> Iterator[None]:
     """Moves ``bodies`` out of the picture for the duration of the block, then back where
@@ -39,13 +56,13 @@ def parked(client: int, bodies: Sequence[int]) -> Iterator[None]:
 
 
 class SceneMirror:
-    """Blocks, Panda and obstacle boxes of ``world`` in the PyBullet ``client``."""
+    """Blocks, Panda and obstacle boxes of ``world`` in the PyBullet ``client``; ``base`` is the
+    pose of the Panda's base link frame (where the world loaded it)."""
 
     def __init__(self, world, client: int, renderer: str):
         self.client, self.renderer = client, renderer
-        base_pos, base_orn = p.getBasePositionAndOrientation(world.robot, physicsClientId=world.client)
-        self.base = (base_pos, base_orn)
-        self.robot = p.loadURDF(str(Path(pybullet_data.getDataPath()) / panda.URDF), base_pos, base_orn,
+        self.base = base_frame(world.client, world.robot)
+        self.robot = p.loadURDF(str(Path(pybullet_data.getDataPath()) / panda.URDF), *self.base,
                                 useFixedBase=True, physicsClientId=client)
         self.joints = tuple(world.arm_joints) + tuple(world.finger_joints)
         self.arm_joints = tuple(world.arm_joints)
@@ -79,18 +96,13 @@ class SceneMirror:
                                  rgbaColor=list(shapes[0][7]), physicsClientId=self.client)
         return p.createMultiBody(0.0, -1, vs, physicsClientId=self.client)
 
+    def scenery(self) -> list[int]:
+        """The mirror's bodies that stand still during a clip: the blocks and the mirrored boxes."""
+        return [*self.blocks.values(), *(b for b in self.obstacles.values() if b is not None)]
+
     def bodies(self) -> list[int]:
         """Every body of the mirror: the Panda, the blocks and the mirrored boxes."""
-        return [self.robot, *self.blocks.values(), *(b for b in self.obstacles.values() if b is not None)]
-
-    def show_only(self, robot: bool, blocks: bool) -> None:
-        """Parks the robot and/or the blocks and obstacles out of view (the clip renders them apart);
-        ``blocks=True`` leaves them where they are (:meth:`sync` brings them back)."""
-        p.resetBasePositionAndOrientation(self.robot, *(self.base if robot else (PARKED, IDENTITY)),
-                                          physicsClientId=self.client)
-        if not blocks:
-            for body in [*self.blocks.values(), *(b for b in self.obstacles.values() if b is not None)]:
-                p.resetBasePositionAndOrientation(body, PARKED, IDENTITY, physicsClientId=self.client)
+        return [self.robot, *self.scenery()]
 
     def robot_window(self, cam: Camera, pad: int = 4):
         """Pixel rectangle that contains the robot (from its links' bounding boxes), or None."""

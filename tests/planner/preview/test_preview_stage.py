@@ -120,7 +120,7 @@ def test_each_layer_is_rendered_alone_and_the_other_put_back(world, rows, plan):
 @pytest.mark.parametrize("camera", ["first_person", "overview"])
 def test_a_later_render_of_a_stage_equals_its_first(world, rows, plan, camera):
     """A view rendered by a stage that has already rendered the other view with ghosts (bodies made
-    after its first render) is the first render of a fresh stage, pixel for pixel."""
+    after its first render) and a clip is the first render of a fresh stage, pixel for pixel."""
     kw = dict(guess_id=rows[6]["object_id"], target_id=rows[3]["object_id"], size=(160, 120),
               head_pose=pv.nominal_head_pose())
     other = "overview" if camera == "first_person" else "first_person"
@@ -128,5 +128,6 @@ def test_a_later_render_of_a_stage_equals_its_first(world, rows, plan, camera):
         first = pv.render_preview(stage, camera=camera, **kw)
     with pv.PreviewStage(world) as stage:
         pv.render_preview(stage, camera=other, plan=plan, **kw)
+        list(pv.clip_frames(stage, plan, frames=2, camera=other, **kw))
         later = pv.render_preview(stage, camera=camera, **kw)
     np.testing.assert_array_equal(later, first)

@@ -70,9 +70,9 @@ with World(rows) as w:
                     out[camera] = {"markers": [[m.ok, m.describe()] for m in marks]}
         out[camera]["psnr"] = compare.psnr(images["egl"], images["tiny"])
     # A stage's later renders equal its first: each view rendered by a stage that has already
-    # rendered the other view with a plan (ghost arms made after its first render), against the
-    # same view as the first render of a fresh stage (bullet3 issue 3318: with the plugin in two
-    # clients of one process, bodies made in one changed what the other drew).
+    # rendered the other view with a plan (ghost arms made after its first render) and a clip,
+    # against the same view as the first render of a fresh stage (bullet3 issue 3318: with the
+    # plugin in two clients of one process, bodies made in one changed what the other drew).
     plan = ik_plan(w, "o01")
     kw = dict(guess_id="o01", target_id="o00", head_pose=head, size=(160, 120))
     first = {}
@@ -84,6 +84,7 @@ with World(rows) as w:
         for camera in pv.CAMERAS:
             other = "overview" if camera == "first_person" else "first_person"
             pv.render_preview(stage, camera=other, plan=plan, **kw)
+            list(pv.clip_frames(stage, plan, frames=2, camera=other, **kw))
             later[camera] = pv.render_preview(stage, camera=camera, **kw)
     out["later_render_psnr"] = {camera: compare.psnr(later[camera], first[camera]) for camera in pv.CAMERAS}
 # mrfetch's golden manifest, rendered with EGL, against the TinyRenderer's references.
