@@ -390,12 +390,27 @@ def read_manifest(path) -> list[RenderCheck]:
     return checks
 
 
+# Options of one render that a manifest entry sets instead (its fields, or [defaults]).
+PER_ENTRY_OPTIONS = ("size", "frames", "threshold", "renderer", "seed", "view", "decision", "min_psnr", "max_offset")
+
+
+def manifest_overridden(args: argparse.Namespace) -> list[str]:
+    """The per-render options given on the command line beside --check: the manifest would
+    silently win over them, so they are refused (the parser's own defaults are the reference)."""
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    return ["--" + dest.replace("_", "-") for dest in PER_ENTRY_OPTIONS
+            if getattr(args, dest) != parser.get_default(dest)]
+
+
 def run_manifest(args: argparse.Namespace) -> int:
     given = [name for name, v in (("DATASET", args.dataset), ("--participant", args.participant),
                                   ("--request", args.request), ("--compare", args.compare)) if v is not None]
+    given += manifest_overridden(args)
     if given or args.update not in (None, ""):
         print(f"mrfetch render: --check takes everything from the manifest; drop {', '.join(given) or '--update REF'}"
-              " (--update without a path rewrites every entry's reference)")
+              " (--update without a path rewrites every entry's reference; set per-render options in the"
+              " manifest's entries or its [defaults] table, docs/ci.md)")
         return EXIT_BAD_INPUT
     try:
         checks = read_manifest(args.check)

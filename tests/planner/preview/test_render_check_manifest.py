@@ -129,3 +129,13 @@ def test_check_takes_everything_from_the_manifest(tmp_path, capsys):
     assert "cannot read the manifest" in capsys.readouterr().out
     # Every field of a check but the clip's frames can be set in a manifest.
     assert set(render_cli.MANIFEST_FIELDS) == {f.name for f in fields(render_cli.RenderCheck)} - {"frames"}
+
+
+@pytest.mark.parametrize("option", [["--renderer", "egl"], ["--min-psnr", "20"], ["--max-offset", "3"],
+                                    ["--size", "320x240"], ["--seed", "1"], ["--threshold", "0.9"],
+                                    ["--view", "overview"], ["--decision", "wizard"], ["--frames", "5"]])
+def test_a_per_render_option_beside_check_is_refused_not_ignored(tmp_path, capsys, option):
+    # The manifest's entries and [defaults] set these; beside --check they used to be dropped silently.
+    assert main(["render", "--check", str(MANIFEST), "--out", str(tmp_path), *option]) == render_cli.EXIT_BAD_INPUT
+    assert f"drop {option[0]}" in capsys.readouterr().out
+    assert not any(tmp_path.iterdir())
