@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from demo.default_data import default_dataset
+from demo.participants.protocol import load_factory
 from fusion.config import check_models
 from fusion.data import Dataset
 from fusion.data.reader import inspect_dataset
@@ -57,6 +58,28 @@ def jobs_arg(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected a positive integer or -1, got {text!r}") from None
     if v == 0 or v < -1:
         raise argparse.ArgumentTypeError(f"--jobs must be a positive integer or -1 (all cores), got {v}")
+    return v
+
+
+def person_model_arg(text: str) -> str:
+    """``MODULE:FUNCTION``, a participant factory importable from the Python path
+    (demo.participants.protocol.load_factory); kept as text so that worker
+    processes import it themselves."""
+    try:
+        load_factory(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def seconds_arg(text: str) -> float:
+    """A duration in seconds, > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
     return v
 
 

@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "patterns": ("demo.cli.patterns", "temporal patterns of the GMM priors and a request timeline"),
     "render": ("demo.cli.render", "render the mixed-reality preview of one request's first decision"),
     "demo": ("demo.cli.demo", "closed-loop demo: replay, commit, plan, preview, feedback"),
+    "interact": ("demo.cli.interact", "the robot in the conversation: live people react to its previews"),
 }
 
 

@@ -233,25 +233,48 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
         raise ValueError(f"no participant {participant_id!r} in the dataset; participants: {', '.join(pids)}")
     if len(pids) < 2:
         raise ValueError("leave-one-participant-out needs at least two participants in the dataset")
-    say = progress or (lambda s: None)
     kind = "bf" if model == "bf" else "tp"
-    path = _cache_path(dataset, participant_id, kind, config, calibration_config, seed) if cache else None
-    fitted = _load(path)
-    if fitted is not None:
-        say(f"models fitted on the other participants loaded from the cache ({path.name})")
-    else:
-        fitted = _fit_lopo(dataset, participant_id, kind, config, calibration_config, seed, say)
-        _store(path, fitted)
+    fitted = fit_models(dataset, kind, exclude=participant_id, config=config, calibration_config=calibration_config,
+                        seed=seed, cache=cache, progress=progress)
     objs = _objects(dataset, participant_id)
     calibration = Calibration(calibration_config).fit(dataset.calibration_of(participant_id), participant_id)
-    if kind == "bf":
-        return BeliefFilter(objs, fitted, calibration, config)
-    temporal = LiveTemporalScorer(fitted, objs, adapt=(model == "bf+tp+oa"))
-    return BeliefFilter(objs, fitted.bf_, calibration, config, temporal=temporal)
+    return live_filter(objs, fitted, calibration, model, config)
+
+
+def live_filter(objects: list[dict], fitted, calibration: Calibration, model: str,
+                config: FilterConfig = FilterConfig()) -> BeliefFilter:
+    """The live filter of ``model`` on one scene: ``fitted`` is a BFModel (model "bf")
+    or a TPModel (fit_models), ``calibration`` the person's fitted Calibration."""
+    check_models(model)
+    if model == "bf":
+        bf = fitted.bf_ if isinstance(fitted, TPModel) else fitted
+        return BeliefFilter(objects, bf, calibration, config)
+    temporal = LiveTemporalScorer(fitted, objects, adapt=(model == "bf+tp+oa"))
+    return BeliefFilter(objects, fitted.bf_, calibration, config, temporal=temporal)
+
+
+def fit_models(dataset, kind: str, *, exclude: str | None = None, config: FilterConfig = FilterConfig(),
+               calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
+               progress: Callable[[str], None] | None = None):
+    """What the live filter learns (the spatial spreads, the speech model and, for
+    kind "tp", the temporal priors), fitted on every participant of ``dataset`` but
+    ``exclude`` (None: all of them): a BFModel (kind "bf") or a TPModel ("tp").
+    ``seed`` is the TPModel's random_state; ``cache`` as :func:`fit_filter`."""
+    if kind not in ("bf", "tp"):
+        raise ValueError(f"kind must be 'bf' or 'tp', got {kind!r}")
+    say = progress or (lambda s: None)
+    path = _cache_path(dataset, exclude, kind, config, calibration_config, seed) if cache else None
+    fitted = _load(path)
+    if fitted is not None:
+        say(f"models fitted on the {'other ' if exclude else ''}participants loaded from the cache ({path.name})")
+        return fitted
+    fitted = _fit_lopo(dataset, exclude, kind, config, calibration_config, seed, say)
+    _store(path, fitted)
+    return fitted
 
 
 def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
-    """BFModel (kind "bf") or TPModel ("tp") fitted on every participant but ``pid``."""
+    """BFModel (kind "bf") or TPModel ("tp") fitted on every participant but ``pid`` (None: all)."""
     t0 = time.perf_counter()
     train = [prepare_participant(dataset, p, calibration_config) for p in dataset.participants if p != pid]
     say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
@@ -270,26 +293,42 @@ def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
 _NOT_FITTING = ("evaluation",)  # fusion subpackages a fitted model does not depend on
 
 
-def _code_hash() -> str:
+def source_hash(*packages, skip=()) -> str:
+    """A fingerprint of the Python sources of ``packages`` (imported package
+    modules), leaving out their subpackages named in ``skip``: what a cached
+    result computed by that code is keyed on."""
     h = hashlib.sha256()
-    root = Path(fusion.__file__).parent
-    for f in sorted(root.rglob("*.py")):
-        if f.relative_to(root).parts[0] in _NOT_FITTING:
-            continue
-        h.update(str(f.relative_to(root)).encode())
-        h.update(f.read_bytes())
+    for package in packages:
+        root = Path(package.__file__).parent
+        for f in sorted(root.rglob("*.py")):
+            if f.relative_to(root).parts[0] in skip:
+                continue
+            h.update(f"{package.__name__}/{f.relative_to(root)}".encode())
+            h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
 
-def _cache_path(dataset, pid, kind, config, calibration_config, seed) -> Path | None:
+def _code_hash() -> str:
+    return source_hash(fusion, skip=_NOT_FITTING)
+
+
+def fitted_key(dataset, **settings) -> str | None:
+    """A key for something fitted on ``dataset`` with ``settings`` by the fusion code:
+    the dataset's folder and files (name, size, mtime), the settings and the fusion
+    source (:func:`source_hash`); None for an in-memory dataset (no identity to key on)."""
     folder = Path(dataset.source) if dataset.source else None
     if folder is None or not folder.is_dir():
-        return None  # an in-memory dataset has no identity to key on
+        return None
     files = [(f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in sorted(folder.iterdir()) if f.is_file()]
-    key = json.dumps({"folder": str(folder.resolve()), "files": files, "pid": pid, "kind": kind, "seed": seed,
-                      "config": asdict(config), "calibration": asdict(calibration_config), "code": _code_hash()},
+    key = json.dumps({"folder": str(folder.resolve()), "files": files, **settings, "code": _code_hash()},
                      sort_keys=True, default=str)
-    return cache_dir() / "demo-models" / f"{pid}-{kind}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.pkl"
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def _cache_path(dataset, pid, kind, config, calibration_config, seed) -> Path | None:
+    key = fitted_key(dataset, pid=pid, kind=kind, seed=seed, config=asdict(config),
+                     calibration=asdict(calibration_config))
+    return None if key is None else cache_dir() / "demo-models" / f"{pid or 'all'}-{kind}-{key}.pkl"
 
 
 def _load(path: Path | None):
@@ -348,7 +387,7 @@ def _onset(rows: list[dict]) -> float:
 
 # ----------------------------------------------------------------------------- session
 
-class _Robot:
+class SessionRobot:
     """The robot side of a session: one world for the scene, plans, previews, picks."""
 
     def __init__(self, world, stage, out: Path, config: SessionConfig, threshold: float):
@@ -414,12 +453,12 @@ class _Robot:
         return asdict(res), home
 
 
-def _top_beliefs(ids, b, n: int = 5) -> dict:
+def top_beliefs(ids, b, n: int = 5) -> dict:
     order = np.argsort(-b, kind="stable")[:n]
     return {ids[i]: float(b[i]) for i in order if b[i] > 0}
 
 
-def run_request(filt, robot: _Robot, rows: list[dict], *, participant_id: str, request_id: int,
+def run_request(filt, robot: SessionRobot, rows: list[dict], *, participant_id: str, request_id: int,
                 threshold: float, config: SessionConfig, clip: bool) -> RequestResult:
     """One request through the closed loop (see the module docstring)."""
     t_wall = time.perf_counter()
@@ -442,7 +481,7 @@ def run_request(filt, robot: _Robot, rows: list[dict], *, participant_id: str, r
     def commit(k, row, oid, belief, voluntary, b):
         nonlocal robot_free
         t = float(row["t"])
-        top = _top_beliefs(filt.object_ids_, b)
+        top = top_beliefs(filt.object_ids_, b)
         stem = f"{participant_id}_r{request_id}_a{len(attempts) + 1}"
         plan, cost, files = robot.attempt(stem, oid, target, row, top)
         start = max(t, robot_free)
@@ -529,7 +568,7 @@ def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
     results = []
     t0 = time.perf_counter()
     with World(_objects(dataset, participant_id)) as world, pv.PreviewStage(world, config.renderer) as stage:
-        robot = _Robot(world, stage, out, config, threshold)
+        robot = SessionRobot(world, stage, out, config, threshold)
         for k in ks:
             tab = dataset.request_rows(k)
             rows = [tab.row(i) for i in range(len(tab))]

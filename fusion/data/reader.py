@@ -14,6 +14,7 @@ import gc
 import gzip
 import io
 import json
+import math
 import re
 import zlib
 from itertools import chain, islice
@@ -228,10 +229,10 @@ def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: 
         except KeyError:
             arr = np.full(n, MISSING_BOOL, np.int8)
             for i, v in enumerate(values):
-                if v in _BOOL_CODES:
-                    arr[i] = _BOOL_CODES[v]
-                else:
-                    problems.add(file, lines[i], col, f"expected a boolean 0 or 1, found {_show(v)}")
+                try:
+                    arr[i] = parse_cell("bool", v)
+                except ValueError as e:
+                    problems.add(file, lines[i], col, str(e))
                     bad[i] = True
         if non_empty and "" in values:
             for i in np.flatnonzero(arr == MISSING_BOOL).tolist():
@@ -255,12 +256,10 @@ def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: 
         if arr is None:  # slow path: find the bad values
             arr = np.full(n, np.nan)
             for i, v in enumerate(values):
-                if v == "":
-                    continue
-                if _FLOAT_RE.fullmatch(v):
-                    arr[i] = float(v)
-                else:
-                    problems.add(file, lines[i], col, f"expected a number, found {_show(v)}")
+                try:
+                    arr[i] = parse_cell("float", v)
+                except ValueError as e:
+                    problems.add(file, lines[i], col, str(e))
                     bad[i] = True
         if non_empty and "" in values:
             for i in [i for i, v in enumerate(values) if v == ""]:
@@ -277,18 +276,129 @@ def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: 
         if arr is None:
             arr = np.zeros(n, np.int64)
             for i, v in enumerate(values):
-                if v == "":
-                    problems.add(file, lines[i], col, "required value is empty")
-                elif not _INT_RE.fullmatch(v):
-                    problems.add(file, lines[i], col, f"expected an integer, found {_show(v)}")
-                elif not _INT64_MIN <= int(v) <= _INT64_MAX:
-                    problems.add(file, lines[i], col, f"integer out of range: {_show(v)}")
-                else:
-                    arr[i] = int(v)
-                    continue
-                bad[i] = True
+                try:
+                    arr[i] = parse_cell("int", v)
+                except ValueError as e:
+                    problems.add(file, lines[i], col, str(e))
+                    bad[i] = True
         return arr, bad
     raise ValueError(f"unknown column kind {kind!r}")  # pragma: no cover - schema is data
+
+
+def parse_cell(kind: str, text: str):
+    """One field's text converted as the reader converts it: a str, a float (NaN
+    when empty), an int, or a bool code (0, 1, MISSING_BOOL when empty).
+    ValueError with the reader's message when the text is no value of the kind
+    (the reader's slow path, which names a bad value, is this function)."""
+    if kind == "str":
+        return text
+    if kind == "bool":
+        code = _BOOL_CODES.get(text)
+        if code is None:
+            raise ValueError(f"expected a boolean 0 or 1, found {_show(text)}")
+        return code
+    if kind == "float":
+        if text == "":
+            return math.nan
+        if not _FLOAT_RE.fullmatch(text):
+            raise ValueError(f"expected a number, found {_show(text)}")
+        return float(text)
+    if kind == "int":
+        if text == "":
+            raise ValueError("required value is empty")
+        if not _INT_RE.fullmatch(text):
+            raise ValueError(f"expected an integer, found {_show(text)}")
+        if not _INT64_MIN <= int(text) <= _INT64_MAX:
+            raise ValueError(f"integer out of range: {_show(text)}")
+        return int(text)
+    raise ValueError(f"unknown column kind {kind!r}")  # pragma: no cover - schema is data
+
+
+class RowError(ValueError):
+    """A bad field of one row (:func:`parse_row`): ``column`` and ``message``."""
+
+    def __init__(self, column: str, message: str):
+        self.column, self.message = column, message
+        super().__init__(f"{column}: {message}")
+
+
+def _missing_value(value) -> bool:
+    return value is None or (isinstance(value, float) and math.isnan(value))
+
+
+def _number_cell(kind: str, value):
+    """A field given as a number (or None) rather than text, with the rules of
+    :func:`parse_cell`: NaN or None is an empty field."""
+    if isinstance(value, (bool, np.bool_)) and kind != "bool":
+        raise ValueError(f"expected {'a number' if kind == 'float' else 'an integer'}, found {value!r}")
+    if kind == "str":
+        if _missing_value(value):
+            return ""
+        raise ValueError(f"expected text, found {value!r}")
+    if not isinstance(value, (int, float, np.integer, np.floating, type(None))):
+        raise ValueError(f"expected a number, found {_show(repr(value))}")
+    if kind == "float":
+        return math.nan if value is None else float(value)
+    if kind == "bool":
+        if _missing_value(value) or value == MISSING_BOOL:  # MISSING_BOOL: a Table row's empty field
+            return MISSING_BOOL
+        if value == 0 or value == 1:
+            return int(value)
+        raise ValueError(f"expected a boolean 0 or 1, found {value!r}")
+    # int
+    if _missing_value(value):
+        raise ValueError("required value is empty")
+    if not float(value).is_integer():
+        raise ValueError(f"expected an integer, found {value!r}")
+    if not _INT64_MIN <= int(value) <= _INT64_MAX:
+        raise ValueError(f"integer out of range: {value!r}")
+    return int(value)
+
+
+# per schema file: (column, kind, required, must not be empty), in schema order
+_ROW_RULES = {name: tuple((col, kind, required, col in schema.NON_EMPTY[name]) for col, kind, required in cols)
+              for name, cols in COLUMNS.items()}
+
+
+def parse_row(row, name: str = "datapoints") -> dict:
+    """One row of the schema file ``name`` given as a mapping (``csv.DictReader``'s
+    text, or numbers: a live sensor stream), checked and converted field by field
+    with the reader's rules: the dict the reader's Table.row would give (bool
+    fields as 0, 1 or MISSING_BOOL).  Text goes through :func:`parse_cell`; a
+    number must be of the column's kind; NaN or None is an empty field (and
+    MISSING_BOOL in a bool column, as a Table row holds it).  Columns
+    the schema does not know are ignored, as the reader ignores them.  Raises
+    :class:`RowError` naming the first bad column."""
+    out = {}
+    for col, kind, required, non_empty in _ROW_RULES[name]:
+        try:
+            value = row[col]
+        except KeyError:
+            if required:
+                raise RowError(col, "required column missing") from None
+            out[col] = _EMPTY[kind]
+            continue
+        vt = type(value)
+        # the common live cases first: a float in a float column, an int flag in a bool column
+        if vt is float and kind == "float":
+            out[col] = value
+            if non_empty and value != value:
+                raise RowError(col, "required value is empty")
+            continue
+        if vt is int and kind == "bool" and (value == 0 or value == 1):
+            out[col] = value
+            continue
+        try:
+            value = parse_cell(kind, value) if vt is str else _number_cell(kind, value)
+        except ValueError as e:
+            raise RowError(col, str(e)) from None
+        if non_empty and (value == "" or (kind == "float" and math.isnan(value))):
+            raise RowError(col, "required value is empty")
+        out[col] = value
+    return out
+
+
+_EMPTY = {"str": "", "float": math.nan, "int": 0, "bool": MISSING_BOOL}  # an optional column left out
 
 
 def read_meta(folder: Path, problems: Problems) -> dict | None:

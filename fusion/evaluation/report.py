@@ -41,7 +41,7 @@ def plus_minus(mean: float, se: float, fmt: str, unit: str = "", sign: str = "+-
     return s + (f" {sign} {se:{fmt}}{unit}" if is_finite(se) else "")
 
 
-def _p(p: float) -> str:
+def p_text(p: float) -> str:
     if not is_finite(p):
         return "NaN"
     return f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}"
@@ -65,20 +65,20 @@ def ttest_rows(ev: Evaluation) -> list[tuple[str, ...]]:
     rows = []
     for t in ev.tests:
         hyp = f"{MODEL_NAMES.get(t.b, t.b)} {'>' if t.alternative == 'greater' else '<'} {MODEL_NAMES.get(t.a, t.a)}"
-        rows.append((t.protocol, t.metric, hyp, str(t.n), _num(t.statistic, ".3f"), str(t.df), _p(t.p), t.note))
+        rows.append((t.protocol, t.metric, hyp, str(t.n), _num(t.statistic, ".3f"), str(t.df), p_text(t.p), t.note))
     return rows
 
 
 TTEST_HEADER = ("Protocol", "Metric", "H1 (one-tailed)", "n", "t", "df", "p", "Note")
 
 
-def _text_table(header, rows) -> str:
+def text_table(header, rows) -> str:
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
     line = lambda r: "  ".join(f"{c:<{w}}" if i == 0 else f"{c:>{w}}" for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
     return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(r).rstrip() for r in rows)])
 
 
-def _md_table(header, rows) -> str:
+def md_table(header, rows) -> str:
     out = ["| " + " | ".join(header) + " |", "|" + "|".join(":--" if i == 0 else "--:" for i in range(len(header))) + "|"]
     out += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(out)
@@ -93,19 +93,19 @@ def _intro(ev: Evaluation) -> str:
 def text_report(ev: Evaluation) -> str:
     parts = [_intro(ev)]
     for proto in PROTOCOLS:
-        parts += ["", PROTOCOL_TITLES[proto], _text_table(HEADER, table_rows(ev, proto))]
+        parts += ["", PROTOCOL_TITLES[proto], text_table(HEADER, table_rows(ev, proto))]
     if ev.tests:
         parts += ["", "Paired one-tailed t-tests (scipy.stats.ttest_rel) on per-participant values",
-                  _text_table(TTEST_HEADER, ttest_rows(ev))]
+                  text_table(TTEST_HEADER, ttest_rows(ev))]
     return "\n".join(parts) + "\n"
 
 
 def markdown_report(ev: Evaluation) -> str:
     parts = ["# Evaluation", "", _intro(ev) + "."]
     for proto in PROTOCOLS:
-        parts += ["", f"## {PROTOCOL_TITLES[proto]}", "", _md_table(HEADER, table_rows(ev, proto))]
+        parts += ["", f"## {PROTOCOL_TITLES[proto]}", "", md_table(HEADER, table_rows(ev, proto))]
     if ev.tests:
-        parts += ["", "## Paired one-tailed t-tests", "", _md_table(TTEST_HEADER, ttest_rows(ev))]
+        parts += ["", "## Paired one-tailed t-tests", "", md_table(TTEST_HEADER, ttest_rows(ev))]
     return "\n".join(parts) + "\n"
 
 

@@ -1,0 +1,411 @@
+"""The live loop: the robot is the one the person talks to (docs/interactive.md).
+
+A person is anything that implements the participant protocol
+(:mod:`demo.participants.protocol`).  Per request::
+
+    person.start(request_id, target)
+    row -> checked (the reader's rules) -> fused by the filter -> commit? ->
+    plan the pick -> person.show(guess, start, end) -> rows keep coming and are
+    fused, no new decision -> the person's answer is heard -> wrong: the guess is
+    excluded, listening goes on ... -> the person is done (next_row is None):
+    the handover of a confirmed guess, or the person gave up.
+
+The robot's time.  At a commit at row time t the robot plans (the pick's
+planning time) and plays the preview over [t + planning, t + planning +
+duration]; the person sees it from its start.  While it plans and previews,
+rows keep coming and are fused, with no new decision (voluntary or forced)
+before the person's answer has been heard and the preview is over, as
+demo/loop/session.py does in the replay.
+
+The answer.  The robot hears the person's answer to a preview at the first row,
+after a speech onset (``speaking`` rising to 1) at or after the preview's start,
+whose recognised text differs from the text before that onset: the first words
+of the reaction ("no not that one", "yes").  Whether the guess was right is
+taken from the request's target (the loop started the request with it): the
+robot is assumed to understand "yes" and "no"; what was said is kept for the
+tables.  A wrong guess is excluded when its answer is heard.  The request ends
+when ``next_row`` returns None: after a preview of the target that was not
+rejected the block is handed over, otherwise the person gave up.
+
+Decisions never read ``target_id`` or ``wizard_guess_id`` from the rows (they
+are checked like every field, and otherwise ignored).
+
+The forced decision: :class:`~demo.loop.commit_policy.SilenceClock` (the person
+has said something and been silent for ``forced_after_s``).
+
+Online adaptation (BF+TP+OA) learns, after each request, from the block the
+person confirmed (``LiveTemporalScorer.resolve``); from a request the person gave
+up on it learns nothing: the robot does not know which block they wanted, and
+learning from a wrong one would teach it the wrong timing.
+
+The handover's time: the request's end (the last row's t, or the end of the
+confirmed preview if later) plus the execution of the pick, :func:`planner.execution_time_s`
+(see demo/loop/interactive_robot.py) or, with a physical robot (``mrfetch demo
+--interactive``), :func:`planner.execute`'s simulated time.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock
+from fusion.data.reader import RowError
+from fusion.data.rows import RowStream, check_rows
+from fusion.data.schema import DatasetError, row_flag
+from fusion.filter.calibration import Calibration, CalibrationConfig
+
+OUTCOMES = ("handed_over", "gave_up", "pick_failed")  # pick_failed: confirmed, but the pick could not be made
+
+
+class ParticipantError(ValueError):
+    """A participant broke the protocol or handed over a bad row; the message names
+    the participant, the request, the row's t and the column."""
+
+
+@dataclass(frozen=True)
+class InteractConfig:
+    """Settings of the live loop.
+
+    forced_after_s : the forced decision's silence (None: never forced).
+    max_request_s : a request whose rows go on past this request time is an error
+        (a participant must end a request: next_row returns None).
+    seed : planner seed of every pick and carry.
+    planning_time_s : robot time counted for planning a pick; None: the planning
+        time measured when the pick was first planned (cached, so reruns agree).
+    """
+
+    forced_after_s: float | None = FORCED_AFTER_S
+    max_request_s: float = 900.0
+    seed: int = 0
+    planning_time_s: float | None = None
+
+    def __post_init__(self):
+        if self.forced_after_s is not None and not self.forced_after_s > 0:
+            raise ValueError(f"InteractConfig.forced_after_s must be > 0 or None, got {self.forced_after_s!r}")
+        if not self.max_request_s > 0:
+            raise ValueError(f"InteractConfig.max_request_s must be > 0, got {self.max_request_s!r}")
+        if self.seed < 0:
+            raise ValueError(f"InteractConfig.seed must be >= 0, got {self.seed!r}")
+        if self.planning_time_s is not None and not self.planning_time_s >= 0:
+            raise ValueError(f"InteractConfig.planning_time_s must be >= 0, got {self.planning_time_s!r}")
+
+
+@dataclass
+class Preview:
+    """One guess the robot showed: committed at row time ``t`` (row index ``row``),
+    previewed over [start, end], its answer heard at ``answer_t`` (NaN: never)."""
+
+    object_id: str
+    t: float
+    row: int
+    belief: float
+    voluntary: bool
+    correct: bool
+    planning_time_s: float
+    duration_s: float
+    ee_path_length_m: float
+    start: float
+    end: float
+    answer_t: float = math.nan
+    said: str = ""  # what the person said after the preview (the participant's account, else the words heard)
+    reaction: str = ""  # the participant's own label of what followed, where it gives one
+    plan_error: str = ""
+    files: dict = field(default_factory=dict)
+
+    @property
+    def robot_time_s(self) -> float:
+        return self.planning_time_s + self.duration_s
+
+
+@dataclass
+class RequestOutcome:
+    participant_id: str
+    request_id: int
+    target_id: str
+    outcome: str
+    previews: list[Preview]
+    onset_s: float  # speech onset (first row whose speaking is set, as the evaluation's)
+    end_t: float  # t of the request's last row
+    n_rows: int
+    execution_s: float = 0.0  # the handover's simulated time
+    handover_end_t: float = math.nan
+    execution: dict | None = None  # planner.ExecutionResult fields when executed in physics
+    clip: str = ""
+
+    @property
+    def handed_over(self) -> bool:
+        return self.outcome == "handed_over"
+
+    @property
+    def time_to_handover_s(self) -> float:
+        """From speech onset to the end of the handover (NaN unless handed over)."""
+        return self.handover_end_t - self.onset_s if self.handed_over else math.nan
+
+    @property
+    def decision_time_first_s(self) -> float:
+        """First commit, from speech onset, clipped at 0 (NaN without a commit)."""
+        return max(0.0, self.previews[0].t - self.onset_s) if self.previews else math.nan
+
+    @property
+    def n_wrong(self) -> int:
+        return sum(not p.correct for p in self.previews)
+
+    @property
+    def robot_motion_s(self) -> float:
+        """Planning and preview motion of every guess, plus the handover's execution."""
+        return sum(p.robot_time_s for p in self.previews) + self.execution_s
+
+    @property
+    def wrong_motion_s(self) -> float:
+        return sum(p.robot_time_s for p in self.previews if not p.correct)
+
+    @property
+    def wrong_ee_path_m(self) -> float:
+        return sum(p.ee_path_length_m for p in self.previews if not p.correct)
+
+    def to_dict(self) -> dict:
+        return {"participant_id": self.participant_id, "request_id": self.request_id, "target_id": self.target_id,
+                "outcome": self.outcome, "previews": [asdict(p) for p in self.previews], "onset_s": self.onset_s,
+                "end_t": self.end_t, "n_rows": self.n_rows, "execution_s": self.execution_s,
+                "handover_end_t": self.handover_end_t, "time_to_handover_s": self.time_to_handover_s,
+                "decision_time_first_s": self.decision_time_first_s, "execution": self.execution, "clip": self.clip}
+
+
+# ----------------------------------------------------------------------------- the person's table
+
+def _where(person, request_id=None, t=None) -> str:
+    pid = getattr(person, "participant_id", "?")
+    parts = [f"participant {pid}"]
+    if request_id is not None:
+        parts.append(f"request {request_id}")
+    if t is not None:
+        parts.append(f"t={t}")
+    return ", ".join(parts)
+
+
+def person_objects(person) -> list[dict]:
+    """The person's table, checked as objects.csv would be (participant_id filled in
+    where the rows leave it out); ParticipantError naming the row and column."""
+    pid = getattr(person, "participant_id", None)
+    if not isinstance(pid, str) or not pid:
+        raise ParticipantError(f"a participant needs a participant_id (a non-empty str), got {pid!r}")
+    objects = getattr(person, "objects", None)
+    if not isinstance(objects, (list, tuple)) or not objects:
+        raise ParticipantError(f"participant {pid}: objects must be a non-empty list of objects.csv rows")
+    rows = [{"participant_id": pid, **o} if isinstance(o, Mapping) else o for o in objects]
+    try:
+        table = check_rows(rows, "objects", f"participant {pid} objects")
+    except DatasetError as exc:
+        raise ParticipantError("; ".join(exc.problems)) from None
+    if set(table["participant_id"].tolist()) != {pid}:
+        raise ParticipantError(f"participant {pid}: objects rows name another participant: "
+                               f"{sorted(set(table['participant_id'].tolist()) - {pid})}")
+    return [table.row(i) for i in range(len(table))]
+
+
+def person_calibration(person, config: CalibrationConfig = CalibrationConfig()) -> Calibration:
+    """The person's Calibration, fitted on their calibration rows (checked as
+    calibration.csv would be); no rows: the geometric fallback (with a warning)."""
+    pid = person.participant_id
+    rows = getattr(person, "calibration", None)
+    if rows is None:
+        rows = []
+    if not isinstance(rows, (list, tuple)):
+        raise ParticipantError(f"participant {pid}: calibration must be a list of calibration.csv rows")
+    table = None
+    if rows:
+        try:
+            table = check_rows(rows, "calibration", f"participant {pid} calibration")
+        except DatasetError as exc:
+            raise ParticipantError("; ".join(exc.problems[:5])) from None
+    return Calibration(config).fit(table, pid)
+
+
+# ----------------------------------------------------------------------------- the answer
+
+class AnswerListener:
+    """Hears the person's answer to a preview that starts at ``start`` (see the
+    module docstring): ``observe(t, row)`` is True at the row where it is heard."""
+
+    def __init__(self, start: float, text: str, speaking: bool):
+        self.start = start
+        self.text_before = text
+        self.was_speaking = speaking
+        self.onset = False
+        self.heard_text = ""
+
+    def observe(self, t: float, row) -> bool:
+        text, speaking = row["speech_text"], row_flag(row["speaking"])
+        if not self.onset:
+            if t >= self.start and speaking and not self.was_speaking:
+                self.onset = True
+            else:
+                self.text_before = text
+        self.was_speaking = speaking
+        if self.onset and text != self.text_before:
+            self.heard_text = text
+            return True
+        return False
+
+    def said(self, text: str) -> str:
+        """The words after the preview's start, from the text now."""
+        if text.startswith(self.text_before):
+            return text[len(self.text_before):].strip()
+        return text
+
+
+# ----------------------------------------------------------------------------- one request
+
+def _reaction_of(person) -> tuple[str, str]:
+    """What the participant itself says it said and did after the last preview, if it
+    keeps an account (the simulated people do: ``last_reaction``); ("", "") otherwise."""
+    r = getattr(person, "last_reaction", None)
+    if isinstance(r, Mapping):
+        return str(r.get("said") or ""), str(r.get("then") or "")
+    return "", ""
+
+
+def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
+                config: InteractConfig = InteractConfig()) -> RequestOutcome:
+    """One live request (see the module docstring).  ``filt`` is a BeliefFilter on
+    the person's table, ``robot`` costs commits (``cost(oid)``), may render them
+    (``on_commit``) and hands over (``handover``), ``policy`` decides voluntary commits."""
+    pid = person.participant_id
+    person.start(request_id, target_id)
+    filt.reset()
+    ids = filt.object_ids_
+    if target_id not in ids:
+        raise ValueError(f"{_where(person, request_id)}: target {target_id!r} is not on the table")
+    stream = RowStream(pid, request_id, ids)
+    clock = SilenceClock(config.forced_after_s)
+    needs_cost = getattr(policy, "needs_cost", False)
+    previews: list[Preview] = []
+    pending: Preview | None = None  # shown, answer not heard yet
+    listener: AnswerListener | None = None
+    confirmed: Preview | None = None  # answered, and right: the person is about to end the request
+    free_at = -math.inf  # no decision before the preview is over
+    onset = math.nan
+    row = None
+    text, speaking = "", False
+    k = -1
+    while True:
+        raw = person.next_row()
+        if raw is None:
+            break
+        k += 1
+        try:
+            row = stream.check(raw)
+        except RowError as exc:
+            t_raw = raw.get("t") if isinstance(raw, Mapping) else None
+            raise ParticipantError(f"{_where(person, request_id, t_raw)}: column {exc.column}: {exc.message}") from None
+        t = row["t"]
+        if t > config.max_request_s:
+            raise ParticipantError(f"{_where(person, request_id, t)}: the request goes on past "
+                                   f"{config.max_request_s:g} s; next_row must return None once the person is done")
+        b = filt.step(row)
+        if math.isnan(onset) and row["speaking"] != 0:  # as fusion.filter.prepare.speech_onsets
+            onset = t
+        clock.observe(t, row)
+        text, speaking = row["speech_text"], row_flag(row["speaking"])
+        if pending is not None:
+            if not listener.observe(t, row):
+                continue
+            pending.answer_t = t
+            if pending.correct:
+                confirmed, pending = pending, None
+            else:
+                filt.exclude(pending.object_id)
+                b = filt.belief
+                pending = None
+        if confirmed is not None or t < free_at:
+            continue
+        active = filt.active_
+        if not active.any():
+            continue
+        top = int(np.argmax(b))
+        oid = ids[top]
+        busy = robot.cost(oid).busy_s if needs_cost else math.nan
+        voluntary = policy.commit(top, float(b[top]), clock.silent_s(t), busy)
+        if not voluntary and not clock.due(t):
+            continue
+        if previews:  # the previous preview's answer, now complete
+            _close(previews[-1], person, listener, text)
+        cost = robot.cost(oid)
+        start = t + cost.planning_time_s
+        end = start + cost.duration_s
+        p = Preview(oid, t, k, float(b[top]), voluntary, oid == target_id, cost.planning_time_s, cost.duration_s,
+                    cost.ee_path_length_m, start, end, plan_error=cost.reason)
+        p.files = robot.on_commit(p, row, filt, target_id, f"{pid}_r{request_id}_a{len(previews) + 1}") or {}
+        person.show(oid, start, end)
+        previews.append(p)
+        pending = p
+        listener = AnswerListener(start, text, speaking)
+        free_at = end
+
+    if row is None:
+        raise ParticipantError(f"{_where(person, request_id)}: the request ended before its first row")
+    if previews:
+        _close(previews[-1], person, listener, text)
+    end_t = row["t"]
+    shown = previews[-1] if previews else None
+    if confirmed is None and shown is not None and shown is pending and shown.correct:
+        confirmed = shown  # the person ended the request during a right preview: they took it
+    outcome = RequestOutcome(pid, int(request_id), target_id, "gave_up", previews,
+                             0.0 if math.isnan(onset) else onset, end_t, k + 1)  # never spoke: onset at the start
+    if confirmed is not None:
+        hand = robot.handover(confirmed, row, filt, target_id, f"{pid}_r{request_id}")
+        outcome.execution = hand.get("execution")
+        outcome.clip = hand.get("clip", "")
+        if hand["success"]:
+            outcome.outcome = "handed_over"
+            outcome.execution_s = float(hand["execution_s"])
+            outcome.handover_end_t = max(end_t, confirmed.end) + outcome.execution_s
+        else:
+            outcome.outcome = "pick_failed"
+        temporal = getattr(filt, "temporal", None)
+        if temporal is not None:
+            temporal.resolve(confirmed.object_id)  # online adaptation (a no-op without OA)
+    return outcome
+
+
+def _close(p: Preview, person, listener: AnswerListener | None, text: str) -> None:
+    said, then = _reaction_of(person)
+    p.said = said or (listener.said(text) if listener is not None and listener.onset else "")
+    p.reaction = then
+
+
+# ----------------------------------------------------------------------------- one person
+
+def draw_targets(object_ids, n: int, seed: int) -> list[str]:
+    """Targets in performed order when the participant gives none: shuffled passes
+    over the table, never the same block twice in a row."""
+    rng = np.random.default_rng(seed)
+    ids = list(object_ids)
+    out: list[str] = []
+    while len(out) < n:
+        perm = [ids[i] for i in rng.permutation(len(ids))]
+        if out and len(perm) > 1 and perm[0] == out[-1]:
+            perm[0], perm[1] = perm[1], perm[0]
+        out += perm
+    return out[:n]
+
+
+def person_targets(person, objects, n: int, seed: int) -> list[str]:
+    """The blocks person asks for: the participant's own order where it has one (a
+    ``targets(n)`` method, as the simulated people and the replayed ones have),
+    else :func:`draw_targets`."""
+    ids = [o["object_id"] for o in objects]
+    own = getattr(person, "targets", None)
+    if callable(own):
+        out = [str(x) for x in own(n)]
+        if len(out) < n:
+            raise ParticipantError(f"participant {person.participant_id}: targets({n}) gave only {len(out)}")
+        bad = [x for x in out if x not in ids]
+        if bad:
+            raise ParticipantError(f"participant {person.participant_id}: targets({n}) names blocks not on the "
+                                   f"table: {bad}")
+        return out[:n]
+    return draw_targets(ids, n, seed)

@@ -1,0 +1,156 @@
+"""People through the live loop: each of N people from a factory makes R requests
+per model (docs/interactive.md).
+
+The models are fitted once on a dataset (all of its participants).  Every model
+meets a fresh person from the factory (the same index and seed, so the same
+person, table and targets: the comparison between models is paired), and the
+people run in parallel (joblib, one task per person, all models in it so that a
+scene's picks are planned once).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from inspect import getattr_static
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
+
+from demo.loop.interactive import (
+    InteractConfig,
+    ParticipantError,
+    RequestOutcome,
+    person_calibration,
+    person_objects,
+    person_targets,
+    run_request,
+)
+from demo.loop.interactive_robot import CostedRobot, ScenePicks
+from demo.loop.session import fit_models, live_filter
+from demo.participants.protocol import Participant, load_factory
+from fusion.config import FilterConfig, check_models
+from fusion.filter.calibration import CalibrationConfig
+
+PROTOCOL_MEMBERS = tuple(Participant.__annotations__) + ("start", "next_row", "show")
+_MISSING = object()
+
+# The project's simulated people (demo/participants/reactive.py, issue 13 section 2).
+DEFAULT_PERSON_MODEL = "demo.participants.reactive:make_participant"
+
+
+@dataclass
+class PersonRun:
+    """One person's requests under every model: ``results[model]`` in request order."""
+
+    participant_id: str
+    index: int
+    results: dict[str, list[RequestOutcome]]
+    wall_s: float = 0.0
+    planned: int = 0  # picks planned (not found in the pick-cost cache)
+    rows: dict = field(default_factory=dict)  # model -> rows fused
+
+
+def fit_interactive(dataset, models, config: FilterConfig = FilterConfig(),
+                    calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = True,
+                    progress: Callable[[str], None] | None = None) -> dict:
+    """{model: fitted} on every participant of ``dataset``: one TPModel serves all
+    three models (BF uses its BF part, as the evaluation's folds do)."""
+    models = check_models(models)
+    kind = "bf" if models == ("bf",) else "tp"
+    fitted = fit_models(dataset, kind, config=config, calibration_config=calibration_config, seed=seed, cache=cache,
+                        progress=progress)
+    return {m: fitted for m in models}
+
+
+def make_person(factory, index: int, seed: int, spec: str = ""):
+    """``factory(index, seed)``, checked to implement the protocol."""
+    name = spec or getattr(factory, "__name__", "the factory")
+    try:
+        person = factory(index, seed)
+    except Exception as exc:
+        raise ParticipantError(f"{name}({index}, {seed}) failed: {type(exc).__name__}: {exc}") from exc
+    # Looked up statically: isinstance(person, Participant) would evaluate every
+    # attribute, and a person's calibration may be a property that builds thousands of rows.
+    missing = [a for a in PROTOCOL_MEMBERS if getattr_static(person, a, _MISSING) is _MISSING]
+    if missing:
+        raise ParticipantError(f"{name}({index}, {seed}) returned a {type(person).__name__}, not a Participant "
+                               f"(missing: {', '.join(missing)}; see demo/participants/protocol.py)")
+    return person
+
+
+def _factory(person_model):
+    if isinstance(person_model, str):
+        return load_factory(person_model), person_model
+    return person_model, getattr(person_model, "__name__", "")
+
+
+def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: int, policies: Mapping, *,
+               config: InteractConfig = InteractConfig(), filter_config: FilterConfig = FilterConfig(),
+               calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
+               robot_for: Callable | None = None) -> PersonRun:
+    """Person ``index`` of ``person_model`` (a factory or its ``MODULE:FUNCTION``) makes
+    ``requests`` requests under each model of ``fitted`` ({model: fitted models}),
+    deciding with ``policies[model]``.  ``robot_for(picks, model)`` makes the robot
+    (default: :class:`CostedRobot`, no renders)."""
+    t0 = time.perf_counter()
+    factory, spec = _factory(person_model)
+    first = make_person(factory, index, seed, spec)
+    objects = person_objects(first)
+    calibration = person_calibration(first, calibration_config)
+    targets = person_targets(first, objects, requests, seed)
+    results, rows = {}, {}
+    with ScenePicks(objects, config.seed, config.planning_time_s, cache=cache) as picks:
+        for j, model in enumerate(fitted):
+            person = first if j == 0 else make_person(factory, index, seed, spec)
+            if person.participant_id != first.participant_id:
+                raise ParticipantError(f"{spec}({index}, {seed}) gave participant {person.participant_id!r}, then "
+                                       f"{first.participant_id!r}: a factory must make the same person every time")
+            robot = robot_for(picks, model) if robot_for is not None else CostedRobot(picks)
+            filt = live_filter(objects, fitted[model], calibration, model, filter_config)
+            try:
+                out = [run_request(person, filt, robot, policies[model], request_id=r, target_id=target,
+                                   config=config) for r, target in enumerate(targets)]
+            finally:
+                if hasattr(robot, "close"):
+                    robot.close()
+            results[model] = out
+            rows[model] = sum(o.n_rows for o in out)
+        planned = picks.planned_
+    return PersonRun(first.participant_id, index, results, time.perf_counter() - t0, planned, rows)
+
+
+def _person_task(*args, **kwargs) -> PersonRun:
+    # One person per task: BLAS threads would only contend with the other workers.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return run_person(*args, **kwargs)
+
+
+def run_people(person_model, n: int, seed: int, fitted: Mapping, requests: int, policies: Mapping, *,
+               jobs: int = 1, progress: bool | None = None, **kwargs) -> list[PersonRun]:
+    """People 0..n-1 (see :func:`run_person`), ``jobs`` at a time (joblib loky
+    workers; -1: all cores); in index order whatever the order they finish in.
+    ``progress``: a bar on stderr (None: only when stderr is a terminal)."""
+    if n < 1 or requests < 1:
+        raise ValueError(f"need at least one person and one request, got {n} and {requests}")
+    if isinstance(person_model, str):
+        load_factory(person_model)  # a clear error here, not in a worker
+    disable = (not sys.stderr.isatty()) if progress is None else not progress
+    bar = tqdm(total=n, desc="people", unit="person", file=sys.stderr, disable=disable, leave=False)
+    runs: dict[int, PersonRun] = {}
+    try:
+        if jobs == 1 or n == 1:
+            for i in range(n):
+                runs[i] = _person_task(person_model, i, seed, fitted, requests, policies, **kwargs)
+                bar.update(1)
+        else:
+            par = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
+            for run in par(delayed(_person_task)(person_model, i, seed, fitted, requests, policies, **kwargs)
+                           for i in range(n)):
+                runs[run.index] = run
+                bar.update(1)
+    finally:
+        bar.close()
+    return [runs[i] for i in range(n)]

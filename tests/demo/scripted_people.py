@@ -1,0 +1,123 @@
+"""Participants written for the tests of the live loop (not the simulator): people
+whose every row follows a script, so that the outcomes the script implies can be
+stated in advance (tests/demo/test_interact.py)."""
+from __future__ import annotations
+
+import math
+import os
+from functools import lru_cache
+
+from demo.participants.replay import ReplayParticipant
+from fusion.data.reader import read_dataset
+from fusion.data.schema import DATAPOINT_COLUMNS
+
+DT = 0.25  # a row every 0.25 s
+TIP = (-0.45, -0.15, 0.05)  # the right fingertip, above the table's near edge
+REQUEST = "give me that one"  # no attribute word: the speech says nothing about the block
+SPEECH_FROM, SPEECH_TO = 0.5, 1.5  # the request is said over this interval
+ANSWER_AFTER = 0.5  # the answer comes this long after a preview ends
+END_AFTER = 1.0  # ... and a confirmed request ends this long after the preview ends
+
+
+class ScriptedPerson:
+    """Says "give me that one" (no attribute word), never looks at anything the
+    tracker sees (head lost) and points at nothing, until a preview is wrong: then,
+    from ``ANSWER_AFTER`` after it ends, says "no" and points exactly at the target
+    with the right hand (the geometric fallback: no calibration) until the request
+    ends.  A right preview is answered "yes", and the request ends ``END_AFTER``
+    after the preview.  After ``give_up_after`` wrong previews the person says
+    "never mind" and ends the request instead.  ``point`` False: never points.
+
+    The ``target_id`` and ``wizard_guess_id`` columns hold ``decoy`` (a block of the
+    table that is not the target), so a loop that read them would be misled."""
+
+    def __init__(self, objects: list[dict], participant_id: str = "s01", *, give_up_after: int = 99,
+                 point: bool = True, decoy: str | None = None, columns: dict | None = None):
+        self.participant_id = participant_id
+        self.objects = [{k: v for k, v in o.items() if k != "participant_id"} for o in objects]
+        self.calibration: list[dict] = []
+        self.give_up_after, self.point, self.decoy = give_up_after, point, decoy
+        self.columns = dict(columns or {})  # column -> value overrides (bad rows)
+        self.shows: list[tuple[str, float, float]] = []
+
+    def start(self, request_id: int, target_id: str) -> None:
+        self.request_id, self.target = request_id, target_id
+        self.k = 0
+        self.text = ""
+        self.wrong = 0
+        self.pointing_from = math.inf
+        self.answers: list[tuple[float, str]] = []  # (t, word) still to say
+        self.end = math.inf
+        self.shows = []
+
+    def show(self, object_id: str, start: float, end: float) -> None:
+        assert start >= self.k * DT - DT - 1e-9, "a preview may not start before the last row returned"
+        self.shows.append((object_id, start, end))
+        at = end + ANSWER_AFTER
+        if object_id == self.target:
+            self.answers.append((at, "yes"))
+            self.end = end + END_AFTER
+        else:
+            self.wrong += 1
+            if self.wrong >= self.give_up_after:
+                self.answers.append((at, "never mind"))
+                self.end = at + 0.5
+            else:
+                self.answers.append((at, "no"))
+                if self.point:
+                    self.pointing_from = min(self.pointing_from, at)
+
+    def _words(self, t: float) -> tuple[str, bool]:
+        words = REQUEST.split()
+        if t < SPEECH_FROM:
+            said = []
+        else:
+            n = min(len(words), int((t - SPEECH_FROM) / (SPEECH_TO - SPEECH_FROM) * len(words)) + 1)
+            said = words[:n]
+        speaking = SPEECH_FROM <= t <= SPEECH_TO
+        for at, word in self.answers:
+            if t >= at:
+                said = said + [word]
+            if at <= t < at + 0.5:
+                speaking = True
+        return " ".join(said), speaking
+
+    def next_row(self) -> dict | None:
+        t = round(self.k * DT, 6)
+        if t > self.end or t > 200.0:
+            return None
+        self.k += 1
+        text, speaking = self._words(t)
+        row = {name: (math.nan if kind == "float" else "") for name, kind, _ in DATAPOINT_COLUMNS}
+        target = next(o for o in self.objects if o["object_id"] == self.target)
+        pointing = self.point and t >= self.pointing_from
+        row.update(participant_id=self.participant_id, request_id=self.request_id, t=t, speaking=int(speaking),
+                   speech_text=text, head_fixation=0, left_pointing=0, right_pointing=int(pointing),
+                   target_id=self.decoy or self.target, wizard_guess_id=self.decoy or "")
+        if pointing:
+            d = (float(target["x"]) - TIP[0], float(target["y"]) - TIP[1], -TIP[2])
+            norm = math.sqrt(sum(v * v for v in d))
+            row.update({f"right_tip_{a}": v for a, v in zip("xyz", TIP)})
+            row.update({f"right_dir_{a}": v / norm for a, v in zip("xyz", d)})
+        row.update(self.columns.get(t, {}))
+        return row
+
+
+# Factories (MODULE:FUNCTION) for the command-line tests: the folder to replay is
+# named by an environment variable, since the factory is imported by name.
+REPLAY_ENV = "MRFETCH_TEST_REPLAY"
+
+
+@lru_cache(maxsize=2)
+def _recorded(folder: str):
+    return read_dataset(folder)
+
+
+def replayed(index: int, seed: int) -> ReplayParticipant:
+    """Participant ``index`` of the dataset at $MRFETCH_TEST_REPLAY, replayed."""
+    ds = _recorded(os.environ[REPLAY_ENV])
+    return ReplayParticipant(ds, ds.participants[index])
+
+
+def not_a_person(index: int, seed: int):
+    return object()
