@@ -15,9 +15,12 @@ import sys
 import time
 from pathlib import Path
 
-from demo.cli.args import positive_arg, read_dataset_arg, seed_arg, threshold_arg
+from demo.cli.args import person_model_arg, positive_arg, read_dataset_arg, seed_arg, threshold_arg
 from demo.loop import session_report as summary
-from demo.loop.session import SessionConfig, fit_filter, run_session, select_requests
+from demo.loop.interactive import InteractConfig, ParticipantError
+from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, run_demo_session
+from demo.loop.session import SessionConfig, fit_filter, fit_models, run_session, select_requests
+from demo.participants.protocol import load_factory
 from fusion.config import MODELS, FilterConfig
 
 DEFAULT_OUT = Path("renders") / "demo"
@@ -43,6 +46,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-execute", action="store_true", help="do not run right picks in physics")
     parser.add_argument("--no-cache", action="store_true",
                         help="refit the models instead of reusing the ones cached for this dataset and participant")
+    parser.add_argument("--interactive", action="store_true",
+                        help="a live session: the participant is a simulated person (--person-model) who reacts to "
+                             "the robot's own previews, instead of the recording (docs/interactive.md); the table "
+                             "shows what the person said after each preview")
+    parser.add_argument("--person-model", type=person_model_arg, default=None, metavar="MODULE:FUNCTION",
+                        help=f"with --interactive: the participant factory (default {DEFAULT_PERSON_MODEL}); the "
+                             "person is the factory's index of --participant in the dataset, with seed --seed")
 
 
 def _error(msg: str) -> int:
@@ -63,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
         select_requests(dataset, pid, args.requests)
     except ValueError as exc:
         return _error(str(exc))
+    if args.interactive:
+        return _interactive(args, dataset, pid, t0)
+    if args.person_model:
+        return _error("--person-model is used with --interactive")
     print(f"mrfetch demo: {pid} of {folder} ({len(dataset.participants)} participants), model {args.model}, "
           f"{args.requests} request(s), seed {args.seed}; read in {time.perf_counter() - t0:.1f} s", flush=True)
     config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
@@ -84,6 +98,10 @@ def run(args: argparse.Namespace) -> int:
 
     session = run_session(dataset, pid, filt, args.out, requests=args.requests, config=scfg, model=args.model,
                           on_request=show)
+    return _finish(args, session, objects, folder, t0)
+
+
+def _finish(args, session, objects: dict, folder: Path, t0: float) -> int:
     session.meta.update(dataset=str(folder), seed=args.seed, total_wall_s=time.perf_counter() - t0)
     js, md = summary.write_summary(session, objects)
     tot = summary.totals(session)
@@ -97,3 +115,34 @@ def run(args: argparse.Namespace) -> int:
     print(f"previews: {args.out}/*_first_person.png ({tot['n_previews']})")
     print(f"time: {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def _interactive(args, dataset, pid: str, t0: float) -> int:
+    """--interactive: the models fitted on the other participants, as the replayed
+    demo's; the person is participant ``pid``'s index from the factory."""
+    folder = Path(dataset.source)
+    person_model = args.person_model or DEFAULT_PERSON_MODEL
+    try:
+        load_factory(person_model)
+    except ValueError as exc:
+        return _error(str(exc))
+    index = dataset.participants.index(pid)
+    print(f"mrfetch demo --interactive: person {index} of {person_model} (seed {args.seed}), models fitted on "
+          f"the other participants of {folder}, model {args.model}, {args.requests} live request(s)", flush=True)
+    config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
+    fitted = fit_models(dataset, "bf" if args.model == "bf" else "tp", exclude=pid, config=config, seed=args.seed,
+                        cache=not args.no_cache, progress=lambda s: print(f"  {s}", flush=True))
+    scfg = SessionConfig(seed=args.seed, threshold=args.threshold, clip=args.clip, overview=not args.no_overview,
+                         execute=not args.no_execute)
+    try:
+        session = run_demo_session(person_model, index, args.seed, fitted, args.model, args.requests, args.out,
+                                   session_config=scfg, threshold=args.threshold, config=InteractConfig(seed=args.seed),
+                                   filter_config=config, cache=not args.no_cache)
+    except ParticipantError as exc:
+        return _error(str(exc))
+    objects = {o["object_id"]: o for o in (dataset.objects_of(pid).row(i) for i in range(len(dataset.objects_of(pid))))}
+    if session.participant_id != pid:
+        objects = {}  # another table: describe blocks by id only
+    for req in session.requests:
+        sys.stdout.write(summary.request_text(req, objects) + "\n")
+    return _finish(args, session, objects, folder, t0)

@@ -11,10 +11,12 @@ Two rules read the rows only, so they work with any participant:
   :class:`~demo.loop.cost_policy.CostPolicy` (what a wrong guess costs against
   what waiting costs).
 
-A policy's ``commit(top, belief, silent_s, busy_s)`` says whether to commit to
-the candidate with the highest belief now: ``belief`` is its probability,
-``silent_s`` how long the person has been silent, ``busy_s`` what committing to
-it would cost the robot before the person can answer (planning + preview).
+A policy's ``commit(top, belief, silent_s, busy_s, rejected)`` says whether to
+commit to the candidate with the highest belief now: ``belief`` is its
+probability, ``silent_s`` how long the person has been silent, ``busy_s`` what
+committing to it would cost the robot before the person can answer (planning +
+preview; NaN unless the policy sets ``needs_cost``), ``rejected`` how many of the
+request's previews the person has rejected so far.
 """
 from __future__ import annotations
 
@@ -70,7 +72,7 @@ class ThresholdPolicy:
             raise ValueError(f"threshold must be in (0, 1], got {threshold!r}")
         self.threshold = float(threshold)
 
-    def commit(self, top: int, belief: float, silent_s: float, busy_s: float) -> bool:
+    def commit(self, top: int, belief: float, silent_s: float, busy_s: float, rejected: int = 0) -> bool:
         return belief >= self.threshold
 
     def describe(self) -> dict:

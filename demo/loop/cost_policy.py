@@ -1,33 +1,47 @@
 """A cost-aware commit (``mrfetch interact --policy cost``; docs/interactive.md).
 
-The robot compares, at every row, two ways of reaching a right commit:
+At every row the robot weighs committing now to the top candidate against
+waiting.  Committing is wrong with probability 1 - q(p) (q: the calibrated
+probability that the top candidate, of belief p, is the target), and a wrong
+guess costs
 
-- commit now to the top candidate: right with probability q, and then nothing
-  more is needed; wrong with 1 - q, and then the robot is blocked until the
-  person's answer is heard (the candidate's planning + preview, or the answer's
-  latency if longer) and needs the person's clarification before it is sure
-  again: ``loss = max(busy, L_answer) + R_clar``;
-- wait: the belief will become sure (the target's belief reaches ``SURE``) in
-  ``tau`` seconds.
+    loss = max(busy, L_answer) + C
 
-It commits when waiting is expected to take longer than the expected loss of
-committing: ``tau(p, silent) >= (1 - q(p)) * loss``.  Every constant is learned
-from the training data only (the dataset the models are fitted on), by replaying
-its recordings through the fitted filter without decisions:
+the candidate's planning and preview (``busy``) or, if longer, the time until
+the person's answer is heard (``L_answer``), then the expected time from the
+rejection to a right commit (``C``).  Waiting costs ``W(state)``, the value of
+listening on, learned per state: whether the request is still in its first
+round or in a clarification (a preview was rejected), and whether the person
+has been silent for ``SILENT_S``.  The rule::
 
-- ``q(p)``: P(the top candidate is the target | its belief p), an isotonic
-  regression over the rows of every request before the recording's first wizard
-  guess (the part of a recording the wizard did not shape);
-- ``tau(p, silent)``: the mean time, from such a row, until the target's belief
-  first reaches ``SURE`` (censored at the first wizard guess), per belief bin and
-  whether the person has been silent for ``SILENT_S``;
-- ``L_answer``: the median time from a wrong wizard guess to the person's answer
-  being heard (the live loop's rule, :class:`demo.loop.interactive.AnswerListener`);
-- ``R_clar``: the median time from that answer until the target's belief, with
-  the wrong guesses excluded, reaches ``SURE`` (censored at the next guess).
+    commit when (1 - q(p)) * loss <= W(state)
+
+Everything is learned from the training data only (the dataset the models are
+fitted on), by replaying its recordings through the fitted filter without
+decisions, on the parts of them the robot's own rule would face:
+
+- the first round: the rows from the speech onset (the loop decides nothing
+  before it) to the recording's first wizard guess (the wizard's guess stands
+  for the robot's forced decision: it comes about as long after the person's
+  last word);
+- clarifications: the rows from the answer to a wrong wizard guess (heard as
+  the live loop hears it, :class:`demo.loop.interactive.AnswerListener`) to the
+  next guess, with the wrong guesses excluded from the belief.
+
+``q`` is an isotonic regression of "the top candidate is the target" on its
+belief over those rows; ``L_answer`` the median latency of the answers.  For a
+rule "commit when q >= theta[silent]" replayed over the clarifications, a
+clarification takes A (mean time to the commit, or to the forced guess at the
+segment's end) and is wrong with probability B, so C = (A + B L_answer) / (1 -
+B); the thetas minimising C are kept, and the first round's thetas minimise its
+mean time to a commit plus B (L_answer + C).  ``W`` is what those thetas mean
+in cost, W = (1 - theta) (L_answer + C), so that a candidate whose motion takes
+longer than the answer raises its own bar.
 
 The beliefs are the fitted model's on its own training people (in-sample), so q
-is slightly optimistic.  The fit is cached on disk like the models.
+is slightly optimistic.  Not priced: the person's patience (the simulated people
+give up after 8 wrong previews; the recorded wizard never got that far).  The fit
+is cached on disk like the models.
 """
 from __future__ import annotations
 
@@ -49,37 +63,34 @@ from fusion.filter.replay import replay
 from fusion.temporal.features import timing_features
 from fusion.temporal.tp_model import TPModel
 
-SURE = 0.95  # the belief at which the robot is sure (what waiting waits for)
 SILENT_S = 1.0  # a row is "silent" when the person has made no sound for this long
-P_EDGES = (0.0, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 1.0 + 1e-9)  # belief bins of tau
 Q_GRID = 41  # q(p) is kept on this many beliefs 0..1 (linear between them)
+THETAS = np.round(np.arange(0.02, 1.0, 0.02), 2)  # the rules tried on the recordings: commit when q >= theta
 NO_DECISION = 2.0  # a replay threshold no belief reaches: beliefs without decisions
+PHASES = ("first", "clarification")
 
 
 @dataclass(frozen=True)
 class CostModel:
-    """What the cost-aware commit learned: the calibration curve ``q(p)`` as
-    isotonic knots, ``tau[silent][bin]`` over ``P_EDGES``, and the latencies."""
+    """What the cost-aware commit learned: the calibration curve ``q(p)`` on a grid,
+    ``wait_s[phase][silent]`` (W), the thresholds behind them, and the latencies."""
 
     q_x: tuple[float, ...]
     q_y: tuple[float, ...]
-    tau: tuple[tuple[float, ...], tuple[float, ...]]  # [talking, silent][belief bin], s
+    wait_s: tuple[tuple[float, float], tuple[float, float]]  # [first, clarification][talking, silent]
+    theta: tuple[tuple[float, float], tuple[float, float]]
     answer_s: float  # L_answer
-    clarify_s: float  # R_clar
+    clarify_s: float  # C
+    first_s: float  # the first round's expected time to a right commit under the learned rule
     n_rows: int
     n_wrong_guesses: int
 
     def q(self, p: float) -> float:
         return float(np.interp(p, self.q_x, self.q_y))
 
-    def tau_of(self, p: float, silent: bool) -> float:
-        k = min(max(int(np.searchsorted(P_EDGES, p, side="right")) - 1, 0), len(P_EDGES) - 2)
-        return self.tau[int(silent)][k]
-
 
 class CostPolicy:
-    """Commit to the top candidate when ``tau(p, silent) >= (1 - q(p)) * loss``
-    (module docstring); ``busy_s`` is the candidate's planning + preview."""
+    """Commit to the top candidate when ``(1 - q(p)) * loss <= W(state)`` (module docstring)."""
 
     name = "cost"
     needs_cost = True
@@ -87,19 +98,22 @@ class CostPolicy:
     def __init__(self, model: CostModel):
         self.model = model
 
-    def expected_loss(self, belief: float, busy_s: float) -> float:
+    def loss(self, busy_s: float) -> float:
         m = self.model
-        return (1.0 - m.q(belief)) * (max(busy_s, m.answer_s) + m.clarify_s)
+        return max(busy_s, m.answer_s) + m.clarify_s
 
-    def commit(self, top: int, belief: float, silent_s: float, busy_s: float) -> bool:
-        wait = self.model.tau_of(belief, silent_s >= SILENT_S)
-        return wait >= self.expected_loss(belief, busy_s)
+    def commit(self, top: int, belief: float, silent_s: float, busy_s: float, rejected: int = 0) -> bool:
+        m = self.model
+        wait = m.wait_s[int(rejected > 0)][int(silent_s >= SILENT_S)]
+        return (1.0 - m.q(belief)) * self.loss(busy_s) <= wait
 
     def describe(self) -> dict:
         m = self.model
-        return {"policy": self.name, "sure": SURE, "silent_s": SILENT_S, "answer_s": m.answer_s,
-                "clarify_s": m.clarify_s, "belief_bins": list(P_EDGES[:-1]), "tau_talking": list(m.tau[0]),
-                "tau_silent": list(m.tau[1]), "q_knots": [list(m.q_x), list(m.q_y)], "n_rows": m.n_rows,
+        return {"policy": self.name, "silent_s": SILENT_S, "answer_s": m.answer_s, "clarify_s": m.clarify_s,
+                "first_round_s": m.first_s,
+                "wait_s": {ph: {"talking": m.wait_s[i][0], "silent": m.wait_s[i][1]} for i, ph in enumerate(PHASES)},
+                "theta": {ph: {"talking": m.theta[i][0], "silent": m.theta[i][1]} for i, ph in enumerate(PHASES)},
+                "q": {"belief": list(m.q_x), "q": list(m.q_y)}, "n_rows": m.n_rows,
                 "n_wrong_guesses": m.n_wrong_guesses}
 
 
@@ -140,59 +154,120 @@ def request_traces(dataset, part, batch, beliefs) -> list[dict]:
                     g[2] = i
                     break
         out.append({"t": t, "beliefs": beliefs[a:b], "target": int(batch.target[r]), "silent": silent,
-                    "guesses": guesses})
+                    "guesses": guesses, "onset": float(batch.onset[r])})
     return out
 
 
-def _first_sure(belief_target: np.ndarray, t: np.ndarray, start: int, stop: int) -> float:
-    """Time from row ``start`` until the target's belief first reaches SURE in rows
-    start..stop-1 (censored at row ``stop``'s time, or the last row's)."""
-    hit = np.flatnonzero(belief_target[start:stop] >= SURE)
-    end = t[start + hit[0]] if hit.size else t[min(stop, len(t) - 1)]
-    return float(end - t[start])
+@dataclass
+class Segments:
+    """Rows a decision could be taken at, grouped in segments (a first round or a
+    clarification): per row the top belief, whether it is the target, whether
+    the person is silent, its time; per segment its start, its end (the forced
+    guess) and whether that forced guess would be right."""
+
+    p: np.ndarray
+    right: np.ndarray
+    silent: np.ndarray
+    t: np.ndarray
+    seg: np.ndarray  # segment of each row
+    start: np.ndarray
+    end: np.ndarray
+    end_right: np.ndarray
+
+    def cost(self, theta_talk: float, theta_silent: float, q: np.ndarray) -> tuple[float, float]:
+        """(A, B) of the rule commit when q >= theta: the mean time to the commit (or
+        the segment's forced guess) and the share of wrong ones."""
+        hit = q >= np.where(self.silent, theta_silent, theta_talk)
+        n = len(self.start)
+        first = np.full(n, len(hit))
+        idx = np.flatnonzero(hit)
+        np.minimum.at(first, self.seg[idx], idx)
+        got = first < len(hit)
+        f = np.where(got, first, 0)
+        when = np.where(got, self.t[f], self.end)
+        wrong = np.where(got, ~self.right[f], ~self.end_right)
+        return float(np.mean(when - self.start)), float(np.mean(wrong))
 
 
-def learn_cost_model(traces: list[dict]) -> CostModel:
-    """The CostModel of the recorded requests' traces (:func:`request_traces`)."""
-    ps, right, taus, silents = [], [], [], []
-    answers, clarify = [], []
+def _segments(parts: list[tuple]) -> Segments:
+    if not parts:
+        return Segments(*(np.zeros(0) for _ in range(4)), np.zeros(0, np.int64), np.zeros(0), np.zeros(0),
+                        np.zeros(0, bool))
+    cols = list(zip(*parts))
+    rows = [np.concatenate(c) for c in cols[:4]]
+    seg = np.concatenate([np.full(len(c), k) for k, c in enumerate(cols[0])])
+    return Segments(rows[0], rows[1].astype(bool), rows[2].astype(bool), rows[3], seg, np.asarray(cols[4], float),
+                    np.asarray(cols[5], float), np.asarray(cols[6], bool))
+
+
+def segments_of(traces: list[dict]) -> tuple[Segments, Segments, list[float]]:
+    """The first rounds and the clarifications of the recorded requests, and the answers' latencies."""
+    first, clar, answers = [], [], []
     for tr in traces:
         t, bel, target, g = tr["t"], tr["beliefs"], tr["target"], tr["guesses"]
         n = len(t)
-        phase_end = g[0][0] if g else n  # rows before the first wizard guess
-        bt = bel[:, target]
-        for i in range(phase_end):
-            top = int(np.argmax(bel[i]))
-            ps.append(bel[i, top])
-            right.append(top == target)
-            taus.append(_first_sure(bt, t, i, phase_end))
-            silents.append(tr["silent"][i] >= SILENT_S)
-        excluded = np.zeros(bel.shape[1], bool)
+
+        def piece(a: int, b: int, belief: np.ndarray, t0: float):
+            if b <= a:
+                return None
+            top = belief[a:b].argmax(axis=1)
+            end = t[b] if b < n else t[n - 1]
+            return (belief[a:b].max(axis=1), top == target, tr["silent"][a:b] >= SILENT_S, t[a:b], t0, end,
+                    belief[b - 1].argmax() == target)
+
+        phase_end = g[0][0] if g else n
+        pc = piece(int(np.searchsorted(t, tr["onset"], side="left")), phase_end, bel, tr["onset"])
+        if pc is not None:
+            first.append(pc)
+        active = np.ones(bel.shape[1], bool)
         for j, (row, slot, heard) in enumerate(g):
             if slot == target:
                 break
-            excluded[slot] = True
+            active[slot] = False
             if heard is None:
                 continue
             answers.append(t[heard] - t[row])
             nxt = g[j + 1][0] if j + 1 < len(g) else n
-            kept = np.where(excluded, 0.0, bel)
-            renorm = kept[:, target] / np.maximum(kept.sum(axis=1), 1e-300)
-            if heard < nxt:
-                clarify.append(_first_sure(renorm, t, heard, nxt))
-    if not ps:
+            kept = np.where(active, bel, 0.0)
+            kept = kept / np.maximum(kept.sum(axis=1, keepdims=True), 1e-300)
+            pc = piece(heard, nxt, kept, t[heard])
+            if pc is not None:
+                clar.append(pc)
+    return _segments(first), _segments(clar), answers
+
+
+def _best_rule(segs: Segments, q: np.ndarray, objective) -> tuple[float, float, float]:
+    """(theta_talking, theta_silent, value) minimising ``objective(A, B)`` over THETAS."""
+    best = (1.0, 1.0, np.inf)
+    for a in THETAS:
+        for b in THETAS:
+            v = objective(*segs.cost(a, b, q))
+            if v < best[2]:
+                best = (float(a), float(b), float(v))
+    return best
+
+
+def learn_cost_model(traces: list[dict]) -> CostModel:
+    """The CostModel of the recorded requests' traces (:func:`request_traces`)."""
+    first, clar, answers = segments_of(traces)
+    if not len(first.p):
         raise ValueError("no recorded rows to learn the cost-aware commit from")
-    p = np.asarray(ps, dtype=float)
-    iso = IsotonicRegression(y_min=0.0, y_max=1.0, increasing=True, out_of_bounds="clip").fit(p, np.asarray(right, float))
-    tau_arr, sil = np.asarray(taus, float), np.asarray(silents, bool)
-    bins = np.clip(np.searchsorted(P_EDGES, p, side="right") - 1, 0, len(P_EDGES) - 2)
-    overall = [float(tau_arr[bins == k].mean()) if (bins == k).any() else 0.0 for k in range(len(P_EDGES) - 1)]
-    tau = tuple(tuple(float(tau_arr[(bins == k) & (sil == s)].mean()) if ((bins == k) & (sil == s)).sum() >= 5
-                      else overall[k] for k in range(len(P_EDGES) - 1)) for s in (False, True))
+    p = np.concatenate([first.p, clar.p])
+    iso = IsotonicRegression(y_min=0.0, y_max=1.0, increasing=True, out_of_bounds="clip")
+    iso.fit(p, np.concatenate([first.right, clar.right]).astype(float))
+    L = float(np.median(answers)) if answers else 0.0
     grid = np.linspace(0.0, 1.0, Q_GRID)
-    return CostModel(tuple(float(x) for x in grid), tuple(float(y) for y in iso.predict(grid)), tau,
-                     float(np.median(answers)) if answers else 0.0, float(np.median(clarify)) if clarify else 0.0,
-                     len(ps), len(answers))
+    q_grid = iso.predict(grid)  # the curve the live rule reads (linear between grid points), learned on as is
+    q_first, q_clar = np.interp(first.p, grid, q_grid), np.interp(clar.p, grid, q_grid)
+    if len(clar.p):
+        ct, cs, C = _best_rule(clar, q_clar, lambda A, B: (A + B * L) / (1.0 - B) if B < 1.0 else np.inf)
+    else:  # no wrong guess recorded: a wrong guess costs its answer only
+        ct, cs, C = 0.5, 0.5, 0.0
+    ft, fs, F = _best_rule(first, q_first, lambda A, B: A + B * (L + C))
+    loss = L + C
+    wait = tuple(tuple((1.0 - th) * loss for th in pair) for pair in ((ft, fs), (ct, cs)))
+    return CostModel(tuple(float(x) for x in grid), tuple(float(y) for y in q_grid), wait,
+                     ((ft, fs), (ct, cs)), L, float(C), float(F), int(len(p)), len(answers))
 
 
 def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = FilterConfig()) -> list[dict]:
@@ -218,7 +293,7 @@ def fit_cost_policies(dataset, fitted: dict, config: FilterConfig = FilterConfig
     fitted models ``fitted`` ({model: fitted}, as interactive_session.fit_interactive)."""
     out, parts = {}, None
     for model, fit in fitted.items():
-        key = fitted_key(dataset, model=model, sure=SURE, silent=SILENT_S, edges=P_EDGES, config=asdict(config),
+        key = fitted_key(dataset, model=model, silent=SILENT_S, thetas=THETAS.tolist(), config=asdict(config),
                          calibration=asdict(calibration_config), fitted=type(fit).__name__,
                          seed=getattr(fit, "random_state", None)) if cache else None
         path = cache_dir() / "cost-policy" / f"{model}-{key}.json" if key else None
@@ -237,8 +312,9 @@ def _read(path) -> CostModel | None:
         return None
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
-        return CostModel(tuple(d["q_x"]), tuple(d["q_y"]), tuple(tuple(x) for x in d["tau"]), d["answer_s"],
-                         d["clarify_s"], d["n_rows"], d["n_wrong_guesses"])
+        tup = lambda x: tuple(tuple(v) for v in x)  # noqa: E731
+        return CostModel(tuple(d["q_x"]), tuple(d["q_y"]), tup(d["wait_s"]), tup(d["theta"]), d["answer_s"],
+                         d["clarify_s"], d["first_s"], d["n_rows"], d["n_wrong_guesses"])
     except (OSError, ValueError, KeyError, TypeError):  # damaged: learn again (and overwrite it)
         return None
 

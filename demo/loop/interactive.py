@@ -31,7 +31,9 @@ Decisions never read ``target_id`` or ``wizard_guess_id`` from the rows (they
 are checked like every field, and otherwise ignored).
 
 The forced decision: :class:`~demo.loop.commit_policy.SilenceClock` (the person
-has said something and been silent for ``forced_after_s``).
+has said something and been silent for ``forced_after_s``).  No decision comes
+before the person's speech onset (``InteractConfig.after_onset``): the robot
+answers a request.
 
 Online adaptation (BF+TP+OA) learns, after each request, from the block the
 person confirmed (``LiveTemporalScorer.resolve``); from a request the person gave
@@ -52,6 +54,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock
+from demo.participants.reactive import target_order
 from fusion.data.reader import RowError
 from fusion.data.rows import RowStream, check_rows
 from fusion.data.schema import DatasetError, row_flag
@@ -70,6 +73,9 @@ class InteractConfig:
     """Settings of the live loop.
 
     forced_after_s : the forced decision's silence (None: never forced).
+    after_onset : no decision before the person has started to speak (the robot
+        answers a request; a guess before it would also make the time from speech
+        onset meaningless).  False: decide from the first row, as the replay does.
     max_request_s : a request whose rows go on past this request time is an error
         (a participant must end a request: next_row returns None).
     seed : planner seed of every pick and carry.
@@ -78,6 +84,7 @@ class InteractConfig:
     """
 
     forced_after_s: float | None = FORCED_AFTER_S
+    after_onset: bool = True
     max_request_s: float = 900.0
     seed: int = 0
     planning_time_s: float | None = None
@@ -106,6 +113,7 @@ class Preview:
     correct: bool
     planning_time_s: float
     duration_s: float
+    joint_path_length_rad: float
     ee_path_length_m: float
     start: float
     end: float
@@ -133,6 +141,7 @@ class RequestOutcome:
     execution_s: float = 0.0  # the handover's simulated time
     handover_end_t: float = math.nan
     execution: dict | None = None  # planner.ExecutionResult fields when executed in physics
+    return_home: dict | None = None  # the arm's way home after a physical handover
     clip: str = ""
 
     @property
@@ -287,6 +296,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
     listener: AnswerListener | None = None
     confirmed: Preview | None = None  # answered, and right: the person is about to end the request
     free_at = -math.inf  # no decision before the preview is over
+    refused = ""  # a preview the person refused (they were ending the request)
     onset = math.nan
     row = None
     text, speaking = "", False
@@ -304,7 +314,8 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         t = row["t"]
         if t > config.max_request_s:
             raise ParticipantError(f"{_where(person, request_id, t)}: the request goes on past "
-                                   f"{config.max_request_s:g} s; next_row must return None once the person is done")
+                                   f"{config.max_request_s:g} s; next_row must return None once the person is done"
+                                   + (f" (after a preview was refused: {refused})" if refused else ""))
         b = filt.step(row)
         if math.isnan(onset) and row["speaking"] != 0:  # as fusion.filter.prepare.speech_onsets
             onset = t
@@ -320,7 +331,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
                 filt.exclude(pending.object_id)
                 b = filt.belief
                 pending = None
-        if confirmed is not None or t < free_at:
+        if confirmed is not None or t < free_at or (config.after_onset and math.isnan(onset)):
             continue
         active = filt.active_
         if not active.any():
@@ -328,7 +339,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         top = int(np.argmax(b))
         oid = ids[top]
         busy = robot.cost(oid).busy_s if needs_cost else math.nan
-        voluntary = policy.commit(top, float(b[top]), clock.silent_s(t), busy)
+        voluntary = policy.commit(top, float(b[top]), clock.silent_s(t), busy, len(previews))
         if not voluntary and not clock.due(t):
             continue
         if previews:  # the previous preview's answer, now complete
@@ -337,9 +348,16 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         start = t + cost.planning_time_s
         end = start + cost.duration_s
         p = Preview(oid, t, k, float(b[top]), voluntary, oid == target_id, cost.planning_time_s, cost.duration_s,
-                    cost.ee_path_length_m, start, end, plan_error=cost.reason)
+                    cost.joint_path_length_rad, cost.ee_path_length_m, start, end, plan_error=cost.reason)
         p.files = robot.on_commit(p, row, filt, target_id, f"{pid}_r{request_id}_a{len(previews) + 1}") or {}
-        person.show(oid, start, end)
+        try:
+            person.show(oid, start, end)
+        except Exception as exc:
+            # The person may be finishing the request (a preview that starts after
+            # their end is refused): no preview, no more decisions, and the rows run out.
+            refused = f"show({oid!r}, {start:g}, {end:g}) failed: {type(exc).__name__}: {exc}"
+            free_at = math.inf
+            continue
         previews.append(p)
         pending = p
         listener = AnswerListener(start, text, speaking)
@@ -358,6 +376,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
     if confirmed is not None:
         hand = robot.handover(confirmed, row, filt, target_id, f"{pid}_r{request_id}")
         outcome.execution = hand.get("execution")
+        outcome.return_home = hand.get("return_home")
         outcome.clip = hand.get("clip", "")
         if hand["success"]:
             outcome.outcome = "handed_over"
@@ -380,17 +399,10 @@ def _close(p: Preview, person, listener: AnswerListener | None, text: str) -> No
 # ----------------------------------------------------------------------------- one person
 
 def draw_targets(object_ids, n: int, seed: int) -> list[str]:
-    """Targets in performed order when the participant gives none: shuffled passes
-    over the table, never the same block twice in a row."""
-    rng = np.random.default_rng(seed)
-    ids = list(object_ids)
-    out: list[str] = []
-    while len(out) < n:
-        perm = [ids[i] for i in rng.permutation(len(ids))]
-        if out and len(perm) > 1 and perm[0] == out[-1]:
-            perm[0], perm[1] = perm[1], perm[0]
-        out += perm
-    return out[:n]
+    """Targets in performed order when the participant gives none: the simulated
+    study's rule (shuffled passes over the table, never the same block twice in a
+    row), seeded by ``seed``."""
+    return target_order(np.random.default_rng(seed), list(object_ids), n)
 
 
 def person_targets(person, objects, n: int, seed: int) -> list[str]:

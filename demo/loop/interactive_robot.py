@@ -214,12 +214,15 @@ class RenderingRobot:
 
 class RenderingRobotFactory:
     """``robot_for(picks, model)`` of :func:`demo.loop.interactive_session.run_person`:
-    a :class:`RenderingRobot` writing into ``out/MODEL`` (picklable, for joblib)."""
+    a :class:`RenderingRobot` writing into ``out/MODEL`` (``out`` itself unless
+    ``per_model``); picklable, for joblib."""
 
-    def __init__(self, out, threshold: float, seed: int = 0, config: SessionConfig | None = None):
+    def __init__(self, out, threshold: float, seed: int = 0, config: SessionConfig | None = None,
+                 per_model: bool = True):
         self.out = Path(out)
         self.threshold = threshold
         self.config = config or SessionConfig(seed=seed, overview=False, clip="none", execute=False)
+        self.per_model = per_model
 
     def __call__(self, picks: ScenePicks, model: str) -> RenderingRobot:
-        return RenderingRobot(picks, self.out / model, self.config, self.threshold)
+        return RenderingRobot(picks, self.out / model if self.per_model else self.out, self.config, self.threshold)

@@ -13,7 +13,8 @@ import sys
 import time
 from inspect import getattr_static
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
@@ -28,8 +29,9 @@ from demo.loop.interactive import (
     person_targets,
     run_request,
 )
-from demo.loop.interactive_robot import CostedRobot, ScenePicks
-from demo.loop.session import fit_models, live_filter
+from demo.loop.commit_policy import ThresholdPolicy
+from demo.loop.interactive_robot import CostedRobot, RenderingRobotFactory, ScenePicks
+from demo.loop.session import Attempt, RequestResult, SessionConfig, SessionResult, fit_models, live_filter
 from demo.participants.protocol import Participant, load_factory
 from fusion.config import FilterConfig, check_models
 from fusion.filter.calibration import CalibrationConfig
@@ -49,6 +51,7 @@ class PersonRun:
     index: int
     results: dict[str, list[RequestOutcome]]
     wall_s: float = 0.0
+    cpu_s: float = 0.0  # process time spent on this person (the work, whatever the machine's load)
     planned: int = 0  # picks planned (not found in the pick-cost cache)
     rows: dict = field(default_factory=dict)  # model -> rows fused
 
@@ -95,7 +98,7 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
     ``requests`` requests under each model of ``fitted`` ({model: fitted models}),
     deciding with ``policies[model]``.  ``robot_for(picks, model)`` makes the robot
     (default: :class:`CostedRobot`, no renders)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     factory, spec = _factory(person_model)
     first = make_person(factory, index, seed, spec)
     objects = person_objects(first)
@@ -119,7 +122,8 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
             results[model] = out
             rows[model] = sum(o.n_rows for o in out)
         planned = picks.planned_
-    return PersonRun(first.participant_id, index, results, time.perf_counter() - t0, planned, rows)
+    return PersonRun(first.participant_id, index, results, time.perf_counter() - t0, time.process_time() - c0, planned,
+                     rows)
 
 
 def _person_task(*args, **kwargs) -> PersonRun:
@@ -154,3 +158,42 @@ def run_people(person_model, n: int, seed: int, fitted: Mapping, requests: int, 
     finally:
         bar.close()
     return [runs[i] for i in range(n)]
+
+
+# ----------------------------------------------------------------------------- the demo
+
+def as_session_request(o: RequestOutcome, wall_s: float = 0.0) -> RequestResult:
+    """A live request in the shape of the replayed demo's (demo/loop/session_report.py's tables)."""
+    attempts = [Attempt(object_id=p.object_id, t=p.t, row=p.row, belief=p.belief, voluntary=p.voluntary,
+                        correct=p.correct, planning_time_s=p.planning_time_s, duration_s=p.duration_s,
+                        joint_path_length_rad=p.joint_path_length_rad, ee_path_length_m=p.ee_path_length_m,
+                        preview_png=p.files.get("preview_png", ""), overview_png=p.files.get("overview_png", ""),
+                        plan_npz=p.files.get("plan_npz", ""), plan_error=p.plan_error,
+                        decision_time_s=max(0.0, p.t - o.onset_s), robot_start_t=p.t, answer_t=p.answer_t,
+                        said=p.said or "(nothing heard)")
+                for p in o.previews]
+    return RequestResult(o.participant_id, o.request_id, o.target_id, o.outcome, attempts, o.onset_s, o.end_t,
+                         o.execution, o.return_home, o.clip, wall_s)
+
+
+def run_demo_session(person_model, index: int, seed: int, fitted, model: str, requests: int, out, *,
+                     session_config: SessionConfig = SessionConfig(), threshold: float | None = None,
+                     config: InteractConfig = InteractConfig(), filter_config: FilterConfig = FilterConfig(),
+                     cache: bool = True) -> SessionResult:
+    """``mrfetch demo --interactive``: person ``index`` of ``person_model`` makes
+    ``requests`` live requests under ``model``, with the replayed demo's previews,
+    clip and physical handover (``session_config``) written into ``out``; returns
+    the session in the replayed demo's shape (session_report writes its summary)."""
+    t0 = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    th = threshold if threshold is not None else filter_config.threshold
+    robot_for = RenderingRobotFactory(out, th, config=session_config, per_model=False)
+    run = run_person(person_model, index, seed, {model: fitted}, requests, {model: ThresholdPolicy(th)},
+                     config=config, filter_config=filter_config, cache=cache, robot_for=robot_for)
+    reqs = [as_session_request(o) for o in run.results[model]]
+    meta = {"threshold": th, "wall_s": time.perf_counter() - t0, "config": asdict(session_config),
+            "interactive": {"person_model": person_model if isinstance(person_model, str) else "", "index": index,
+                            "seed": seed, "forced_after_s": config.forced_after_s,
+                            "outcomes": [o.outcome for o in run.results[model]]}}
+    return SessionResult(run.participant_id, model, reqs, out, session_config, meta)

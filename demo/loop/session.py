@@ -128,6 +128,7 @@ class Attempt:
     robot_start_t: float = 0.0
     answer_t: float = 0.0
     beliefs: dict = field(default_factory=dict)  # the top beliefs at the commit
+    said: str = ""  # what the person said after the preview (live sessions: mrfetch demo --interactive)
 
     @property
     def robot_time_s(self) -> float:

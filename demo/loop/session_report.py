@@ -33,19 +33,32 @@ def _describe(objects: dict, oid: str) -> str:
     return f"{oid} ({o['colour']} {o['size']} {o['shape']})" if o else oid
 
 
+SAID = "person said"  # the column of a live session (mrfetch demo --interactive)
+
+
+def live(req: RequestResult) -> bool:
+    """A request of a live session, where the person's answers were heard."""
+    return any(a.said for a in req.attempts) or req.outcome == "gave_up"
+
+
+def header(req: RequestResult) -> tuple[str, ...]:
+    return HEADER + (SAID,) if live(req) else HEADER
+
+
 def attempt_rows(req: RequestResult) -> list[tuple[str, ...]]:
     rows = []
     for i, a in enumerate(req.attempts, 1):
         rows.append((str(i), f"{a.t:.2f}", f"{a.decision_time_s:.2f}", f"{a.belief:.3f}",
                      "voluntary" if a.voluntary else "forced", a.object_id, "right" if a.correct else "wrong",
                      f"{1000 * a.planning_time_s:.0f}", f"{a.duration_s:.2f}", f"{a.joint_path_length_rad:.2f}",
-                     f"{a.ee_path_length_m:.3f}" + (f" [{a.plan_error}]" if a.plan_error else "")))
+                     f"{a.ee_path_length_m:.3f}" + (f" [{a.plan_error}]" if a.plan_error else ""))
+                    + ((f'"{a.said}"' if a.said else "-",) if live(req) else ()))
     return rows
 
 
 def _text_table(header, rows) -> str:
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
-    line = lambda cells: "  ".join(c.rjust(w) if j not in (4, 5, 6) else c.ljust(w)  # noqa: E731
+    line = lambda cells: "  ".join(c.rjust(w) if j not in (4, 5, 6, 11) else c.ljust(w)  # noqa: E731
                                    for j, (c, w) in enumerate(zip(cells, widths)))
     return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
@@ -63,8 +76,8 @@ def request_text(req: RequestResult, objects: dict | None = None) -> str:
     """The table printed after each request."""
     objects = objects or {}
     head = (f"{req.participant_id} request {req.request_id}: target {_describe(objects, req.target_id)}, "
-            f"speech onset {req.onset_s:.2f} s, {req.end_t:.2f} s recorded")
-    return "\n".join([head, _text_table(HEADER, attempt_rows(req)) if req.attempts else "(no guess)",
+            f"speech onset {req.onset_s:.2f} s, {req.end_t:.2f} s {'live' if live(req) else 'recorded'}")
+    return "\n".join([head, _text_table(header(req), attempt_rows(req)) if req.attempts else "(no guess)",
                       outcome_line(req)]) + "\n"
 
 
@@ -120,7 +133,7 @@ def markdown(session: SessionResult, objects: dict | None = None) -> str:
     rel = lambda p: os.path.relpath(p, base) if p else ""  # noqa: E731
     for req in session.requests:
         lines += [f"## Request {req.request_id}: target {_describe(objects, req.target_id)}", "",
-                  "| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+                  "| " + " | ".join(header(req)) + " |", "|" + "---|" * len(header(req))]
         lines += ["| " + " | ".join(r) + " |" for r in attempt_rows(req)]
         lines += ["", outcome_line(req) + ".", ""]
         for i, a in enumerate(req.attempts, 1):

@@ -7,7 +7,9 @@ import math
 import os
 from functools import lru_cache
 
+from demo.participants.reactive import ReactivePerson
 from demo.participants.replay import ReplayParticipant
+from demo.participants.simulation_config import SimulationConfig
 from fusion.data.reader import read_dataset
 from fusion.data.schema import DATAPOINT_COLUMNS
 
@@ -121,3 +123,9 @@ def replayed(index: int, seed: int) -> ReplayParticipant:
 
 def not_a_person(index: int, seed: int):
     return object()
+
+
+def untimed(index: int, seed: int) -> ReactivePerson:
+    """The simulator's person ``index`` with the timing link removed: their looks and
+    points keep their count, durations and blocks, but not their timing to speech."""
+    return ReactivePerson(index, seed, SimulationConfig(timing_link=False))

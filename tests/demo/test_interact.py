@@ -199,8 +199,8 @@ def test_silence_clock():
 @pytest.mark.parametrize("model", MODELS)
 def test_replayed_people_get_the_replays_first_decisions(small, model):
     """A participant who replays their recording and ignores show: with the models
-    fitted on the other participants (as the evaluation's fold) and no forced
-    decision, the live loop's first commit is the batched replay's first voluntary
+    fitted on the other participants (as the evaluation's fold), no forced
+    decision and decisions from the first row (as the replay), the live loop's first commit is the batched replay's first voluntary
     decision (same row, block and belief); where the replay only forces one at the
     last row, the live loop never commits."""
     held = small.participants[1]
@@ -212,7 +212,8 @@ def test_replayed_people_get_the_replays_first_decisions(small, model):
     res = replay(batch, config.threshold)
     person = ReplayParticipant(small, held)
     run = run_person(lambda i, s: ReplayParticipant(small, held), 0, 0, fitted, 4, {model: ThresholdPolicy()},
-                     config=InteractConfig(forced_after_s=None, planning_time_s=PLANNING), cache=False)
+                     config=InteractConfig(forced_after_s=None, after_onset=False, planning_time_s=PLANNING),
+                     cache=False)
     assert run.participant_id == held
     outs = run.results[model]
     assert [o.target_id for o in outs] == person.targets(4)
