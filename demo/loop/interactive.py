@@ -49,11 +49,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock
+from demo.loop.session import Attempt
 from demo.participants.reactive import target_order
 from fusion.data.reader import RowError
 from fusion.data.rows import RowStream, check_rows
@@ -101,31 +102,16 @@ class InteractConfig:
 
 
 @dataclass
-class Preview:
-    """One guess the robot showed: committed at row time ``t`` (row index ``row``),
-    previewed over [start, end], its answer heard at ``answer_t`` (NaN: never)."""
+class Preview(Attempt):
+    """One guess the robot showed, a :class:`~demo.loop.session.Attempt` of the replayed
+    demo's: committed at row time ``t`` (row index ``row``), previewed over [start,
+    end], its answer heard at ``answer_t`` (NaN: never); ``said`` is what the person
+    said after it (the participant's own account where it keeps one, else the words
+    heard), ``reaction`` the participant's label of what followed, where it gives one."""
 
-    object_id: str
-    t: float
-    row: int
-    belief: float
-    voluntary: bool
-    correct: bool
-    planning_time_s: float
-    duration_s: float
-    joint_path_length_rad: float
-    ee_path_length_m: float
-    start: float
-    end: float
-    answer_t: float = math.nan
-    said: str = ""  # what the person said after the preview (the participant's account, else the words heard)
-    reaction: str = ""  # the participant's own label of what followed, where it gives one
-    plan_error: str = ""
-    files: dict = field(default_factory=dict)
-
-    @property
-    def robot_time_s(self) -> float:
-        return self.planning_time_s + self.duration_s
+    start: float = math.nan
+    end: float = math.nan
+    reaction: str = ""
 
 
 @dataclass
@@ -156,31 +142,28 @@ class RequestOutcome:
     @property
     def decision_time_first_s(self) -> float:
         """First commit, from speech onset, clipped at 0 (NaN without a commit)."""
-        return max(0.0, self.previews[0].t - self.onset_s) if self.previews else math.nan
+        return self.previews[0].decision_time_s if self.previews else math.nan
 
     @property
     def n_wrong(self) -> int:
         return sum(not p.correct for p in self.previews)
 
-    @property
-    def robot_motion_s(self) -> float:
-        """Planning and preview motion of every guess, plus the handover's execution."""
-        return sum(p.robot_time_s for p in self.previews) + self.execution_s
-
-    @property
-    def wrong_motion_s(self) -> float:
-        return sum(p.robot_time_s for p in self.previews if not p.correct)
-
-    @property
-    def wrong_ee_path_m(self) -> float:
-        return sum(p.ee_path_length_m for p in self.previews if not p.correct)
+    def motion(self) -> dict[str, float]:
+        """What the robot spent: ``robot_motion_s`` (planning and preview motion of every
+        guess, plus the handover's execution), and on the wrong guesses
+        ``wrong_motion_s`` (planning + motion) and ``wrong_ee_path_m``."""
+        wrong = [p for p in self.previews if not p.correct]
+        return {"robot_motion_s": sum(p.robot_time_s for p in self.previews) + self.execution_s,
+                "wrong_motion_s": sum(p.robot_time_s for p in wrong),
+                "wrong_ee_path_m": sum(p.ee_path_length_m for p in wrong)}
 
     def to_dict(self) -> dict:
         return {"participant_id": self.participant_id, "request_id": self.request_id, "target_id": self.target_id,
                 "outcome": self.outcome, "previews": [asdict(p) for p in self.previews], "onset_s": self.onset_s,
                 "end_t": self.end_t, "n_rows": self.n_rows, "execution_s": self.execution_s,
                 "handover_end_t": self.handover_end_t, "time_to_handover_s": self.time_to_handover_s,
-                "decision_time_first_s": self.decision_time_first_s, "execution": self.execution, "clip": self.clip}
+                "decision_time_first_s": self.decision_time_first_s, **self.motion(), "execution": self.execution,
+                "clip": self.clip}
 
 
 # ----------------------------------------------------------------------------- the person's table
@@ -348,8 +331,11 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         start = t + cost.planning_time_s
         end = start + cost.duration_s
         p = Preview(oid, t, k, float(b[top]), voluntary, oid == target_id, cost.planning_time_s, cost.duration_s,
-                    cost.joint_path_length_rad, cost.ee_path_length_m, start, end, plan_error=cost.reason)
-        p.files = robot.on_commit(p, row, filt, target_id, f"{pid}_r{request_id}_a{len(previews) + 1}") or {}
+                    cost.joint_path_length_rad, cost.ee_path_length_m, preview_png="", plan_error=cost.reason,
+                    robot_start_t=t, answer_t=math.nan, start=start, end=end)
+        for key, path in (robot.on_commit(p, row, filt, target_id, f"{pid}_r{request_id}_a{len(previews) + 1}")
+                          or {}).items():
+            setattr(p, key, path)  # preview_png, overview_png, plan_npz
         try:
             person.show(oid, start, end)
         except Exception as exc:
@@ -371,8 +357,10 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
     shown = previews[-1] if previews else None
     if confirmed is None and shown is not None and shown is pending and shown.correct:
         confirmed = shown  # the person ended the request during a right preview: they took it
-    outcome = RequestOutcome(pid, int(request_id), target_id, "gave_up", previews,
-                             0.0 if math.isnan(onset) else onset, end_t, k + 1)  # never spoke: onset at the start
+    onset = 0.0 if math.isnan(onset) else onset  # never spoke: the onset is the start
+    for p in previews:
+        p.decision_time_s = max(0.0, p.t - onset)
+    outcome = RequestOutcome(pid, int(request_id), target_id, "gave_up", previews, onset, end_t, k + 1)
     if confirmed is not None:
         hand = robot.handover(confirmed, row, filt, target_id, f"{pid}_r{request_id}")
         outcome.execution = hand.get("execution")

@@ -37,6 +37,7 @@ def _mean(values) -> float:
 def person_metrics(participant_id: str, outcomes) -> dict:
     """One person's means over their requests of one model (RequestOutcome list)."""
     n = len(outcomes)
+    motion = [o.motion() for o in outcomes]
     return {
         "participant_id": participant_id,
         "n_requests": n,
@@ -46,9 +47,7 @@ def person_metrics(participant_id: str, outcomes) -> dict:
         "wrong_attempts": _mean(o.n_wrong for o in outcomes),
         "time_to_handover": _mean(o.time_to_handover_s for o in outcomes),
         "decision_time_first": _mean(o.decision_time_first_s for o in outcomes),
-        "robot_motion_s": _mean(o.robot_motion_s for o in outcomes),
-        "wrong_motion_s": _mean(o.wrong_motion_s for o in outcomes),
-        "wrong_ee_path_m": _mean(o.wrong_ee_path_m for o in outcomes),
+        **{k: _mean(m[k] for m in motion) for k in ("robot_motion_s", "wrong_motion_s", "wrong_ee_path_m")},
         "forced": sum(not p.voluntary for o in outcomes for p in o.previews),
         "previews": sum(len(o.previews) for o in outcomes),
     }
@@ -119,7 +118,8 @@ def report(runs, models, *, seed: int, policy: dict, threshold: float, extra: di
 
 
 def json_text(doc: dict) -> str:
-    return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+    """JSON with NaN written as null (as mrfetch evaluate)."""
+    return json.dumps(nan_to_none(doc), indent=2, allow_nan=False) + "\n"
 
 
 # ----------------------------------------------------------------------------- tables

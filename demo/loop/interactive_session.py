@@ -31,7 +31,7 @@ from demo.loop.interactive import (
 )
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive_robot import CostedRobot, RenderingRobotFactory, ScenePicks
-from demo.loop.session import Attempt, RequestResult, SessionConfig, SessionResult, fit_models, live_filter
+from demo.loop.session import RequestResult, SessionConfig, SessionResult, fit_models, live_filter
 from demo.participants.protocol import Participant, load_factory
 from fusion.config import FilterConfig, check_models
 from fusion.filter.calibration import CalibrationConfig
@@ -164,16 +164,10 @@ def run_people(person_model, n: int, seed: int, fitted: Mapping, requests: int, 
 
 def as_session_request(o: RequestOutcome, wall_s: float = 0.0) -> RequestResult:
     """A live request in the shape of the replayed demo's (demo/loop/session_report.py's tables)."""
-    attempts = [Attempt(object_id=p.object_id, t=p.t, row=p.row, belief=p.belief, voluntary=p.voluntary,
-                        correct=p.correct, planning_time_s=p.planning_time_s, duration_s=p.duration_s,
-                        joint_path_length_rad=p.joint_path_length_rad, ee_path_length_m=p.ee_path_length_m,
-                        preview_png=p.files.get("preview_png", ""), overview_png=p.files.get("overview_png", ""),
-                        plan_npz=p.files.get("plan_npz", ""), plan_error=p.plan_error,
-                        decision_time_s=max(0.0, p.t - o.onset_s), robot_start_t=p.t, answer_t=p.answer_t,
-                        said=p.said or "(nothing heard)")
-                for p in o.previews]
-    return RequestResult(o.participant_id, o.request_id, o.target_id, o.outcome, attempts, o.onset_s, o.end_t,
-                         o.execution, o.return_home, o.clip, wall_s)
+    for p in o.previews:
+        p.said = p.said or "(nothing heard)"
+    return RequestResult(o.participant_id, o.request_id, o.target_id, o.outcome, list(o.previews), o.onset_s,
+                         o.end_t, o.execution, o.return_home, o.clip, wall_s)
 
 
 def run_demo_session(person_model, index: int, seed: int, fitted, model: str, requests: int, out, *,

@@ -129,3 +129,11 @@ def untimed(index: int, seed: int) -> ReactivePerson:
     """The simulator's person ``index`` with the timing link removed: their looks and
     points keep their count, durations and blocks, but not their timing to speech."""
     return ReactivePerson(index, seed, SimulationConfig(timing_link=False))
+
+
+def scripted(index: int, seed: int) -> ScriptedPerson:
+    """A ScriptedPerson at the table of participant ``index`` of $MRFETCH_TEST_REPLAY."""
+    ds = _recorded(os.environ[REPLAY_ENV])
+    pid = ds.participants[index]
+    tab = ds.objects_of(pid)
+    return ScriptedPerson([tab.row(i) for i in range(len(tab))], participant_id=pid)

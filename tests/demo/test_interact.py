@@ -87,7 +87,7 @@ def test_scripted_person_gets_the_outcomes_its_script_implies(table, fitted, pic
     assert out.execution_s == pytest.approx(ex)
     assert out.handover_end_t == pytest.approx(max(out.end_t, second.end) + ex)
     assert out.time_to_handover_s == pytest.approx(out.handover_end_t - 0.5)  # speech onset at 0.5 s
-    assert out.n_wrong == 1 and out.wrong_motion_s == pytest.approx(first.robot_time_s)
+    assert out.n_wrong == 1 and out.motion()["wrong_motion_s"] == pytest.approx(first.robot_time_s)
     assert out.previews[0].said == "no" and out.previews[1].said == "yes"
 
 

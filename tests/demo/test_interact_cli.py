@@ -69,3 +69,40 @@ def test_interact_writes_the_json_the_issue_lists(folder, tmp_path, capsys, monk
     assert "| BF+TP |" in md.read_text()
     assert not list(tmp_path.glob(".*tmp*"))  # written beside, then renamed
     assert "Time to handover" in capsys.readouterr().out
+
+
+def test_interact_sweep_and_the_cost_policy(folder, tmp_path, capsys, monkeypatch):
+    """--policy cost --sweep: the sweep's PNG and JSON, the learned constants, and the
+    comparison with the best fixed threshold with its paired tests."""
+    monkeypatch.setenv(REPLAY_ENV, str(folder))
+    out = tmp_path / "i.json"
+    code = main(["interact", str(folder), "--participants", "3", "--requests", "2", "--quiet", "--planning-time",
+                 "0.05", "--person-model", "tests.demo.scripted_people:replayed", "--models", "bf,bf+tp",
+                 "--policy", "cost", "--sweep", "--sweep-step", "0.25", "--out", str(tmp_path), "--json", str(out),
+                 "--no-cache"])
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert doc["policy"] == "cost" and set(doc["cost_policy"]) == {"bf", "bf+tp"}
+    assert doc["sweep"]["thresholds"] == [0.5, 0.75, 0.99]
+    sweep = json.loads((tmp_path / "interact_sweep.json").read_text())
+    assert sweep == doc["sweep"]
+    assert (tmp_path / "interact_sweep.png").stat().st_size > 1000
+    for m in ("bf", "bf+tp"):
+        c = doc["policy_comparison"][m]
+        assert c["best_threshold"] == doc["sweep"]["best"][m]["threshold"] in (0.5, 0.75, 0.99)
+        assert {t["metric"] for t in c["tests"]} == {"time_to_handover", "success"}
+        assert all(t["b"] == "cost" for t in c["tests"])
+    assert "best fixed threshold" in capsys.readouterr().out
+
+
+@pytest.mark.filterwarnings("ignore::fusion.filter.calibration.CalibrationFallbackWarning")  # a scripted person
+def test_interact_renders_the_previews(folder, tmp_path, monkeypatch):
+    monkeypatch.setenv(REPLAY_ENV, str(folder))
+    code = main(["interact", str(folder), "--participants", "1", "--requests", "1", "--quiet", "--models", "bf",
+                 "--person-model", "tests.demo.scripted_people:scripted", "--renders", str(tmp_path / "r"),
+                 "--json", str(tmp_path / "i.json"), "--no-cache"])
+    assert code == 0
+    doc = json.loads((tmp_path / "i.json").read_text())
+    n = doc["models"]["bf"]["per_participant"][0]["previews"]
+    pngs = sorted((tmp_path / "r" / "bf").glob("p01_r0_a*_first_person.png"))
+    assert n >= 1 and len(pngs) == n
