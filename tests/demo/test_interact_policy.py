@@ -64,11 +64,12 @@ def test_segment_cost_is_the_rule_replayed_row_by_row(rng):
         assert A == pytest.approx(np.mean(times)) and B == pytest.approx(np.mean(wrong))
 
 
-def _trace(rng, n=30, n_obj=4, target=1, guesses=()):
-    """A recorded request: beliefs drifting towards the target, the person silent in stretches."""
+def _trace(rng, n=30, n_obj=4, target=1, guesses=(), towards=None):
+    """A recorded request: beliefs drifting towards the target (or the block ``towards``:
+    a request the filter gets wrong), the person silent in stretches."""
     t = np.cumsum(rng.uniform(0.1, 0.6, n))
     bel = rng.dirichlet(np.ones(n_obj), n)
-    bel[:, target] += np.linspace(0, 2, n)
+    bel[:, target if towards is None else towards] += np.linspace(0, 2, n)
     bel /= bel.sum(axis=1, keepdims=True)
     return {"t": t, "beliefs": bel, "target": target, "silent": rng.uniform(0, 3, n), "onset": float(t[2]),
             "guesses": [list(g) for g in guesses]}
@@ -77,13 +78,16 @@ def _trace(rng, n=30, n_obj=4, target=1, guesses=()):
 def test_learned_clarification_cost_is_its_fixed_point(rng):
     traces = [_trace(rng, guesses=((15, 0, 17), (24, 1, None))) for _ in range(30)]
     traces += [_trace(rng, guesses=((12, 2, 13), (20, 3, 22), (27, 1, None))) for _ in range(30)]
+    # misled requests: every rule guesses some of them wrong, so a wrong guess's cost matters
+    traces += [_trace(rng, guesses=((15, 0, 17), (24, 1, None)), towards=3) for _ in range(15)]
     m = learn_cost_model(traces)
-    assert m.answer_s == pytest.approx(np.median([t["t"][17] - t["t"][15] for t in traces[:30]]
-                                                 + [x for t in traces[30:] for x in (t["t"][13] - t["t"][12],
-                                                                                     t["t"][22] - t["t"][20])]))
+    assert m.answer_s == pytest.approx(np.median([t["t"][17] - t["t"][15] for t in traces[:30] + traces[60:]]
+                                                 + [x for t in traces[30:60] for x in (t["t"][13] - t["t"][12],
+                                                                                       t["t"][22] - t["t"][20])]))
     first, clar, _ = segments_of(traces)  # the segments the model was learned on
     q = lambda p: np.interp(p, m.q_x, m.q_y)  # noqa: E731
     A, B = clar.cost(*m.theta[1], q(clar.p))
+    assert B > 0.05  # the misled requests: the fixed point is not trivial
     assert m.clarify_s == pytest.approx(A + B * (m.answer_s + m.clarify_s))  # C = A + B (L + C)
     # no other rule of the grid makes clarifications shorter
     for a in THETAS[::7]:
@@ -94,3 +98,4 @@ def test_learned_clarification_cost_is_its_fixed_point(rng):
     assert m.first_s == pytest.approx(A + B * (m.answer_s + m.clarify_s))
     loss = m.answer_s + m.clarify_s
     assert m.wait_s[0][0] == pytest.approx((1 - m.theta[0][0]) * loss)
+
