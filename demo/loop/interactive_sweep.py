@@ -10,6 +10,8 @@ rate is within ``SUCCESS_SLACK`` of the sweep's best.
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -64,15 +66,15 @@ def compare_policies(cost_runs, sweep_runs: dict, table: dict, models) -> dict:
             continue
         th_people = per_model(sweep_runs[best["threshold"]], [m])[m]
         c, f = model_summary(cost_people[m]), model_summary(th_people)
-        name = f"threshold {best['threshold']:g}"
+        label = MODEL_NAMES.get(m, m)
         out[m] = {
             "best_threshold": best["threshold"],
             "cost": {k: c[k] for k in ("success_rate", "time_to_handover_mean", "time_to_handover_se",
                                        "attempts_mean", "decision_time_first_mean")},
             "threshold": {k: f[k] for k in ("success_rate", "time_to_handover_mean", "time_to_handover_se",
                                             "attempts_mean", "decision_time_first_mean")},
-            "tests": [paired(th_people, cost_people[m], metric, name, "cost") for metric in
-                      ("time_to_handover", "success")],
+            "tests": [dict(paired(th_people, cost_people[m], metric, f"{label} threshold {best['threshold']:g}",
+                                  f"{label} cost"), model=m) for metric in ("time_to_handover", "success")],
         }
     return out
 
@@ -114,4 +116,7 @@ def plot_sweep(table: dict, path, mark: float | None = None, cost: dict | None =
     note = "star: best fixed threshold" + ("; dashed: cost-aware commit" if cost else "")
     fig.suptitle((title or "interactive threshold sweep") + f" ({note})", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, format="png")
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    fig.savefig(tmp, format="png")
+    os.replace(tmp, path)  # atomic: a reader never sees half an image

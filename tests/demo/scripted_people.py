@@ -1,17 +1,21 @@
 """Participants written for the tests of the live loop (not the simulator): people
 whose every row follows a script, so that the outcomes the script implies can be
-stated in advance (tests/demo/test_interact.py)."""
+stated in advance (tests/demo/test_interact.py); factories for the command-line
+tests; and the simulator's people with their looks and points untied from their
+speech (the null check)."""
 from __future__ import annotations
 
 import math
 import os
 from functools import lru_cache
 
+import numpy as np
+
 from demo.participants.reactive import ReactivePerson
 from demo.participants.replay import ReplayParticipant
 from demo.participants.simulation_config import SimulationConfig
 from fusion.data.reader import read_dataset
-from fusion.data.schema import DATAPOINT_COLUMNS
+from fusion.data.schema import DATAPOINT_COLUMNS, SENSOR_COLUMNS
 
 DT = 0.25  # a row every 0.25 s
 TIP = (-0.45, -0.15, 0.05)  # the right fingertip, above the table's near edge
@@ -125,10 +129,57 @@ def not_a_person(index: int, seed: int):
     return object()
 
 
-def untimed(index: int, seed: int) -> ReactivePerson:
-    """The simulator's person ``index`` with the timing link removed: their looks and
-    points keep their count, durations and blocks, but not their timing to speech."""
-    return ReactivePerson(index, seed, SimulationConfig(timing_link=False))
+class UntimedPerson:
+    """A person whose looks and points are not timed to their speech: ``person``'s
+    head and hand columns reach the rows ``delay`` seconds late (drawn per request,
+    uniform in DELAY_S), so that every fixation and pointing gesture, intended or
+    not, keeps its block, count and duration but falls outside the temporal prior's
+    window around the word it was timed to (3 s before to 1 s after).  Speech and
+    the reactions to previews are the person's own.  (The simulator removes the
+    timing link only from finished recordings, ``behaviour.untie``; a live person
+    cannot, so this wraps one.)"""
+
+    DELAY_S = (4.0, 10.0)
+
+    def __init__(self, person, seed: int):
+        self.person, self.seed = person, int(seed)
+        self.participant_id, self.objects = person.participant_id, person.objects
+
+    @property
+    def calibration(self):
+        return self.person.calibration
+
+    @property
+    def last_reaction(self):
+        return getattr(self.person, "last_reaction", None)
+
+    def targets(self, n: int):
+        return self.person.targets(n)
+
+    def start(self, request_id: int, target_id: str) -> None:
+        rng = np.random.default_rng([self.seed, int(request_id), 0xD1A7])
+        self.delay = float(rng.uniform(*self.DELAY_S))
+        self.sensors: list[tuple[float, dict]] = []
+        self.current = {name: (math.nan if kind == "float" else "") for name, kind in SENSOR_COLUMNS}
+        self.person.start(request_id, target_id)
+
+    def next_row(self):
+        row = self.person.next_row()
+        if row is None:
+            return None
+        t = float(row["t"])
+        self.sensors.append((t, {name: row[name] for name, _ in SENSOR_COLUMNS}))
+        while self.sensors and self.sensors[0][0] <= t - self.delay:
+            self.current = self.sensors.pop(0)[1]
+        return {**row, **self.current}
+
+    def show(self, object_id: str, start: float, end: float) -> None:
+        self.person.show(object_id, start, end)
+
+
+def untimed(index: int, seed: int) -> UntimedPerson:
+    """The simulator's person ``index`` with the timing link removed live (UntimedPerson)."""
+    return UntimedPerson(ReactivePerson(index, seed, SimulationConfig(timing_link=False)), seed)
 
 
 def scripted(index: int, seed: int) -> ScriptedPerson:

@@ -91,7 +91,7 @@ def test_interact_sweep_and_the_cost_policy(folder, tmp_path, capsys, monkeypatc
         c = doc["policy_comparison"][m]
         assert c["best_threshold"] == doc["sweep"]["best"][m]["threshold"] in (0.5, 0.75, 0.99)
         assert {t["metric"] for t in c["tests"]} == {"time_to_handover", "success"}
-        assert all(t["b"] == "cost" for t in c["tests"])
+        assert all(t["model"] == m and t["b"].endswith(" cost") for t in c["tests"])
     assert "best fixed threshold" in capsys.readouterr().out
 
 
