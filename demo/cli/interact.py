@@ -10,7 +10,6 @@ defines every number."""
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -34,6 +33,7 @@ from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_interactive,
 from demo.loop.interactive_sweep import compare_policies, plot_sweep, sweep_table
 from demo.participants.protocol import load_factory
 from fusion.config import DEFAULT_THRESHOLD, MODELS, FilterConfig
+from fusion.data import atomic
 from fusion.evaluation.sweep import sweep_thresholds
 
 POLICIES = ("threshold", "cost")
@@ -88,14 +88,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _error(msg: str) -> int:
     print(f"mrfetch interact: error: {msg}", file=sys.stderr)
     return 2
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write beside, then rename: a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -160,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         plot_sweep(table, png, mark=args.threshold if args.policy == "threshold" else None,
                    cost=doc["models"] if args.policy == "cost" else None,
                    title=f"interactive threshold sweep, {args.participants} people x {args.requests} requests")
-        write_atomic(args.out / SWEEP_JSON, rep.json_text(table))
+        atomic.write_text(args.out / SWEEP_JSON, rep.json_text(table))
     t3 = time.perf_counter()
     doc["timing_s"]["sweep"] = t3 - t2
 
@@ -176,6 +168,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"previews: {args.renders}/")
     for path, text in ((args.markdown, rep.markdown_report(doc)), (args.json, rep.json_text(doc))):
         if path is not None:
-            write_atomic(path, text)
+            atomic.write_text(path, text)
             print(f"wrote {path}")
     return 0

@@ -22,13 +22,15 @@ from __future__ import annotations
 
 import math
 
+from demo.participants.simulation_config import SimulationConfig
 from fusion.config import DEFAULT_THRESHOLD
 from fusion.data.schema import row_flag
 
 # The robot's forced-decision rule waits this long after the person's last sound:
-# the wizard's median deliberation in the study simulator (docs/simulator.md), which
-# is shorter than the 15 s a waiting person lets pass before repeating the request.
-FORCED_AFTER_S = 8.5
+# the wizard's median deliberation in the simulated study, shorter than the time a
+# waiting person lets pass before repeating the request (docs/simulator.md,
+# reaction.forced_after: one value for the simulator and the robot).
+FORCED_AFTER_S = SimulationConfig().reaction.forced_after
 
 
 class SilenceClock:

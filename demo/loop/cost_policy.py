@@ -46,7 +46,6 @@ is cached on disk like the models.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -57,6 +56,7 @@ from demo.loop.commit_policy import SilenceClock
 from demo.loop.interactive import AnswerListener
 from demo.loop.session import fitted_key
 from fusion.config import FilterConfig
+from fusion.data import atomic
 from fusion.filter.calibration import CalibrationConfig
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import replay
@@ -322,8 +322,5 @@ def _read(path) -> CostModel | None:
 def _write(path, cm: CostModel) -> None:
     if path is None:
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(asdict(cm)), encoding="utf-8")
-    os.replace(tmp, path)  # atomic: another run never reads half a file
+    atomic.write_text(path, json.dumps(asdict(cm)))  # another run never reads half a file
 

@@ -21,7 +21,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import time
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -31,6 +30,7 @@ import robot_assets
 from demo.default_data import cache_dir
 from demo.loop.robot_cost import PickCost
 from demo.loop.session import SessionConfig, SessionRobot, source_hash, top_beliefs
+from fusion.data import atomic
 from planner import PlanningError, World, execution_time_s, plan_pick
 from planner import preview as pv
 
@@ -130,11 +130,8 @@ class ScenePicks:
             self._world.close()
             self._world = None
         if self._dirty and self.path is not None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = self.path.with_suffix(f".tmp{os.getpid()}")
-            doc = {k: asdict(v) for k, v in self._costs.items()}
-            tmp.write_text(json.dumps(doc, sort_keys=True), encoding="utf-8")
-            os.replace(tmp, self.path)  # atomic: another run never reads half a file
+            # atomic: another run never reads half a file
+            atomic.write_text(self.path, json.dumps({k: asdict(v) for k, v in self._costs.items()}, sort_keys=True))
             self._dirty = False
 
     def __enter__(self) -> "ScenePicks":

@@ -10,12 +10,11 @@ rate is within ``SUCCESS_SLACK`` of the sweep's best.
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 
 from demo.loop.interactive_report import model_summary, paired, per_model
+from fusion.data import atomic
 from fusion.evaluation.report import MODEL_NAMES
 from fusion.evaluation.sweep import STYLES
 
@@ -116,7 +115,5 @@ def plot_sweep(table: dict, path, mark: float | None = None, cost: dict | None =
     note = "star: best fixed threshold" + ("; dashed: cost-aware commit" if cost else "")
     fig.suptitle((title or "interactive threshold sweep") + f" ({note})", fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    fig.savefig(tmp, format="png")
-    os.replace(tmp, path)  # atomic: a reader never sees half an image
+    with atomic.replacing(path) as tmp:  # a reader never sees half an image
+        fig.savefig(tmp, format="png")

@@ -406,7 +406,10 @@ def parse_cell(kind: str, text: str):
             return math.nan
         if not _FLOAT_RE.fullmatch(text):
             raise ValueError(f"expected a number, found {_show(text)}")
-        return float(text)
+        value = float(text)
+        if math.isinf(value):  # inf and overflow (1e999) are refused everywhere
+            raise ValueError(f"must be a finite number, found {_show(text)}")
+        return value
     if kind == "int":
         if text == "":
             raise ValueError("required value is empty")
@@ -442,7 +445,10 @@ def _number_cell(kind: str, value):
     if not isinstance(value, (int, float, np.integer, np.floating, type(None))):
         raise ValueError(f"expected a number, found {_show(repr(value))}")
     if kind == "float":
-        return math.nan if value is None else float(value)
+        value = math.nan if value is None else float(value)
+        if math.isinf(value):
+            raise ValueError(f"must be a finite number, found {value!r}")
+        return value
     if kind == "bool":
         if _missing_value(value) or value == MISSING_BOOL:  # MISSING_BOOL: a Table row's empty field
             return MISSING_BOOL
@@ -484,21 +490,21 @@ def parse_row(row, name: str = "datapoints") -> dict:
             continue
         vt = type(value)
         # the common live cases first: a float in a float column, an int flag in a bool column
-        if vt is float and kind == "float":
+        if vt is float and kind == "float" and -math.inf < value < math.inf:
             out[col] = value
-            if non_empty and value != value:
-                raise RowError(col, "required value is empty")
             continue
         if vt is int and kind == "bool" and (value == 0 or value == 1):
             out[col] = value
             continue
         try:
-            value = parse_cell(kind, value) if vt is str else _number_cell(kind, value)
+            parsed = parse_cell(kind, value) if vt is str else _number_cell(kind, value)
         except ValueError as e:
             raise RowError(col, str(e)) from None
-        if non_empty and (value == "" or (kind == "float" and math.isnan(value))):
-            raise RowError(col, "required value is empty")
-        out[col] = value
+        if non_empty and (parsed == "" or (kind == "float" and math.isnan(parsed))):
+            given = vt is str and value != ""  # the text "nan", as the reader says
+            raise RowError(col, f"must be a finite number, found {_show(value)}" if given
+                           else "required value is empty")
+        out[col] = parsed
     return out
 
 
