@@ -19,8 +19,8 @@ from demo.cli.args import (
     models_arg,
     person_model_arg,
     positive_arg,
+    positive_float_arg,
     read_dataset_arg,
-    seconds_arg,
     seed_arg,
     threshold_arg,
 )
@@ -59,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "cost against waiting's, learned from DATASET (docs/interactive.md)")
     parser.add_argument("--threshold", type=threshold_arg, default=DEFAULT_THRESHOLD,
                         help=f"voluntary decision threshold of the threshold policy (default {DEFAULT_THRESHOLD:g})")
-    parser.add_argument("--forced-after", type=seconds_arg, default=FORCED_AFTER_S, metavar="S",
+    parser.add_argument("--forced-after", type=positive_float_arg, default=FORCED_AFTER_S, metavar="S",
                         help=f"forced decision after S s of the person's silence (default {FORCED_AFTER_S:g})")
     parser.add_argument("--person-model", type=person_model_arg, default=None, metavar="MODULE:FUNCTION",
                         help=f"participant factory make_participant(index, seed) (default {DEFAULT_PERSON_MODEL})")
