@@ -44,7 +44,7 @@ class SilenceClock:
         self.forced_after_s = forced_after_s
         self.reset()
 
-    def reset(self) -> "SilenceClock":
+    def reset(self) -> SilenceClock:
         self.last_sound_: float | None = None
         self.text_ = ""
         return self

@@ -267,7 +267,7 @@ def learn_cost_model(traces: list[dict]) -> CostModel:
     loss = L + C
     wait = tuple(tuple((1.0 - th) * loss for th in pair) for pair in ((ft, fs), (ct, cs)))
     return CostModel(tuple(float(x) for x in grid), tuple(float(y) for y in q_grid), wait,
-                     ((ft, fs), (ct, cs)), L, float(C), float(F), int(len(p)), len(answers))
+                     ((ft, fs), (ct, cs)), L, float(C), float(F), len(p), len(answers))
 
 
 def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = FilterConfig()) -> list[dict]:
@@ -312,7 +312,7 @@ def _read(path) -> CostModel | None:
         return None
     try:
         d = json.loads(path.read_text(encoding="utf-8"))
-        tup = lambda x: tuple(tuple(v) for v in x)  # noqa: E731
+        tup = lambda x: tuple(tuple(v) for v in x)
         return CostModel(tuple(d["q_x"]), tuple(d["q_y"]), tup(d["wait_s"]), tup(d["theta"]), d["answer_s"],
                          d["clarify_s"], d["first_s"], d["n_rows"], d["n_wrong_guesses"])
     except (OSError, ValueError, KeyError, TypeError):  # damaged: learn again (and overwrite it)

@@ -55,7 +55,7 @@ def person_metrics(participant_id: str, outcomes) -> dict:
 
 def model_summary(per_person: list[dict]) -> dict:
     """A model's figures: means over people (the JSON's ``models[MODEL]``)."""
-    col = lambda k: [p[k] for p in per_person]  # noqa: E731
+    col = lambda k: [p[k] for p in per_person]
     tth, tth_se = mean_se(col("time_to_handover"))
     previews = sum(col("previews"))
     return {

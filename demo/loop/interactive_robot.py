@@ -134,7 +134,7 @@ class ScenePicks:
             atomic.write_text(self.path, json.dumps({k: asdict(v) for k, v in self._costs.items()}, sort_keys=True))
             self._dirty = False
 
-    def __enter__(self) -> "ScenePicks":
+    def __enter__(self) -> ScenePicks:
         return self
 
     def __exit__(self, *exc) -> None:

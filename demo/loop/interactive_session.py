@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import sys
 import time
-from inspect import getattr_static
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
+from inspect import getattr_static
 from pathlib import Path
 
 from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import (
     InteractConfig,
     ParticipantError,
@@ -29,7 +30,6 @@ from demo.loop.interactive import (
     person_targets,
     run_request,
 )
-from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive_robot import CostedRobot, RenderingRobotFactory, ScenePicks
 from demo.loop.session import RequestResult, SessionConfig, SessionResult, fit_models, live_filter
 from demo.participants.protocol import Participant, load_factory

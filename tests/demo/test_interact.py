@@ -21,7 +21,7 @@ from fusion.config import MODELS, FilterConfig
 from fusion.evaluation.folds import fold_batches, prepare
 from fusion.filter.calibration import Calibration
 from fusion.filter.replay import replay
-from tests.demo.scripted_people import ANSWER_AFTER, DT, END_AFTER, SPEECH_TO, ScriptedPerson
+from tests.demo.scripted_people import ANSWER_AFTER, DT, SPEECH_TO, ScriptedPerson
 
 pytestmark = pytest.mark.filterwarnings("ignore::fusion.filter.calibration.CalibrationFallbackWarning")
 PLANNING = 0.05  # a fixed planning time: the timeline does not depend on the machine
@@ -123,7 +123,7 @@ def test_decisions_never_read_the_target_columns(table, fitted, picks, model):
     target = table[3]["object_id"]
     honest = _run(_person(table), fitted, picks, model, target)
     decoy = _run(_person(table, decoy=table[7]["object_id"]), fitted, picks, model, target)
-    key = lambda o: [(p.object_id, p.t, p.voluntary, p.belief) for p in o.previews]  # noqa: E731
+    key = lambda o: [(p.object_id, p.t, p.voluntary, p.belief) for p in o.previews]
     assert key(decoy) == key(honest)
 
 

@@ -85,7 +85,7 @@ def test_learned_clarification_cost_is_its_fixed_point(rng):
                                                  + [x for t in traces[30:60] for x in (t["t"][13] - t["t"][12],
                                                                                        t["t"][22] - t["t"][20])]))
     first, clar, _ = segments_of(traces)  # the segments the model was learned on
-    q = lambda p: np.interp(p, m.q_x, m.q_y)  # noqa: E731
+    q = lambda p: np.interp(p, m.q_x, m.q_y)
     A, B = clar.cost(*m.theta[1], q(clar.p))
     assert B > 0.05  # the misled requests: the fixed point is not trivial
     assert m.clarify_s == pytest.approx(A + B * (m.answer_s + m.clarify_s))  # C = A + B (L + C)
