@@ -36,8 +36,10 @@ def test_bf_tp_reaches_the_handover_sooner_than_bf():
 @pytest.mark.slow
 def test_null_check_people_not_timed_to_speech_give_no_significant_gain():
     """The models fitted on recordings without the timing link, the people untied live
-    (tests/demo/scripted_people.UntimedPerson).  With the same models and the people
-    left timed, BF+TP is faster again (p = 0.04 on these sizes): the check can fail."""
+    (tests/demo/scripted_people.UntimedPerson): BF+TP 2.7 s slower than BF (p = 0.87 for
+    "sooner").  With the same models and the people left timed, BF+TP is 1.8 s faster
+    (p = 0.11 on these sizes, too few people to call).  The check fails when BF+TP gains
+    for a reason other than timing (tried: BF+TP committing at 0.6 instead of 0.85)."""
     t = _run(untimed, timing_link=False, participants=30, requests=8)
     assert t["n"] == PEOPLE
     assert t["p"] > 0.05, t
