@@ -338,12 +338,18 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
             setattr(p, key, path)  # preview_png, overview_png, plan_npz
         try:
             person.show(oid, start, end)
-        except Exception as exc:
-            # The person may be finishing the request (a preview that starts after
-            # their end is refused): no preview, no more decisions, and the rows run out.
+        except ValueError as exc:
+            # A person refuses a preview with ValueError, e.g. one that starts after they
+            # have finished the request: no preview, no more decisions, the rows run out.
             refused = f"show({oid!r}, {start:g}, {end:g}) failed: {type(exc).__name__}: {exc}"
             free_at = math.inf
             continue
+        except Exception as exc:
+            # Anything else is a fault in the participant's code: stop with where it happened
+            # rather than carry on as if the preview had been refused.
+            raise ParticipantError(f"{_where(person, request_id, t)}: show({oid!r}, {start:g}, {end:g}) raised "
+                                   f"{type(exc).__name__}: {exc} (a participant refuses a preview with "
+                                   "ValueError)") from exc
         previews.append(p)
         pending = p
         listener = AnswerListener(start, text, speaking)

@@ -33,7 +33,9 @@ class Participant(Protocol):
 
     def show(self, object_id: str, start: float, end: float) -> None:
         """The robot previews its pick of ``object_id`` over [start, end] (request time, s);
-        ``start`` >= the t of every row returned so far."""
+        ``start`` >= the t of every row returned so far.  (mrfetch's loop reads a
+        ValueError raised here as the person refusing the preview, e.g. after the end of
+        the request; any other exception stops the run naming the participant.)"""
         ...
 
 

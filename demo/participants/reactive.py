@@ -116,30 +116,6 @@ def targets(index: int, seed: int, n: int, config: SimulationConfig | None = Non
     return ReactivePerson(index, seed, config).targets(n)
 
 
-class SilenceClock:
-    """The robot's forced-decision rule for a live person (docs/simulator.md):
-    the robot must decide once the person has been silent for
-    ``reaction.forced_after`` s: no row with ``speaking`` = 1 and no change of
-    ``speech_text`` for that long.  Reads rows only, so it works with any
-    Participant."""
-
-    def __init__(self, forced_after: float | None = None):
-        self.forced_after = SimulationConfig().reaction.forced_after if forced_after is None else forced_after
-        self.reset()
-
-    def reset(self) -> SilenceClock:
-        self.last_sound_, self.text_ = 0.0, ""
-        return self
-
-    def observe(self, row) -> bool:
-        """Feed one row; True when the forced decision is due at this row."""
-        t = float(row["t"])
-        text = str(row.get("speech_text") or "")
-        if text != self.text_ or str(row.get("speaking")) in ("1", "1.0"):
-            self.last_sound_, self.text_ = t, text
-        return t - self.last_sound_ >= self.forced_after
-
-
 class _Streams(dict):
     """A phase's random generators (PHASE_STREAMS), each made on first use."""
 

@@ -161,6 +161,32 @@ def test_a_row_without_a_column_is_an_error(table, fitted, picks):
         _run(person, fitted, picks, "bf", table[3]["object_id"])
 
 
+@pytest.mark.parametrize("error", [TypeError("show() got an unexpected keyword"), KeyError("o99")])
+def test_a_fault_in_a_participants_show_stops_the_run_naming_it(table, fitted, picks, error):
+    # A bug in someone's participant must not pass for a refused preview.
+    class Faulty(ScriptedPerson):
+        def show(self, object_id, start, end):
+            raise error
+
+    person = Faulty(table)
+    person.objects_checked = [dict(o, participant_id="s01") for o in person.objects]
+    with pytest.raises(ParticipantError, match=r"participant s01, request 0, t=[0-9.]+: show\('o\d+', .*\) raised "
+                                               + type(error).__name__) as err:
+        _run(person, fitted, picks, "bf", table[3]["object_id"])
+    assert err.value.__cause__ is error
+
+
+def test_a_preview_refused_with_valueerror_ends_the_decisions(table, fitted, picks):
+    class Refusing(ScriptedPerson):
+        def show(self, object_id, start, end):
+            raise ValueError("the request is over")
+
+    person = Refusing(table)
+    person.objects_checked = [dict(o, participant_id="s01") for o in person.objects]
+    out = _run(person, fitted, picks, "bf", table[3]["object_id"])
+    assert out.previews == [] and out.outcome == "gave_up"
+
+
 def test_a_bad_table_is_an_error(table, fitted):
     bad = [dict(o) for o in table]
     bad[2]["colour"] = "Red"

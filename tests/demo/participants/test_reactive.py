@@ -9,11 +9,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from demo.loop.commit_policy import SilenceClock
 from demo.participants.protocol import Participant, load_factory
 from demo.participants.reactive import (
     WIZARD_STREAM,
     ReactivePerson,
-    SilenceClock,
     child_seed,
     make_participant,
     participant_seed,
@@ -221,7 +221,7 @@ def test_waiting_person_repeats_then_gives_up_after_the_documented_time():
     assert person.outcome == "gave_up" and rows[-1]["t"] == person.end
     # the forced-decision rule of the robot falls due before the person repeats
     clock = SilenceClock()
-    due = next(r["t"] for r in rows if clock.observe(r))
+    due = next(r["t"] for r in rows if clock.observe(r["t"], r) or clock.due(r["t"]))
     assert person.utterances[0]["end"] + RC.forced_after <= due < person.utterances[1]["start"]
 
 
