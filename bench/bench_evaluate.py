@@ -22,7 +22,7 @@ import warnings
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from fusion.config import MODELS, FilterConfig
+from fusion.config import PAPER_MODELS, FilterConfig
 from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import fold_batches, prepare
 from fusion.evaluation.metrics import evaluate_results
@@ -75,7 +75,7 @@ def main() -> None:
     # Where one fold's time goes (fold 0, this process, single-threaded BLAS as in the runner).
     with threadpool_limits(1, "blas"):
         t = time.perf_counter()
-        batches = fold_batches(prepared, 0, MODELS, FilterConfig())
+        batches = fold_batches(prepared, 0, PAPER_MODELS, FilterConfig())
         t_fit = time.perf_counter() - t
         t = time.perf_counter()
         for b in batches.values():
@@ -85,16 +85,16 @@ def main() -> None:
           f"({100 * t_fit / (t_fit + t_replay):.0f}% fitting)")
 
     t = time.perf_counter()
-    full = run_folds(prepared, MODELS, jobs=args.jobs, progress=None)
+    full = run_folds(prepared, PAPER_MODELS, jobs=args.jobs, progress=None)
     t_folds = time.perf_counter() - t
-    ev = evaluate_results(by_threshold(full, 0.85), str(folder), 0.85, MODELS)
+    ev = evaluate_results(by_threshold(full, 0.85), str(folder), 0.85, PAPER_MODELS)
     print(f"  folds (jobs={args.jobs})     {t_folds:7.2f} s  ({t_folds / n:.2f} s per fold)")
     print(f"  total read+prepare+folds {t_read + t_prep + t_folds:7.2f} s")
 
     if args.baseline_folds > 0:
         k = min(args.baseline_folds, n)
         t = time.perf_counter()
-        base = run_folds(prepared, MODELS, jobs=1, folds=range(k), progress=None)
+        base = run_folds(prepared, PAPER_MODELS, jobs=1, folds=range(k), progress=None)
         t_base = time.perf_counter() - t
         sub = {p: full[p] for p in base}
         print(f"  baseline: {k} folds serially {t_base:.2f} s ({t_base / k:.2f} s per fold); "

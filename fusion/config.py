@@ -1,16 +1,21 @@
 """Hyperparameters of the fusion filter, as one frozen dataclass with documented defaults."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-MODELS = ("bf", "bf+tp", "bf+tp+oa")
+# Every model, in the order tables list them: the paper's three, then BF+TP+OA*
+# (the online adaptation chosen inside the training folds, docs/model.md).
+MODELS = ("bf", "bf+tp", "bf+tp+oa", "bf+tp+oa*")
+# The paper's models: the default wherever a list of models is optional.
+PAPER_MODELS = MODELS[:3]
 # The voluntary decision threshold of the paper; every default threshold is this one.
 DEFAULT_THRESHOLD = 0.85
 
 
 def check_models(models) -> tuple[str, ...]:
     """The model names in ``models`` (an iterable of names, or one name), checked
-    and in the paper's order (MODELS).  Raises ValueError naming any unknown one,
+    and in the tables' order (MODELS).  Raises ValueError naming any unknown one,
     a name given twice, or an empty list."""
     models = (models,) if isinstance(models, str) else tuple(models)
     bad = [m for m in models if m not in MODELS]
@@ -94,3 +99,64 @@ class FilterConfig:
             raise ValueError(
                 f"FilterConfig.adapt must include 'means' and only 'means', 'weights', 'covariances'; got {self.adapt!r}"
             )
+
+
+ADAPTED_GMM_PARAMETERS = ("means", "weights", "covariances")
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """How the temporal priors follow the person being served (online adaptation).
+
+    relevance:
+        Reynolds' relevance factor r of the MAP adaptation (``math.inf``: none).
+    adapt:
+        The intentional-lag GMMs' parameters adapted, "means" first.
+    background:
+        Also MAP-adapt the accidental-lag (background) GMMs q_e, with the same
+        relevance and parameters, to the other objects' lags of the person's
+        resolved requests.
+
+    The paper's OA is ``Adaptation(16.0, ("means",), False)`` (FilterConfig's
+    relevance and adapt); BF+TP+OA* chooses one of ADAPTATION_CANDIDATES per fold.
+    """
+
+    relevance: float = 16.0
+    adapt: tuple[str, ...] = ("means",)
+    background: bool = False
+
+    def __post_init__(self):
+        if not self.relevance > 0:
+            raise ValueError(f"Adaptation.relevance must be > 0 (inf: no adaptation), got {self.relevance!r}")
+        bad = set(self.adapt) - set(ADAPTED_GMM_PARAMETERS)
+        if bad or "means" not in self.adapt or len(set(self.adapt)) != len(self.adapt):
+            raise ValueError(f"Adaptation.adapt must include 'means' and only {ADAPTED_GMM_PARAMETERS}, "
+                             f"each once; got {self.adapt!r}")
+
+    @property
+    def adapts(self) -> bool:
+        """False for the candidate that keeps the population priors (r = inf)."""
+        return math.isfinite(self.relevance)
+
+    @property
+    def label(self) -> str:
+        if not self.adapts:
+            return "none"
+        what = "+".join(self.adapt) + (", background" if self.background else "")
+        return f"r={self.relevance:g} {what}"
+
+
+NO_ADAPTATION = Adaptation(math.inf)
+
+# BF+TP+OA*'s candidates, in the order that breaks ties (the first of the best
+# wins): no adaptation, the paper's, then the relevance factors from the most to
+# the least conservative, means before means and covariances, the background
+# kept before adapted.  The grid was fixed on a design dataset (seed 1), not on
+# the data it is reported on (docs/model.md).
+ADAPTATION_RELEVANCES = (16.0, 8.0, 4.0, 2.0, 1.0)
+ADAPTATION_CANDIDATES: tuple[Adaptation, ...] = (NO_ADAPTATION,) + tuple(
+    Adaptation(r, adapt, background)
+    for r in ADAPTATION_RELEVANCES
+    for adapt in (("means",), ("means", "covariances"))
+    for background in (False, True)
+)

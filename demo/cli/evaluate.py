@@ -13,7 +13,7 @@ from pathlib import Path
 
 from demo.cli.args import jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
 from demo.loop.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
-from fusion.config import MODELS, FilterConfig
+from fusion.config import MODELS, PAPER_MODELS, FilterConfig
 from fusion.evaluation.folds import prepare
 from fusion.evaluation.metrics import evaluate_results
 from fusion.evaluation.report import json_text, markdown_report, text_report
@@ -28,8 +28,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", metavar="DATASET", nargs="?",
                         help="dataset folder (mrfetch-dataset/1); default: the default simulated event-sampled "
                              "dataset (30 participants x 20 requests, seed 0), generated on first use")
-    parser.add_argument("--models", type=models_arg, default=MODELS, metavar="LIST",
-                        help=f"comma-separated models (default {','.join(MODELS)})")
+    parser.add_argument("--models", type=models_arg, default=PAPER_MODELS, metavar="LIST",
+                        help=f"comma-separated models among {', '.join(MODELS)} (default {','.join(PAPER_MODELS)}; "
+                             "bf+tp+oa* chooses its online adaptation by leave-one-participant-out inside each "
+                             "training fold, one more fit per training participant: about 20x the time)")
     parser.add_argument("--threshold", type=threshold_arg, default=d.threshold,
                         help=f"voluntary decision threshold (default {d.threshold:g}, the paper's)")
     parser.add_argument("--jobs", type=jobs_arg, default=1, metavar="N",

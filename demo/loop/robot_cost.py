@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from joblib import Parallel, delayed
 
-from fusion.config import MODELS, FilterConfig, check_models
+from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.evaluation.metrics import mean_se
 from fusion.evaluation.report import is_finite, plus_minus
 from fusion.evaluation.runner import by_threshold, run_folds
@@ -240,7 +240,7 @@ def participant_row(result, part, costs: dict[str, PickCost]) -> dict[str, float
     }
 
 
-def evaluate_with_robot(dataset, prepared, models=MODELS, config: FilterConfig = FilterConfig(), jobs: int = 1, *,
+def evaluate_with_robot(dataset, prepared, models=PAPER_MODELS, config: FilterConfig = FilterConfig(), jobs: int = 1, *,
                         robot: RobotCostConfig = RobotCostConfig(), seed: int = 0, costs=None,
                         progress: bool | None = None, plain_results=None, backend: str = "loky",
                         scheduler: str | None = None) -> dict:

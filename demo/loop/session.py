@@ -225,7 +225,9 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
     With ``cache`` the fitted model is kept on disk under the mrfetch cache folder
     (``$MRFETCH_CACHE``) and reused for a dataset read from a folder (docs/demo.md).
     Returns a :class:`fusion.filter.belief_filter.BeliefFilter` (its ``temporal`` is the
-    live temporal scorer for BF+TP and BF+TP+OA).
+    live temporal scorer for BF+TP, BF+TP+OA and BF+TP+OA*; BF+TP+OA* chooses its
+    adaptation by leave-one-participant-out over the other participants, one more
+    fit each).
     """
     check_models(model)
     pids = list(dataset.participants)
@@ -234,7 +236,7 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
     if len(pids) < 2:
         raise ValueError("leave-one-participant-out needs at least two participants in the dataset")
     say = progress or (lambda s: None)
-    kind = "bf" if model == "bf" else "tp"
+    kind = {"bf": "bf", "bf+tp+oa*": "tp-chosen"}.get(model, "tp")
     path = _cache_path(dataset, participant_id, kind, config, calibration_config, seed) if cache else None
     fitted = _load(path)
     if fitted is not None:
@@ -246,12 +248,14 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
     calibration = Calibration(calibration_config).fit(dataset.calibration_of(participant_id), participant_id)
     if kind == "bf":
         return BeliefFilter(objs, fitted, calibration, config)
-    temporal = LiveTemporalScorer(fitted, objs, adapt=(model == "bf+tp+oa"))
+    chosen = fitted.adaptation_ if model == "bf+tp+oa*" else None
+    temporal = LiveTemporalScorer(fitted, objs, adapt=model in ("bf+tp+oa", "bf+tp+oa*"), adaptation=chosen)
     return BeliefFilter(objs, fitted.bf_, calibration, config, temporal=temporal)
 
 
 def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
-    """BFModel (kind "bf") or TPModel ("tp") fitted on every participant but ``pid``."""
+    """BFModel (kind "bf") or TPModel ("tp"; "tp-chosen": with BF+TP+OA*'s adaptation
+    chosen) fitted on every participant but ``pid``."""
     t0 = time.perf_counter()
     train = [prepare_participant(dataset, p, calibration_config) for p in dataset.participants if p != pid]
     say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
@@ -261,6 +265,11 @@ def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
     feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in train]
     tp = TPModel(config, random_state=seed).fit(train, feats)
     say(f"fitted the temporal priors in {time.perf_counter() - t1:.1f} s")
+    if kind == "tp-chosen":
+        t2 = time.perf_counter()
+        tp.select_adaptation(train, feats)
+        say(f"chose the online adaptation ({tp.adaptation_.label}) by leave-one-participant-out over "
+            f"{len(train)} participants in {time.perf_counter() - t2:.1f} s")
     return tp
 
 

@@ -14,7 +14,7 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from fusion.filter.calibration import CalibrationConfig
-from fusion.config import MODELS, FilterConfig, check_models
+from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel
 from fusion.filter.prepare import ParticipantRequests, prepare_participant
@@ -61,7 +61,8 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
     if "bf" in models and not any(m.startswith("bf+tp") for m in models):
         out["bf"] = BFModel(config).fit(train).batch([part])
         return out
-    tp = TPModel(config, random_state=seed).fit(train, [prepared.feats[i] for i in train_idx])
+    train_feats = [prepared.feats[i] for i in train_idx]
+    tp = TPModel(config, random_state=seed).fit(train, train_feats)
     base = tp.bf_.batch([part])
     if "bf" in models:
         out["bf"] = base
@@ -69,10 +70,14 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
         out["bf+tp"] = base.with_disc(tp.tp_evidence(part, feat, adapt=False))
     if "bf+tp+oa" in models:
         out["bf+tp+oa"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True))
+    if "bf+tp+oa*" in models:
+        # chosen by leave-one-participant-out over the training participants only
+        tp.select_adaptation(train, train_feats)
+        out["bf+tp+oa*"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True, adaptation=tp.adaptation_))
     return out
 
 
-def run_fold(prepared: Prepared, held: int, models=MODELS, config: FilterConfig = FilterConfig(),
+def run_fold(prepared: Prepared, held: int, models=PAPER_MODELS, config: FilterConfig = FilterConfig(),
              thresholds=None, busy_time=None, seed: int = 0) -> dict:
     """{model: {threshold: ReplayResult}} for one held-out participant."""
     thresholds = [config.threshold] if thresholds is None else list(thresholds)

@@ -15,9 +15,12 @@ from scipy import stats
 PROTOCOLS: tuple[str, ...] = ("first", "multiple")
 METRICS: tuple[str, ...] = ("accuracy", "time")
 
-# The paper's hypotheses, as data: b improves on a.  Accuracy: b > a ("greater");
-# time: b < a ("less").  scipy's ttest_rel(b, a, alternative=...) tests mean(b - a).
-TEST_PAIRS: tuple[tuple[str, str], ...] = (("bf", "bf+tp"), ("bf+tp", "bf+tp+oa"))
+# The hypotheses, as data: b improves on a.  Accuracy: b > a ("greater"); time:
+# b < a ("less").  scipy's ttest_rel(b, a, alternative=...) tests mean(b - a).  The
+# paper's two pairs, then the chosen adaptation (BF+TP+OA*) against BF+TP and
+# against the paper's OA.
+TEST_PAIRS: tuple[tuple[str, str], ...] = (("bf", "bf+tp"), ("bf+tp", "bf+tp+oa"), ("bf+tp", "bf+tp+oa*"),
+                                           ("bf+tp+oa", "bf+tp+oa*"))
 ALTERNATIVES: dict[str, str] = {"accuracy": "greater", "time": "less"}
 
 

@@ -23,7 +23,7 @@ from joblib import Parallel, delayed, parallel_config
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from fusion.config import MODELS, FilterConfig, check_models
+from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.evaluation.folds import Prepared, run_fold
 
 BACKENDS: tuple[str, ...] = ("loky", "dask")
@@ -89,7 +89,7 @@ def _progress_bar(total: int, progress: bool | None):
     return tqdm(total=total, desc="folds", unit="fold", file=sys.stderr, disable=disable, leave=False)
 
 
-def run_folds(prepared: Prepared, models=MODELS, config: FilterConfig = FilterConfig(), thresholds=None, *,
+def run_folds(prepared: Prepared, models=PAPER_MODELS, config: FilterConfig = FilterConfig(), thresholds=None, *,
               jobs: int = 1, backend: str = "loky", scheduler: str | None = None, seed: int = 0,
               progress: bool | None = None, busy_time_for: Callable | None = None,
               folds=None) -> FoldResults:

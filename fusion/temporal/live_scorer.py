@@ -3,7 +3,8 @@
 Computes, row by row, the same events and lag vectors as
 :func:`fusion.temporal.features.timing_features` and scores them with a fitted
 :class:`fusion.temporal.tp_model.TPModel`; with ``adapt=True`` the GMMs are
-MAP-adapted after each resolved request (call :meth:`resolve`).
+MAP-adapted after each resolved request (call :meth:`resolve`), as ``adaptation``
+says (None: the paper's OA; BF+TP+OA* passes the model's chosen ``adaptation_``).
 """
 from __future__ import annotations
 
@@ -17,19 +18,24 @@ from fusion.temporal.features import EVENT_TYPES, LiveTimingTracker
 
 
 class LiveTemporalScorer:
-    def __init__(self, model, objects, adapt: bool = False):
+    def __init__(self, model, objects, adapt: bool = False, adaptation=None):
         self.model = model
         self.objects = list(objects)
-        self.adapt = adapt
+        # an adaptation with r = inf keeps the population priors (BF+TP), as tp_evidence
+        self.adapt = adapt and (adaptation is None or adaptation.adapts)
+        self.adaptation = adaptation
         xy = np.array([[float(o["x"]), float(o["y"])] for o in self.objects])
         cfg = model.config
         self.tracker = LiveTimingTracker(xy, cfg.tp_window_s, cfg.tp_after_s, delays=model.delays_)
         attrs = {k: [o[k] for o in self.objects] for k in ATTRIBUTE_KINDS}
         self.classifier = KeywordClassifier.for_scene(*(attrs[k] for k in ATTRIBUTE_KINDS))
         self.current = dict(model.gmms_)
+        self.current_q = dict(model.background_)
         self.adapters = None
-        if adapt:
-            self.adapters = model.adapters()
+        self.background_adapters = {}
+        if self.adapt:
+            self.adapters = model.adapters(adaptation)
+            self.background_adapters = model.background_adapters(adaptation)
         self.reset()
 
     def reset(self):
@@ -62,7 +68,7 @@ class LiveTemporalScorer:
             name = EVENT_TYPES[etype]
             self._events.append((name, X))
             if name in self.current:
-                ll += self.model.event_loglik(name, X[None], self.current[name])[0]
+                ll += self.model.event_loglik(name, X[None], self.current[name], self.current_q[name])[0]
         return ll
 
     def resolve(self, target_id: str) -> None:
@@ -77,6 +83,12 @@ class LiveTemporalScorer:
                 if len(x):
                     self.adapters[name].accumulate(x)
                     changed = True
+                if name in self.background_adapters:
+                    xa = self.model.accidental_lags(name, X[None], slot)
+                    if len(xa):
+                        self.background_adapters[name].accumulate(xa)
+                        changed = True
             if changed:
                 self.current = {n: a.adapted() for n, a in self.adapters.items()}
+                self.current_q.update({n: a.adapted() for n, a in self.background_adapters.items()})
         self._events = []

@@ -50,13 +50,15 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+from scipy.special import logsumexp
 
-from fusion.temporal.gmm import TemporalGMM, check_format, check_samples
+from fusion.temporal.gmm import TemporalGMM, check_format, check_samples, missingness_groups
 
 ADAPTABLE_PARAMETERS = ("means", "weights", "covariances")
 
 FORMAT = "mrfetch.map_adapter"
 FORMAT_VERSION = 1
+LOG_2PI = math.log(2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,109 @@ class SufficientStatistics:
     pair_first: np.ndarray
     second: np.ndarray
     n_samples: int
+
+
+def default_covariance_floor(prior: TemporalGMM) -> float:
+    """The smaller of the prior's ``reg_covar`` and its covariances' smallest
+    eigenvalue: an adapted covariance is never floored above what the prior has."""
+    return min(float(prior.reg_covar), float(np.linalg.eigvalsh(prior.covariances_).min()))
+
+
+def adapted_parameters(weights, means, covariances, stats: SufficientStatistics, relevance, adapt: Sequence[str],
+                       covariance_floor: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(weights, means, covariances) of the prior (k,), (k, d), (k, d, d) adapted with
+    ``stats`` (the module's formulas), as a pure function.
+
+    Broadcasts over leading axes: the statistics' arrays may carry leading axes
+    (..., k, d, d) and ``relevance`` be an array broadcastable to those leading
+    axes, so one call adapts a prior for many relevance factors and many sets of
+    statistics at once (the adaptation search scores every candidate this way).
+    ``stats.n_samples`` may then be an array of the leading shape; where it is 0
+    the result is the prior."""
+    w, mu, sigma = (np.asarray(a, dtype=float) for a in (weights, means, covariances))
+    pairs = np.asarray(stats.pair_counts, dtype=float)
+    r = np.asarray(relevance, dtype=float)
+    k, d = mu.shape
+    lead = np.broadcast_shapes(pairs.shape[:-3], r.shape)
+
+    def alpha(n, extra):
+        # n / (n + r); with r = inf this is 0 (inf arithmetic, no warning)
+        return n / (n + r.reshape(r.shape + (1,) * extra))
+
+    n_d = np.diagonal(pairs, axis1=-2, axis2=-1)  # (..., k, d)
+    new_mu = np.broadcast_to(mu, lead + (k, d))
+    if "means" in adapt:
+        a = alpha(n_d, 2)
+        first = np.diagonal(np.asarray(stats.pair_first, dtype=float), axis1=-2, axis2=-1)
+        mean_x = np.divide(first, n_d, out=np.broadcast_to(mu, first.shape).copy(), where=n_d > 0)
+        new_mu = a * mean_x + (1.0 - a) * mu
+
+    new_w = np.broadcast_to(w, lead + (k,))
+    if "weights" in adapt:
+        zeroth = np.asarray(stats.zeroth, dtype=float)
+        a = alpha(zeroth, 1)
+        n = np.asarray(stats.n_samples, dtype=float).reshape(np.shape(stats.n_samples) + (1,))
+        raw = a * np.divide(zeroth, n, out=np.zeros(np.broadcast_shapes(zeroth.shape, n.shape)), where=n > 0) \
+            + (1.0 - a) * w
+        new_w = raw / raw.sum(axis=-1, keepdims=True)
+
+    new_sigma = np.broadcast_to(sigma, lead + (k, d, d))
+    if "covariances" in adapt:
+        a = alpha(pairs, 3)
+        seen = pairs > 0
+        zeros = np.zeros_like(pairs)
+        e_xx = np.divide(np.asarray(stats.second, dtype=float), pairs, out=zeros.copy(), where=seen)
+        e_xd = np.divide(np.asarray(stats.pair_first, dtype=float), pairs, out=zeros.copy(), where=seen)  # E_de[x_d]
+        e_xe = np.swapaxes(e_xd, -2, -1)  # E_de[x_e]
+        m_d, m_e = new_mu[..., :, None], new_mu[..., None, :]
+        centred = e_xx - e_xd * m_e - m_d * e_xe + m_d * m_e
+        off = mu - new_mu
+        prior_part = sigma + off[..., :, None] * off[..., None, :]
+        new_sigma = np.where(seen, a * centred, 0.0) + (1.0 - a) * prior_part
+        new_sigma = positive_definite(new_sigma, covariance_floor)
+    return np.array(new_w), np.array(new_mu), np.array(new_sigma)
+
+
+def positive_definite(sigma: np.ndarray, floor: float) -> np.ndarray:
+    """Symmetrised covariances (..., d, d) with eigenvalues below ``floor`` raised to
+    it; a matrix whose eigenvalues are all at or above the floor is only symmetrised."""
+    sigma = 0.5 * (sigma + np.swapaxes(sigma, -2, -1))
+    vals, vecs = np.linalg.eigh(sigma)
+    low = vals.min(axis=-1) < floor
+    if not low.any():
+        return sigma
+    fixed = (vecs * np.maximum(vals, floor)[..., None, :]) @ np.swapaxes(vecs, -2, -1)
+    fixed = 0.5 * (fixed + np.swapaxes(fixed, -2, -1))
+    return np.where(low[..., None, None], fixed, sigma)
+
+
+def stacked_log_density(weights, means, covariances, X, index=None) -> np.ndarray:
+    """log p(x_o) of each row of X (m, d) under mixtures stacked along leading axes:
+    weights (S, P, k), means (S, P, k, d), covariances (S, P, k, d, d); missing
+    entries (NaN) are marginalised, a row with nothing observed gets 0.  Row t is
+    scored by the mixtures ``[:, index[t]]`` (index: (m,) ints into P; None: P = 1).
+    Returns (S, m).  It equals ``TemporalGMM.from_params(...).score_samples`` per
+    mixture (tested), at a fraction of the cost for many small mixtures."""
+    X = np.asarray(X, dtype=float)
+    w, mu, sigma = (np.asarray(a, dtype=float) for a in (weights, means, covariances))
+    m, d = X.shape
+    S = w.shape[0]
+    index = np.zeros(m, dtype=np.int64) if index is None else np.asarray(index, dtype=np.int64)
+    out = np.zeros((S, m))
+    observed = ~np.isnan(X)
+    log_w = np.log(w)
+    for obs_idx, rows in missingness_groups(observed):
+        p = obs_idx.size
+        chol = np.linalg.cholesky(sigma[..., obs_idx[:, None], obs_idx[None, :]])  # (S, P, k, p, p)
+        # inverse factors once per mixture, then gathered per row (rows outnumber mixtures)
+        inv = np.linalg.solve(chol, np.broadcast_to(np.eye(p), chol.shape))
+        log_det = np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1)  # (S, P, k)
+        at = index[rows]
+        diff = X[np.ix_(rows, obs_idx)][None, :, None, :] - mu[:, at][..., obs_idx]  # (S, n, k, p)
+        z = np.einsum("snkij,snkj->snki", inv[:, at], diff)
+        comp = log_w[:, at] - 0.5 * (z * z).sum(axis=-1) - log_det[:, at] - 0.5 * p * LOG_2PI
+        out[:, rows] = logsumexp(comp, axis=-1)
+    return out
 
 
 class MapAdapter:
@@ -115,8 +220,7 @@ class MapAdapter:
                 f"without repeats, got {adapt!r}"
             )
         if covariance_floor is None:
-            prior_min = float(np.linalg.eigvalsh(prior.covariances_).min())
-            covariance_floor = min(float(prior.reg_covar), prior_min)
+            covariance_floor = default_covariance_floor(prior)
         if not isinstance(covariance_floor, numbers.Real) or not covariance_floor > 0:
             raise ValueError(
                 f"MapAdapter: covariance_floor must be > 0, got {covariance_floor!r}"
@@ -169,59 +273,15 @@ class MapAdapter:
 
     # ------------------------------------------------------------------ adapt
 
-    def _alpha(self, n: np.ndarray) -> np.ndarray:
-        # n / (n + r); with r = inf this is 0 (inf arithmetic, no warning)
-        return n / (n + self.relevance)
-
     def adapted(self) -> TemporalGMM:
         """The prior adapted with every sample accumulated so far (a new model)."""
         prior = self.prior
-        w, mu, sigma = prior.weights_, prior.means_, prior.covariances_
         r_params = prior.get_params()
         if self.n_samples_ == 0:
-            return TemporalGMM.from_params(w, mu, sigma, **r_params)
-
-        n_d = np.diagonal(self._pairs, axis1=1, axis2=2)  # (k, d)
-        new_mu = mu
-        if "means" in self.adapt:
-            alpha = self._alpha(n_d)
-            first = np.diagonal(self._pair_first, axis1=1, axis2=2)
-            mean_x = np.divide(first, n_d, out=mu.copy(), where=n_d > 0)
-            new_mu = alpha * mean_x + (1.0 - alpha) * mu
-
-        new_w = w
-        if "weights" in self.adapt:
-            alpha = self._alpha(self._zeroth)
-            raw = alpha * self._zeroth / self.n_samples_ + (1.0 - alpha) * w
-            new_w = raw / raw.sum()
-
-        new_sigma = sigma
-        if "covariances" in self.adapt:
-            n_de = self._pairs
-            alpha = self._alpha(n_de)
-            seen = n_de > 0
-            zeros = np.zeros_like(n_de)
-            e_xx = np.divide(self._second, n_de, out=zeros.copy(), where=seen)
-            e_xd = np.divide(self._pair_first, n_de, out=zeros.copy(), where=seen)  # E_de[x_d]
-            e_xe = np.swapaxes(e_xd, 1, 2)  # E_de[x_e]
-            m_d, m_e = new_mu[:, :, None], new_mu[:, None, :]
-            centred = e_xx - e_xd * m_e - m_d * e_xe + m_d * m_e
-            off = mu - new_mu
-            prior_part = sigma + off[:, :, None] * off[:, None, :]
-            new_sigma = np.where(seen, alpha * centred, 0.0) + (1.0 - alpha) * prior_part
-            new_sigma = self._make_positive_definite(new_sigma)
-
-        return TemporalGMM.from_params(new_w, new_mu, new_sigma, **r_params)
-
-    def _make_positive_definite(self, sigma: np.ndarray) -> np.ndarray:
-        sigma = 0.5 * (sigma + np.swapaxes(sigma, 1, 2))
-        out = sigma.copy()
-        for i, s in enumerate(sigma):
-            vals, vecs = np.linalg.eigh(s)
-            if vals.min() < self.covariance_floor:
-                out[i] = (vecs * np.maximum(vals, self.covariance_floor)) @ vecs.T
-                out[i] = 0.5 * (out[i] + out[i].T)
-        return out
+            return TemporalGMM.from_params(prior.weights_, prior.means_, prior.covariances_, **r_params)
+        w, mu, sigma = adapted_parameters(prior.weights_, prior.means_, prior.covariances_, self.statistics(),
+                                          self.relevance, self.adapt, self.covariance_floor)
+        return TemporalGMM.from_params(w, mu, sigma, **r_params)
 
     # ------------------------------------------------------------------- JSON
 

@@ -14,7 +14,11 @@ and why presence alone is not scored.
 Online adaptation (OA): after each resolved request of the person being served,
 the intentional lag vectors of that request (its target is now known) are added
 to per-event-type MAP sufficient statistics; the next request uses the GMMs
-re-adapted from the population prior (Reynolds et al. 2000).  q_e is not adapted.
+re-adapted from the population prior (Reynolds et al. 2000).  The paper's OA
+adapts the means of g_e with r = 16 and keeps q_e; an :class:`Adaptation` may also
+adapt the covariances and q_e (from the other objects' lags of the request), with
+another r.  BF+TP+OA* chooses its Adaptation among ADAPTATION_CANDIDATES by
+leave-one-participant-out over the training participants (:meth:`TPModel.select_adaptation`).
 """
 from __future__ import annotations
 
@@ -22,12 +26,14 @@ import warnings
 
 import numpy as np
 
-from fusion.config import FilterConfig
-from fusion.filter.bf_model import BFModel
+from fusion.config import ADAPTATION_CANDIDATES, Adaptation, FilterConfig
+from fusion.filter.bf_model import BFModel, build_batch
 from fusion.filter.prepare import ParticipantRequests
+from fusion.filter.replay import replay
 from fusion.temporal.features import EVENT_TYPES, TimingFeatures, pair_candidates, recognition_delay
 from fusion.temporal.gmm import TemporalGMM
-from fusion.temporal.map_adapt import MapAdapter
+from fusion.temporal.map_adapt import (MapAdapter, SufficientStatistics, adapted_parameters,
+                                       default_covariance_floor, stacked_log_density)
 
 MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
 # A lag dimension enters an event type's prior only if it is observed at least
@@ -162,23 +168,43 @@ class TPModel:
         return TemporalGMM(self.n_components_range, random_state=self.random_state, tol=self.tol,
                            max_iter=self.max_iter, n_init=self.n_init)
 
-    def adapters(self) -> dict[str, MapAdapter]:
+    @property
+    def paper_adaptation(self) -> Adaptation:
+        """The paper's OA: the config's relevance and adapted parameters, q kept."""
+        return Adaptation(self.config.relevance, tuple(self.config.adapt), False)
+
+    def adapters(self, adaptation: Adaptation | None = None) -> dict[str, MapAdapter]:
         """A MAP adapter per scored event type, from the population prior (online
-        adaptation, with the config's relevance and adapted parameters)."""
-        return {name: MapAdapter(g, relevance=self.config.relevance, adapt=self.config.adapt)
-                for name, g in self.gmms_.items()}
+        adaptation with ``adaptation``; None: the paper's)."""
+        a = adaptation or self.paper_adaptation
+        return {name: MapAdapter(g, relevance=a.relevance, adapt=a.adapt) for name, g in self.gmms_.items()}
+
+    def background_adapters(self, adaptation: Adaptation | None = None) -> dict[str, MapAdapter]:
+        """A MAP adapter of each background GMM q_e when ``adaptation`` adapts the
+        background (else none)."""
+        a = adaptation or self.paper_adaptation
+        if not a.background:
+            return {}
+        return {name: MapAdapter(q, relevance=a.relevance, adapt=a.adapt) for name, q in self.background_.items()}
 
     def intentional_lags(self, name: str, X: np.ndarray, target) -> np.ndarray:
         """The lag vectors an adapter of event type ``name`` learns from: of events
         with paired lags ``X`` (m, N, 3), those of the target slot ``target`` (one, or
         one per event), in the prior's dimensions; events with nothing observed left out."""
-        x = X[np.arange(len(X)), target][:, self.dims_[name]]
-        return x[np.isfinite(x).any(axis=1)]
+        return _lag_rows(X, target, self.dims_[name], intentional=True)[0]
 
-    def event_loglik(self, name: str, X: np.ndarray, gmm: TemporalGMM | None = None) -> np.ndarray:
-        """log g/q for lag vectors X (..., 3); 0 where every entry is missing."""
+    def accidental_lags(self, name: str, X: np.ndarray, target) -> np.ndarray:
+        """What a background adapter learns from: the lag vectors of every other
+        object than the target (slot ``target``, one or one per event), as
+        :meth:`intentional_lags`."""
+        return _lag_rows(X, target, self.dims_[name], intentional=False)[0]
+
+    def event_loglik(self, name: str, X: np.ndarray, gmm: TemporalGMM | None = None,
+                     background: TemporalGMM | None = None) -> np.ndarray:
+        """log g/q for lag vectors X (..., 3); 0 where every entry is missing
+        (``gmm``, ``background``: adapted g and q in place of the population's)."""
         g = gmm if gmm is not None else self.gmms_[name]
-        q = self.background_[name]
+        q = background if background is not None else self.background_[name]
         flat = X.reshape(-1, 3)[:, self.dims_[name]]
         out = np.zeros(len(flat))
         seen = np.isfinite(flat).any(axis=1)
@@ -187,16 +213,19 @@ class TPModel:
         return self.config.tp_weight * out.reshape(X.shape[:-1])
 
     def tp_evidence(self, part: ParticipantRequests, feat: TimingFeatures, adapt: bool = False,
-                    history: list | None = None) -> np.ndarray:
+                    history: list | None = None, adaptation: Adaptation | None = None) -> np.ndarray:
         """(n, N) temporal-prior evidence to add to the discrete evidence.
 
         With ``adapt``, the GMMs are MAP-adapted to this participant request by
-        request, in the order performed; ``history`` (optional list) receives the
-        adapted GMMs used for each request.
+        request, in the order performed, as ``adaptation`` says (None: the
+        paper's; one with r = inf is BF+TP); ``history`` (optional list) receives
+        the adapted intentional GMMs used for each request.
         """
         disc = np.zeros((len(part.t), part.n_objects))
         if not len(feat.request):
             return disc
+        if adaptation is not None and not adaptation.adapts:
+            adapt = False  # the candidate that keeps the population priors: BF+TP exactly
         if not adapt:
             for e, name in enumerate(EVENT_TYPES):
                 if name not in self.gmms_:
@@ -205,8 +234,10 @@ class TPModel:
                 if sel.size:
                     np.add.at(disc, feat.row[sel], self.event_loglik(name, feat.paired(self.delays_, sel)))
             return disc
-        adapters = self.adapters()
+        adapters = self.adapters(adaptation)
+        background = self.background_adapters(adaptation)
         current = dict(self.gmms_)
+        current_q = dict(self.background_)
         for r in range(len(part.target)):
             sel_r = feat.of_request(r)
             for e, name in enumerate(EVENT_TYPES):
@@ -215,7 +246,8 @@ class TPModel:
                 sel = sel_r[feat.etype[sel_r] == e]
                 if sel.size:
                     np.add.at(disc, feat.row[sel],
-                              self.event_loglik(name, feat.paired(self.delays_, sel), current[name]))
+                              self.event_loglik(name, feat.paired(self.delays_, sel), current[name],
+                                                current_q[name]))
             if history is not None:
                 history.append(dict(current))
             # The request is resolved: its target is known, learn from its intentional lags.
@@ -226,10 +258,151 @@ class TPModel:
                 sel = sel_r[feat.etype[sel_r] == e]
                 if not sel.size:
                     continue
-                x = self.intentional_lags(name, feat.paired(self.delays_, sel), part.target[r])
+                X = feat.paired(self.delays_, sel)
+                x = self.intentional_lags(name, X, part.target[r])
                 if len(x):
                     adapters[name].accumulate(x)
                     changed = True
+                if name in background:
+                    xa = self.accidental_lags(name, X, part.target[r])
+                    if len(xa):
+                        background[name].accumulate(xa)
+                        changed = True
             if changed:
                 current = {name: adapters[name].adapted() for name in adapters}
+                current_q.update({name: a.adapted() for name, a in background.items()})
         return disc
+
+    # ----------------------------------------------------- choosing the adaptation
+
+    def candidate_evidence(self, part: ParticipantRequests, feat: TimingFeatures,
+                           candidates=ADAPTATION_CANDIDATES) -> np.ndarray:
+        """(S, n, N): :meth:`tp_evidence` with ``adapt=True`` under each of the S
+        ``candidates`` at once (equal to it to rounding, tested).
+
+        The MAP statistics are taken against the population prior, so they do not
+        depend on the candidate: one pass gathers them per request, their running
+        sums give the statistics each request is scored with, and every candidate's
+        adapted GMMs come from the same sums (adapted_parameters broadcasts over
+        relevance factors and requests) and are scored together
+        (stacked_log_density)."""
+        candidates = tuple(candidates)
+        S, R = len(candidates), len(part.target)
+        disc = np.zeros((S, len(part.t), part.n_objects))
+        if not len(feat.request):
+            return disc
+        relevance = np.array([c.relevance for c in candidates])
+        for e, name in enumerate(EVENT_TYPES):
+            if name not in self.gmms_:
+                continue
+            sel = np.flatnonzero(feat.etype == e)
+            if not sel.size:
+                continue
+            X = feat.paired(self.delays_, sel)  # (m, N, 3)
+            m, N = X.shape[:2]
+            req = feat.request[sel]
+            target = part.target[req]
+            state = np.repeat(req, N)  # request r is scored with the statistics of requests < r
+            flat = X.reshape(-1, 3)[:, self.dims_[name]]
+            x, event = _lag_rows(X, target, self.dims_[name], intentional=True)
+            g_stats = _running_statistics(self.gmms_[name], x, req[event], R)
+            log_g = np.empty((S, len(flat)))
+            for adapt in {c.adapt for c in candidates}:
+                which = [i for i, c in enumerate(candidates) if c.adapt == adapt]
+                params = _adapted_stack(self.gmms_[name], g_stats, relevance[which], adapt)
+                log_g[which] = stacked_log_density(*params, flat, state)
+            q = self.background_[name]
+            log_q = np.broadcast_to(stacked_log_density(q.weights_[None, None], q.means_[None, None],
+                                                        q.covariances_[None, None], flat), log_g.shape).copy()
+            adapted_q = [i for i, c in enumerate(candidates) if c.background and c.adapts]
+            if adapted_q:
+                x, event = _lag_rows(X, target, self.dims_[name], intentional=False)
+                q_stats = _running_statistics(q, x, req[event], R)
+                for adapt in {candidates[i].adapt for i in adapted_q}:
+                    which = [i for i in adapted_q if candidates[i].adapt == adapt]
+                    params = _adapted_stack(q, q_stats, relevance[which], adapt)
+                    log_q[which] = stacked_log_density(*params, flat, state)
+            ll = self.config.tp_weight * (log_g - log_q).reshape(S, m, N)
+            for s_ in range(S):
+                np.add.at(disc[s_], feat.row[sel], ll[s_])
+        return disc
+
+    def select_adaptation(self, parts: list[ParticipantRequests], feats: list[TimingFeatures],
+                          candidates=ADAPTATION_CANDIDATES) -> "TPModel":
+        """BF+TP+OA*: choose the online adaptation among ``candidates`` by
+        leave-one-participant-out over ``parts``, the participants this model was
+        fitted on (never a held-out one): :func:`choose_adaptation` with this
+        model's configuration and seed.  Sets ``adaptation_`` and
+        ``adaptation_scores_`` ({label: mean first-attempt accuracy in %})."""
+        self.adaptation_, self.adaptation_scores_ = choose_adaptation(
+            parts, feats, self.config, candidates, random_state=self.random_state, tol=self.tol,
+            max_iter=self.max_iter, n_init=self.n_init, n_components_range=self.n_components_range)
+        return self
+
+
+def choose_adaptation(parts: list[ParticipantRequests], feats: list[TimingFeatures], config: FilterConfig,
+                      candidates=ADAPTATION_CANDIDATES, **tp_params) -> tuple[Adaptation, dict[str, float]]:
+    """The candidate adaptation with the highest mean first-attempt accuracy (at
+    ``config.threshold``) when each of ``parts`` is held out in turn: the models
+    (BF and the temporal priors) are fitted on the others (``tp_params`` go to
+    TPModel), the held-out participant is replayed once per candidate, adapted
+    online as it says.  Ties go to the earlier candidate.  Returns the choice and
+    {label: mean accuracy in %}.  Costs one TPModel fit per participant."""
+    candidates = tuple(candidates)
+    if not candidates:
+        raise ValueError("choose_adaptation needs at least one candidate")
+    if len(parts) != len(feats) or len(parts) < 2:
+        raise ValueError("choose_adaptation: one TimingFeatures per participant, at least two participants")
+    S = len(candidates)
+    accuracy = np.empty((len(parts), S))
+    for j, (part, feat) in enumerate(zip(parts, feats)):
+        others = [i for i in range(len(parts)) if i != j]
+        tp = TPModel(config, **tp_params).fit([parts[i] for i in others], [feats[i] for i in others])
+        evidence = tp.candidate_evidence(part, feat, candidates)
+        held, speech = tp.bf_.held_evidence(part), tp.bf_.speech_evidence(part)
+        # every candidate's replay of the person in one batch: S copies of their requests
+        batch = build_batch([part] * S, [held] * S, [speech + ev for ev in evidence], config)
+        correct = replay(batch, config.threshold).first_correct.reshape(S, -1)
+        accuracy[j] = 100.0 * correct.mean(axis=1)
+    scores = accuracy.mean(axis=0)
+    best = int(np.argmax(scores))  # the first of the best
+    return candidates[best], {c.label: float(v) for c, v in zip(candidates, scores)}
+
+
+def _lag_rows(X: np.ndarray, target, dims: np.ndarray, intentional: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The target's (or every other object's) lag vectors of events X (m, N, 3), in
+    the dimensions ``dims``, rows with nothing observed left out; and the event of
+    each row."""
+    pick = np.zeros(X.shape[:2], bool)
+    pick[np.arange(len(X)), target] = True
+    event, slot = np.nonzero(pick if intentional else ~pick)
+    x = X[event, slot][:, dims]
+    keep = np.isfinite(x).any(axis=1)
+    return x[keep], event[keep]
+
+
+def _running_statistics(prior: TemporalGMM, x: np.ndarray, req: np.ndarray, R: int) -> SufficientStatistics:
+    """MapAdapter's statistics of the rows ``x`` (n, d) of requests ``req``, as running
+    sums: entry r holds the rows of requests < r (R + 1 entries, the first empty)."""
+    k, d = prior.means_.shape
+    zeroth = np.zeros((R + 1, k))
+    pairs, first, second = (np.zeros((R + 1, k, d, d)) for _ in range(3))
+    count = np.zeros(R + 1)
+    if len(x):
+        gamma = prior.predict_proba(x)  # against the prior, as MapAdapter
+        o = (~np.isnan(x)).astype(float)
+        x0 = np.where(o > 0, x, 0.0)
+        at = req + 1
+        np.add.at(zeroth, at, gamma)
+        np.add.at(pairs, at, gamma[:, :, None, None] * (o[:, :, None] * o[:, None, :])[:, None])
+        np.add.at(first, at, gamma[:, :, None, None] * (x0[:, :, None] * o[:, None, :])[:, None])
+        np.add.at(second, at, gamma[:, :, None, None] * (x0[:, :, None] * x0[:, None, :])[:, None])
+        np.add.at(count, at, 1.0)
+    cum = lambda a: np.cumsum(a, axis=0)  # noqa: E731
+    return SufficientStatistics(cum(zeroth), cum(pairs), cum(first), cum(second), cum(count))
+
+
+def _adapted_stack(prior: TemporalGMM, stats: SufficientStatistics, relevance: np.ndarray, adapt):
+    """(weights, means, covariances) stacked (S, R + 1, ...) for S relevance factors."""
+    return adapted_parameters(prior.weights_, prior.means_, prior.covariances_, stats, relevance[:, None], adapt,
+                              default_covariance_floor(prior))

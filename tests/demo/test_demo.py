@@ -334,9 +334,11 @@ def test_session_config_validation():
     assert math.isnan(robot_cost.PickCost("o", 0.1, 0.0, 0.0, 0.0, math.nan, "unreachable").execution_s)
 
 
-def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path):
-    """BF+TP+OA: the session's live scorer adapts after each request exactly as the
-    evaluation's batched BF+TP+OA does, so the guesses and beliefs agree."""
+@pytest.mark.parametrize("model", ["bf+tp+oa", "bf+tp+oa*"])
+def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path, model):
+    """BF+TP+OA and BF+TP+OA*: the session's live scorer adapts after each request
+    exactly as the evaluation's batched model does (BF+TP+OA*: with the same
+    adaptation chosen over the other participants), so the guesses and beliefs agree."""
     import warnings
 
     from fusion.evaluation.folds import fold_batches, prepare
@@ -347,14 +349,14 @@ def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path):
     with warnings.catch_warnings():
         # Four small participants leave one event type without a prior (reported, not scored) in both paths.
         warnings.simplefilter("ignore", TemporalPriorWarning)
-        filt = fit_filter(ds, pid, "bf+tp+oa")
+        filt = fit_filter(ds, pid, model)
         prepared = prepare(ds, FilterConfig())
-        batch = fold_batches(prepared, 0, ("bf+tp+oa",), FilterConfig())["bf+tp+oa"]
+        batch = fold_batches(prepared, 0, (model,), FilterConfig())[model]
     assert filt.temporal.model.gmms_, "some event type must be scored for this test to mean anything"
     cfg = SessionConfig(size=(160, 120), planning_time_s=0.05, overview=False, clip="none", execute=False)
-    res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, model="bf+tp+oa")
+    res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, model=model)
     adapted = [n for n, g in filt.temporal.current.items() if g is not filt.temporal.model.gmms_[n]]
-    assert adapted, "the priors must have been adapted after the requests"
+    assert adapted or not filt.temporal.adapt, "the priors must have been adapted after the requests"
     ids = list(prepared.parts[0].object_ids)
     busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
     out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, ids[s])])

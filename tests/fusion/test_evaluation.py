@@ -14,7 +14,8 @@ from scipy import stats
 from sklearn.exceptions import ConvergenceWarning
 
 from demo.cli import main
-from fusion.config import MODELS
+from fusion.config import MODELS as ALL_MODELS
+from fusion.config import PAPER_MODELS as MODELS
 from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import prepare
 from fusion.evaluation.metrics import (
@@ -433,3 +434,30 @@ def test_mean_plus_minus_se_cells():
     assert plus_minus(1.234, math.nan, ".1f") == "1.2"
     assert plus_minus(math.nan, 0.1, ".1f") == "-" and plus_minus(None, None, ".1f") == "-"
     assert plus_minus(2.0, 0.5, ".3f", sign="±") == "2.000 ± 0.500"
+
+
+def test_the_chosen_adaptation_is_tested_against_bf_tp_and_the_papers_oa(rng):
+    per = _three_models(rng)
+    for pid, row in per.items():  # BF+TP+OA*: BF+TP's results, one request of each person more right
+        star = row["bf+tp"]
+        row["bf+tp+oa*"] = ReplayResult(star.attempts, star.first_correct | (np.arange(len(star.first_correct)) == 0),
+                                        star.first_time, star.first_voluntary, star.multi_correct, star.multi_time,
+                                        star.n_attempts, star.final_belief)
+    ev = evaluate_results(per, "", 0.85, ALL_MODELS)
+    pairs = list(dict.fromkeys((t.a, t.b) for t in ev.tests))
+    assert pairs == [("bf", "bf+tp"), ("bf+tp", "bf+tp+oa"), ("bf+tp", "bf+tp+oa*"), ("bf+tp+oa", "bf+tp+oa*")]
+    first = {(t.a, t.b): t for t in ev.tests if t.protocol == "first" and t.metric == "accuracy"}
+    a = ev.summaries["bf+tp"]["first"].values("accuracy")
+    b = ev.summaries["bf+tp+oa*"]["first"].values("accuracy")
+    assert first["bf+tp", "bf+tp+oa*"].p == pytest.approx(stats.ttest_rel(b, a, alternative="greater").pvalue)
+    assert "BF+TP+OA* > BF+TP" in text_report(ev) and "BF+TP+OA* > BF+TP+OA" in text_report(ev)
+
+
+def test_cli_runs_the_chosen_adaptation_only_when_asked(folder, capsys):
+    with quiet_priors():
+        assert main(["evaluate", str(folder), "--quiet"]) == 0
+    assert "BF+TP+OA*" not in capsys.readouterr().out  # the default stays the paper's three
+    with quiet_priors():
+        assert main(["evaluate", str(folder), "--quiet", "--models", "bf+tp+oa*,bf+tp"]) == 0
+    out = capsys.readouterr().out
+    assert "BF+TP+OA*" in out and "BF+TP+OA* > BF+TP" in out and "BF+TP+OA* > BF+TP+OA" not in out

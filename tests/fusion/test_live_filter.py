@@ -10,7 +10,7 @@ import pytest
 
 from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.filter.belief_filter import BeliefFilter
-from fusion.config import FilterConfig
+from fusion.config import Adaptation, FilterConfig
 from fusion.data.schema import DATAPOINT_COLUMNS, MISSING_BOOL, row_flag, row_value
 from fusion.evaluation.folds import prepare
 from fusion.filter.bf_model import BFModel
@@ -188,3 +188,28 @@ def test_the_filters_own_config_decides_which_head_rows_count(small, model_fixat
         np.testing.assert_allclose(b, uniform, rtol=1e-12)
     else:
         assert np.abs(b - uniform).max() > 0.01
+
+
+@pytest.mark.parametrize("adaptation", [None, Adaptation(2.0, ("means", "covariances"), True)],
+                         ids=["paper", "oa-star"])
+def test_live_online_adaptation_matches_the_batched_one(small, adaptation):
+    """BF+TP+OA (the paper's) and an adaptation of the kind BF+TP+OA* chooses (the
+    covariances and the background adapted too), live request after request with
+    resolve(), against tp_evidence(adapt=True)."""
+    ds, prep = small
+    held = 1
+    tp = _fit_tp([p for i, p in enumerate(prep.parts) if i != held], [f for i, f in enumerate(prep.feats) if i != held])
+    part = prep.parts[held]
+    ev = tp.tp_evidence(part, prep.feats[held], adapt=True, adaptation=adaptation)
+    assert np.abs(ev - tp.tp_evidence(part, prep.feats[held])).max() > 1e-6  # adaptation changed something
+    _, beliefs = replay(tp.bf_.batch([part]).with_disc(ev), threshold=2.0, record_beliefs=True)
+    pid = part.participant_id
+    objs = [ds.objects_of(pid).row(i) for i in range(part.n_objects)]
+    scorer = LiveTemporalScorer(tp, objs, adapt=True, adaptation=adaptation)
+    live = BeliefFilter(objs, tp.bf_, _calibration(ds, pid), temporal=scorer)
+    for r in range(len(part.target)):
+        live.reset()
+        a = part.offsets[r]
+        for j, row in enumerate(_rows(ds, pid, r)):
+            np.testing.assert_allclose(live.step(row), beliefs[a + j], atol=1e-9)
+        scorer.resolve(part.object_ids[part.target[r]])

@@ -11,8 +11,14 @@ from scipy.stats import multivariate_normal
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
+from fusion.config import ADAPTATION_CANDIDATES, NO_ADAPTATION, Adaptation, FilterConfig
+from fusion.evaluation.folds import fold_batches, prepare
+from fusion.filter.replay import replay
+from fusion.temporal import tp_model
 from fusion.temporal.gmm import TemporalGMM
-from fusion.temporal.map_adapt import ADAPTABLE_PARAMETERS, MapAdapter
+from fusion.temporal.tp_model import TemporalPriorWarning, TPModel, choose_adaptation
+from fusion.temporal.map_adapt import (ADAPTABLE_PARAMETERS, MapAdapter, SufficientStatistics, adapted_parameters,
+                                       stacked_log_density)
 
 ALL = ("means", "weights", "covariances")
 
@@ -232,3 +238,141 @@ def test_validation(prior2):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         MapAdapter(prior2).accumulate(np.full((2, 2), np.nan)).adapted()  # no 0/0 warnings
+
+
+# ------------------------------------------------- many adaptations at once (BF+TP+OA*)
+
+
+def test_adapted_parameters_broadcast_over_relevances_and_statistics(prior2):
+    """One call adapting for several relevance factors and several sets of statistics
+    equals the hand computation of each."""
+    X1 = POINTS.copy()
+    X1[1, 0] = np.nan
+    X2 = np.vstack([POINTS[:3], [[1.0, np.nan], [2.2, 0.9]]])
+    stats = [MapAdapter(prior2, adapt=ALL).accumulate(X).statistics() for X in (X1, X2)]
+    stacked = SufficientStatistics(*(np.stack([getattr(s, f) for s in stats]) for f in
+                                     ("zeroth", "pair_counts", "pair_first", "second")),
+                                   n_samples=np.array([s.n_samples for s in stats]))
+    relevances = np.array([0.5, 2.0, 16.0])
+    floor = MapAdapter(prior2).covariance_floor
+    w, mu, sigma = adapted_parameters(W2, M2, C2, stacked, relevances[:, None], ALL, floor)
+    assert mu.shape == (3, 2, 2, 2) and sigma.shape == (3, 2, 2, 2, 2)
+    for a, r in enumerate(relevances):
+        for b, X in enumerate((X1, X2)):
+            hw, hmu, hsigma = hand_missing(X, W2, M2, C2, r)
+            np.testing.assert_allclose(w[a, b], hw, rtol=1e-12)
+            np.testing.assert_allclose(mu[a, b], hmu, rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(sigma[a, b], hsigma, rtol=1e-10, atol=1e-13)
+
+
+def test_stacked_log_density_matches_scipy_marginals(rng):
+    S, P, k, d = 2, 3, 2, 3
+    w = rng.dirichlet(np.ones(k), size=(S, P))
+    mu = rng.normal(size=(S, P, k, d))
+    A = rng.normal(size=(S, P, k, d, d))
+    sigma = A @ np.swapaxes(A, -1, -2) + 0.3 * np.eye(d)
+    X = rng.normal(size=(40, d))
+    X[rng.random(X.shape) < 0.35] = np.nan
+    X[0] = np.nan  # nothing observed: log density 0
+    index = rng.integers(P, size=len(X))
+    got = stacked_log_density(w, mu, sigma, X, index)
+    for s in range(S):
+        for t, x in enumerate(X):
+            o = np.flatnonzero(~np.isnan(x))
+            if not o.size:
+                assert got[s, t] == 0.0
+                continue
+            p = index[t]
+            want = sum(w[s, p, i] * multivariate_normal(mu[s, p, i, o], sigma[s, p, i][np.ix_(o, o)]).pdf(x[o])
+                       for i in range(k))
+            assert got[s, t] == pytest.approx(math.log(want), rel=1e-10, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def small_prepared():
+    from demo.participants.simulate import simulate
+    from demo.participants.simulation_config import SimulationConfig
+
+    ds, _ = simulate(SimulationConfig(participants=4, requests=6), seed=3)
+    return prepare(ds, FilterConfig())
+
+
+def _fit(parts, feats):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return TPModel(FilterConfig()).fit(parts, feats)
+
+
+def test_every_candidate_at_once_equals_its_online_adaptation(small_prepared):
+    """candidate_evidence (running sums, stacked scoring) against tp_evidence (a
+    MapAdapter per type, re-adapted after every request) for every candidate."""
+    prep = small_prepared
+    tp = _fit(prep.parts[1:], prep.feats[1:])
+    part, feat = prep.parts[0], prep.feats[0]
+    grid = tp.candidate_evidence(part, feat, ADAPTATION_CANDIDATES)
+    assert grid.shape == (len(ADAPTATION_CANDIDATES), len(part.t), part.n_objects)
+    for c, ev in zip(ADAPTATION_CANDIDATES, grid):
+        want = tp.tp_evidence(part, feat, adapt=c.adapts, adaptation=c if c.adapts else None)
+        np.testing.assert_allclose(ev, want, atol=1e-9, rtol=1e-9)
+    # the candidates really differ (else the comparison above proves little)
+    assert len({np.round(ev, 6).tobytes() for ev in grid}) > len(ADAPTATION_CANDIDATES) // 2
+
+
+def test_background_adapters_learn_from_every_other_object():
+    tp = TPModel()
+    tp.dims_ = {"onset": np.array([0, 2])}
+    X = np.arange(2 * 3 * 3, dtype=float).reshape(2, 3, 3)
+    X[1, 2] = np.nan  # nothing observed: left out
+    np.testing.assert_array_equal(tp.intentional_lags("onset", X, np.array([1, 0])), X[[0, 1], [1, 0]][:, [0, 2]])
+    np.testing.assert_array_equal(tp.accidental_lags("onset", X, np.array([1, 0])),
+                                  np.stack([X[0, 0], X[0, 2], X[1, 1]])[:, [0, 2]])
+
+
+def test_the_choice_is_the_best_mean_accuracy_over_the_inner_folds(small_prepared):
+    prep = small_prepared
+    candidates = (NO_ADAPTATION, Adaptation(), Adaptation(1.0, ("means", "covariances"), True))
+    parts, feats = prep.parts[:3], prep.feats[:3]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        chosen, scores = choose_adaptation(parts, feats, FilterConfig(), candidates)
+    want = np.zeros(len(candidates))
+    for j in range(3):  # by hand: refit without j, replay j once per candidate
+        tp = _fit([p for i, p in enumerate(parts) if i != j], [f for i, f in enumerate(feats) if i != j])
+        for s, c in enumerate(candidates):
+            ev = tp.tp_evidence(parts[j], feats[j], adapt=c.adapts, adaptation=c if c.adapts else None)
+            want[s] += 100 * replay(tp.bf_.batch([parts[j]]).with_disc(ev), 0.85).first_correct.mean() / 3
+    np.testing.assert_allclose([scores[c.label] for c in candidates], want, rtol=1e-12)
+    assert chosen == candidates[int(np.argmax(want))]
+
+
+def test_ties_go_to_the_earlier_candidate(small_prepared):
+    prep = small_prepared
+    same = Adaptation(math.inf, ("means", "covariances"))  # keeps the priors, as NO_ADAPTATION
+    for order in ((NO_ADAPTATION, same), (same, NO_ADAPTATION)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TemporalPriorWarning)
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            chosen, scores = choose_adaptation(prep.parts[:3], prep.feats[:3], FilterConfig(), order)
+        assert chosen is order[0] and len(set(scores.values())) == 1
+
+
+def test_the_held_out_participant_never_chooses(small_prepared, monkeypatch):
+    """BF+TP+OA*'s fold chooses among the training participants only."""
+    seen = []
+
+    def spy(parts, feats, config, candidates=ADAPTATION_CANDIDATES, **kw):
+        seen.append([p.participant_id for p in parts])
+        return NO_ADAPTATION, {}
+
+    monkeypatch.setattr(tp_model, "choose_adaptation", spy)
+    prep = small_prepared
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        out = fold_batches(prep, 2, ["bf+tp", "bf+tp+oa*"], FilterConfig())
+    pids = prep.participants
+    assert seen == [[p for p in pids if p != pids[2]]]
+    # with no adaptation chosen, BF+TP+OA* is BF+TP
+    np.testing.assert_array_equal(out["bf+tp+oa*"].disc, out["bf+tp"].disc)
