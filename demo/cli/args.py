@@ -9,6 +9,10 @@ from demo.default_data import default_dataset
 from fusion.config import check_models
 from fusion.data import Dataset
 from fusion.data.reader import inspect_dataset
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
+
+VOCABULARY_HELP = ("a vocabulary file extending the default synonym table: one 'KIND: WORD WORD ...' group a "
+                   "line, KIND colour, shape, size or deictic (docs/model.md, 'Words')")
 
 
 def threshold_arg(text: str) -> float:
@@ -58,6 +62,21 @@ def jobs_arg(text: str) -> int:
     if v == 0 or v < -1:
         raise argparse.ArgumentTypeError(f"--jobs must be a positive integer or -1 (all cores), got {v}")
     return v
+
+
+def vocabulary_arg(text: str) -> Vocabulary:
+    """A vocabulary file (fusion.filter.vocabulary's format), read into the default
+    table; a problem is reported as FILE:LINE: message."""
+    try:
+        return Vocabulary.from_file(text)
+    except VocabularyError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_vocabulary_argument(parser: argparse.ArgumentParser) -> None:
+    """``--vocabulary FILE``, the same on every command that fits a model."""
+    parser.add_argument("--vocabulary", type=vocabulary_arg, default=DEFAULT_VOCABULARY, metavar="FILE",
+                        help=VOCABULARY_HELP)
 
 
 def size_arg(text: str) -> tuple[int, int]:

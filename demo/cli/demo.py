@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from demo.cli.args import positive_arg, read_dataset_arg, seed_arg, threshold_arg
+from demo.cli.args import add_vocabulary_argument, positive_arg, read_dataset_arg, seed_arg, threshold_arg
 from demo.loop import session_report as summary
 from demo.loop.session import SessionConfig, fit_filter, run_session, select_requests
 from fusion.config import MODELS, FilterConfig
@@ -41,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="clip of the first right pick (default), of every right pick, or none")
     parser.add_argument("--no-overview", action="store_true", help="only the first-person PNG per attempt")
     parser.add_argument("--no-execute", action="store_true", help="do not run right picks in physics")
+    add_vocabulary_argument(parser)
     parser.add_argument("--no-cache", action="store_true",
                         help="refit the models instead of reusing the ones cached for this dataset and participant")
 
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
     try:
         filt = fit_filter(dataset, pid, args.model, config=config, seed=args.seed, cache=not args.no_cache,
-                          progress=lambda s: print(f"  {s}", flush=True))
+                          progress=lambda s: print(f"  {s}", flush=True), vocabulary=args.vocabulary)
     except ValueError as exc:
         return _error(str(exc))
     print(f"  models ready after {time.perf_counter() - t0:.1f} s (fitted on the other "

@@ -11,7 +11,7 @@ import warnings
 from dataclasses import asdict
 from pathlib import Path
 
-from demo.cli.args import jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
+from demo.cli.args import add_vocabulary_argument, jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
 from demo.loop.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
 from fusion.config import MODELS, PAPER_MODELS, FilterConfig
 from fusion.evaluation.folds import prepare
@@ -55,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also cost every guess in robot motion (OMPL pick plans in PyBullet): attempts, "
                              "robot time and end-effector distance on wrong guesses, total robot time per "
                              "request, against the plain evaluation (plot: OUT DIR/robot_cost.png)")
+    add_vocabulary_argument(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -102,7 +103,8 @@ def _run(args: argparse.Namespace) -> int:
                       f"found {len(dataset.participants)}")
 
     t0 = time.perf_counter()
-    prepared = prepare(dataset, config, progress=(progress is None and sys.stderr.isatty()))
+    prepared = prepare(dataset, config, progress=(progress is None and sys.stderr.isatty()),
+                       vocabulary=args.vocabulary)
     t1 = time.perf_counter()
     # --with-robot (robot cost of a wrong guess) plugs in here as busy_time_for.
     results = run_folds(prepared, args.models, config, thresholds, jobs=args.jobs, backend=args.backend,

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from demo.cli.args import read_dataset_arg
+from demo.cli.args import add_vocabulary_argument, read_dataset_arg
 from fusion.evaluation.folds import prepare
 from fusion.temporal.features import recognition_delay
 from fusion.temporal.patterns import describe_patterns, person_report, plot_timeline, population_priors
@@ -21,13 +21,14 @@ def add_arguments(p):
     p.add_argument("--out", default="renders", help="folder for the timeline PNG (default: renders/)")
     p.add_argument("--persons", action="store_true", help="also report each person's adapted lags (Q3)")
     p.add_argument("--json", dest="json_out", help="write patterns (and persons) as JSON here")
+    add_vocabulary_argument(p)
 
 
 def run(args) -> int:
     ds = read_dataset_arg(args.dataset, "patterns")
     if ds is None:
         return 2
-    prep = prepare(ds, progress=sys.stderr.isatty())
+    prep = prepare(ds, progress=sys.stderr.isatty(), vocabulary=args.vocabulary)
     tp = population_priors(prep)
     delay = recognition_delay(prep.parts)
     pats = describe_patterns(tp, delay)

@@ -19,10 +19,11 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
-from demo.cli.args import seed_arg, size_arg, threshold_arg
+from demo.cli.args import add_vocabulary_argument, seed_arg, size_arg, threshold_arg
 from fusion.config import DEFAULT_THRESHOLD
 from fusion.data.head_pose import head_pose_from_row
 from fusion.evaluation.first_decision import filter_first_decision, wizard_first_decision
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 
 # name -> callable(dataset, request index, threshold) -> FirstDecision
@@ -42,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"decision threshold of the filter, marked on the belief bars (default {DEFAULT_THRESHOLD})")
     parser.add_argument("--renderer", default="tiny", choices=("tiny", "egl", "auto"))
     parser.add_argument("--seed", type=seed_arg, default=0, help="planner seed")
+    add_vocabulary_argument(parser)
 
 
 def _find_request(dataset, pid: str, rid: int) -> int:
@@ -58,8 +60,9 @@ def _find_request(dataset, pid: str, rid: int) -> int:
 
 def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = None, size=(640, 480),
                    frames: int = 30, renderer: str = "tiny", seed: int = 0,
-                   threshold: float = DEFAULT_THRESHOLD) -> dict:
-    """Renders the first decision of one request; returns ``{"decision", "plan_error", "files"}``."""
+                   threshold: float = DEFAULT_THRESHOLD, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> dict:
+    """Renders the first decision of one request (the filter's words classified with
+    ``vocabulary``); returns ``{"decision", "plan_error", "files"}``."""
     from planner import PlanningError, World, plan_pick
     from planner import preview as pv
 
@@ -68,7 +71,8 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
     if name not in DECISIONS:
         raise ValueError(f"unknown decision source {name!r}; choose from {', '.join(DECISIONS)}")
     k = _find_request(dataset, pid, rid)
-    dec = DECISIONS[name](dataset, k, threshold)
+    dec = (filter_first_decision(dataset, k, threshold, vocabulary=vocabulary) if name == "filter"
+           else DECISIONS[name](dataset, k, threshold))
     row = dataset.request_rows(k).row(dec.row)
     objects = dataset.objects_of(pid)
     out = Path(out)
@@ -100,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = render_request(dataset, args.participant, args.request, args.out, decision=args.decision,
                                 size=args.size, frames=args.frames, renderer=args.renderer, seed=args.seed,
-                                threshold=args.threshold)
+                                threshold=args.threshold, vocabulary=args.vocabulary)
     except (KeyError, ValueError) as exc:
         print(f"mrfetch render: {exc}")
         return 2

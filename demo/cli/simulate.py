@@ -7,7 +7,7 @@ import time
 
 from demo.cli.args import seed_arg
 from demo.participants.simulate import simulate_to
-from demo.participants.simulation_config import SAMPLING_EVENT, SceneConfig, SimulationConfig
+from demo.participants.simulation_config import SAMPLING_EVENT, SceneConfig, SimulationConfig, SpeechConfig
 
 
 def sampling_arg(value: str):
@@ -36,13 +36,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-calibration", dest="calibration", action="store_false",
                         help="do not write calibration.csv")
     parser.add_argument("--compress", action="store_true", help="write the CSV files gzip-compressed")
+    parser.add_argument("--unknown-synonyms", type=float, default=0.0, metavar="P",
+                        help="probability that a person names an attribute with a synonym that is not in the "
+                             "robot's default keyword table (SpeechConfig.p_unknown_synonym; default 0)")
 
 
 def run(args: argparse.Namespace) -> int:
     try:
         cfg = SimulationConfig(participants=args.participants, requests=args.requests, sampling=args.sampling,
                                timing_link=args.timing_link, calibration=args.calibration,
-                               scene=SceneConfig(n_objects=args.objects))
+                               scene=SceneConfig(n_objects=args.objects),
+                               speech=SpeechConfig(p_unknown_synonym=args.unknown_synonyms))
         if args.objects % cfg.scene.copies or not 2 <= args.objects <= 16:
             raise ValueError(f"--objects must be an even number from 2 to 16, got {args.objects}")
     except ValueError as exc:

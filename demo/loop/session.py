@@ -45,6 +45,7 @@ from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.filter.prepare import prepare_participant, speech_onsets
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import timing_features
 from fusion.temporal.live_scorer import LiveTemporalScorer
 from fusion.temporal.tp_model import TPModel
@@ -215,13 +216,14 @@ class SessionResult:
 
 def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
-               progress: Callable[[str], None] | None = None):
+               progress: Callable[[str], None] | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY):
     """The live filter of ``model`` for ``participant_id``, fitted leave-one-participant-out.
 
     Everything learned (the spatial spreads, the speech model, the temporal priors)
     is fitted on the dataset's *other* participants, as the evaluation's fold for
     that person; the person's own calibration data map their head and hands.
-    ``seed`` is the TPModel's random_state (as ``mrfetch evaluate --seed``).
+    ``seed`` is the TPModel's random_state (as ``mrfetch evaluate --seed``); ``vocabulary``
+    classifies the words, in the training data and live (as ``--vocabulary``).
     With ``cache`` the fitted model is kept on disk under the mrfetch cache folder
     (``$MRFETCH_CACHE``) and reused for a dataset read from a folder (docs/demo.md).
     Returns a :class:`fusion.filter.belief_filter.BeliefFilter` (its ``temporal`` is the
@@ -237,27 +239,29 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
         raise ValueError("leave-one-participant-out needs at least two participants in the dataset")
     say = progress or (lambda s: None)
     kind = {"bf": "bf", "bf+tp+oa*": "tp-chosen"}.get(model, "tp")
-    path = _cache_path(dataset, participant_id, kind, config, calibration_config, seed) if cache else None
+    path = _cache_path(dataset, participant_id, kind, config, calibration_config, seed, vocabulary) if cache else None
     fitted = _load(path)
     if fitted is not None:
         say(f"models fitted on the other participants loaded from the cache ({path.name})")
     else:
-        fitted = _fit_lopo(dataset, participant_id, kind, config, calibration_config, seed, say)
+        fitted = _fit_lopo(dataset, participant_id, kind, config, calibration_config, seed, say, vocabulary)
         _store(path, fitted)
     objs = _objects(dataset, participant_id)
     calibration = Calibration(calibration_config).fit(dataset.calibration_of(participant_id), participant_id)
     if kind == "bf":
-        return BeliefFilter(objs, fitted, calibration, config)
+        return BeliefFilter(objs, fitted, calibration, config, vocabulary=vocabulary)
     chosen = fitted.adaptation_ if model == "bf+tp+oa*" else None
-    temporal = LiveTemporalScorer(fitted, objs, adapt=model in ("bf+tp+oa", "bf+tp+oa*"), adaptation=chosen)
-    return BeliefFilter(objs, fitted.bf_, calibration, config, temporal=temporal)
+    temporal = LiveTemporalScorer(fitted, objs, adapt=model in ("bf+tp+oa", "bf+tp+oa*"), adaptation=chosen,
+                                  vocabulary=vocabulary)
+    return BeliefFilter(objs, fitted.bf_, calibration, config, temporal=temporal, vocabulary=vocabulary)
 
 
-def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
+def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say, vocabulary):
     """BFModel (kind "bf") or TPModel ("tp"; "tp-chosen": with BF+TP+OA*'s adaptation
     chosen) fitted on every participant but ``pid``."""
     t0 = time.perf_counter()
-    train = [prepare_participant(dataset, p, calibration_config) for p in dataset.participants if p != pid]
+    train = [prepare_participant(dataset, p, calibration_config, vocabulary=vocabulary)
+             for p in dataset.participants if p != pid]
     say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
     if kind == "bf":
         return BFModel(config).fit(train)
@@ -290,13 +294,14 @@ def _code_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def _cache_path(dataset, pid, kind, config, calibration_config, seed) -> Path | None:
+def _cache_path(dataset, pid, kind, config, calibration_config, seed, vocabulary) -> Path | None:
     folder = Path(dataset.source) if dataset.source else None
     if folder is None or not folder.is_dir():
         return None  # an in-memory dataset has no identity to key on
     files = [(f.name, f.stat().st_size, f.stat().st_mtime_ns) for f in sorted(folder.iterdir()) if f.is_file()]
     key = json.dumps({"folder": str(folder.resolve()), "files": files, "pid": pid, "kind": kind, "seed": seed,
-                      "config": asdict(config), "calibration": asdict(calibration_config), "code": _code_hash()},
+                      "config": asdict(config), "calibration": asdict(calibration_config), "code": _code_hash(),
+                      "vocabulary": vocabulary.fingerprint()},
                      sort_keys=True, default=str)
     return cache_dir() / "demo-models" / f"{pid}-{kind}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.pkl"
 

@@ -137,6 +137,15 @@ class TrackingConfig:
     calibration_scale: float = 0.2  # loss rates during calibration are scaled by this
 
 
+# Synonyms that are in no group of the robot's default keyword table
+# (fusion.filter.vocabulary; a test checks), said with SpeechConfig.p_unknown_synonym.
+UNKNOWN_SYNONYMS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("red", ("cherry", "rusty")), ("blue", ("sky", "sapphire")), ("green", ("grassy", "mint")),
+    ("yellow", ("mustard", "sunny")), ("brick", ("bar", "slab")), ("cube", ("dice", "chunk")),
+    ("cylinder", ("barrel", "drum")), ("small", ("teeny", "wee")), ("large", ("chunky", "jumbo")),
+)
+
+
 @dataclass(frozen=True)
 class SpeechConfig:
     word_base: float = 0.13  # word duration = rate * (base + per_char * letters) * jitter
@@ -146,7 +155,9 @@ class SpeechConfig:
     pause_median: float = 0.8  # pause between phrases (speaking = 0)
     pause_sigma: float = 0.4  # (log)
     latency: tuple[float, float] = (0.3, 0.8)  # recogniser latency after the word ends, uniform
-    p_canonical: float = 0.7  # an attribute is said in its catalogue word, else a synonym (fusion.filter.vocabulary)
+    p_canonical: float = 0.7  # an attribute is said in its catalogue word, else a synonym (utterances.SPOKEN_SYNONYMS)
+    p_unknown_synonym: float = 0.0  # an attribute is said with an out-of-table synonym (unknown_synonyms) instead
+    unknown_synonyms: tuple[tuple[str, tuple[str, ...]], ...] = UNKNOWN_SYNONYMS  # value -> words the robot lacks
     p_deictic_same_phrase: float = 0.5  # "the red block this one" without a pause, else a separate phrase
     first_attribute_scale: float = 0.3  # P(mention) of each attribute in a request's first utterance is scaled by this
     clarification_attribute_boost: float = 1.6  # P(mention) becomes 1 - (1 - p) ** boost in clarifications
@@ -231,6 +242,8 @@ class SimulationConfig:
         unknown = set(self.output.event_triggers) - set(EVENT_TRIGGERS)
         if unknown:
             problems.append(f"unknown event triggers {sorted(unknown)}; choose from {EVENT_TRIGGERS}")
+        if not 0.0 <= self.speech.p_unknown_synonym <= 1.0:
+            problems.append(f"speech.p_unknown_synonym must be in [0, 1], got {self.speech.p_unknown_synonym!r}")
         if not 0.0 <= self.speech.first_attribute_scale <= 1.0:
             problems.append(f"speech.first_attribute_scale must be in [0, 1], got {self.speech.first_attribute_scale!r}")
         if self.scene.copies < 2:

@@ -1,8 +1,12 @@
 """What simulated people say, when, and what the speech recogniser makes of it.
 
-Attribute synonyms and deictic words come from :mod:`fusion.filter.vocabulary` (shared
-with the keyword classifier).  Spatial phrases are what a keyword model cannot
-use (the paper's forced-decision cases); some even name another block's colour.
+People have their own words (SPOKEN_SYNONYMS, DEICTIC_WORDS): the robot's keyword
+table (fusion.filter.vocabulary) is not consulted, so a word can be one the robot
+does not know.  By default every synonym they use is in the robot's default table;
+``SpeechConfig.p_unknown_synonym`` makes them say an out-of-table synonym
+(``SpeechConfig.unknown_synonyms``) instead.  Spatial phrases are what a keyword
+model cannot use (the paper's forced-decision cases); some even name another
+block's colour.
 """
 from __future__ import annotations
 
@@ -10,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion.filter import vocabulary
 from robot_assets import catalog
 from demo.participants.simulation_config import SpeechConfig
 from demo.participants.person import OPENERS, Person
@@ -32,6 +35,13 @@ CONFUSIONS = {
     "no": "know", "yes": "yeah", "big": "pig", "little": "middle", "round": "around",
 }
 GENERIC_CONFUSIONS = ("and", "a", "in", "on", "it")
+# What people call a catalogue value besides its own word (a colour only by its name).
+SPOKEN_SYNONYMS: dict[str, tuple[str, ...]] = {
+    "small": ("little", "tiny"), "large": ("big",), "cylinder": ("round", "circle"), "cube": ("square",),
+    "brick": ("long", "rectangle"),
+}
+# Words that point into space rather than describe the object.
+DEICTIC_WORDS: tuple[str, ...] = ("this", "that", "here", "there")
 
 
 @dataclass
@@ -45,17 +55,27 @@ class Word:
     phrase: int
 
 
-def word_kind(text: str) -> str:
-    if vocabulary.canonical(text):
+def word_kind(text: str, cfg: SpeechConfig | None = None) -> str:
+    """What the person means a word as (the truth, whatever the robot knows)."""
+    said = {w for ws in SPOKEN_SYNONYMS.values() for w in ws}
+    if cfg is not None:
+        said |= {w for _, ws in cfg.unknown_synonyms for w in ws}
+    if text in catalog.COLOURS + catalog.SHAPES + catalog.SIZES or text in said:
         return "attribute"
-    if text in vocabulary.DEICTIC_WORDS:
+    if text in DEICTIC_WORDS:
         return "deictic"
     return "other"
 
 
-def _spell(rng, value: str, p_canonical: float) -> str:
-    options = vocabulary.spellings(value)
-    if len(options) == 1 or rng.random() < p_canonical:
+def _spell(rng, value: str, cfg: SpeechConfig) -> str:
+    """The word said for an attribute value: with p_unknown_synonym an out-of-table
+    synonym (no random draw at all when it is 0, so the default data are unchanged),
+    else the catalogue word with p_canonical, else one of SPOKEN_SYNONYMS."""
+    unknown = dict(cfg.unknown_synonyms).get(value, ())
+    if cfg.p_unknown_synonym > 0 and unknown and rng.random() < cfg.p_unknown_synonym:
+        return unknown[int(rng.integers(len(unknown)))]
+    options = (value,) + SPOKEN_SYNONYMS.get(value, ())
+    if len(options) == 1 or rng.random() < cfg.p_canonical:
         return options[0]
     return options[1 + int(rng.integers(len(options) - 1))]
 
@@ -70,13 +90,13 @@ def _noun_phrase(rng, person: Person, target: dict, boost: float, scale: float,
     words, about = ["the"], set()
     if mention(person.p_size):
         about.add(len(words))
-        words.append(_spell(rng, target["size"], cfg.p_canonical))
+        words.append(_spell(rng, target["size"], cfg))
     shape_word = ""
     if mention(person.p_shape):
-        shape_word = _spell(rng, target["shape"], cfg.p_canonical)
+        shape_word = _spell(rng, target["shape"], cfg)
     if mention(person.p_colour):
         about.add(len(words))
-        words.append(target["colour"])
+        words.append(_spell(rng, target["colour"], cfg))
     if shape_word:
         about.add(len(words))
         words.append(shape_word)
@@ -141,7 +161,7 @@ def describe(rng: np.random.Generator, person: Person, target: dict, clarificati
 
 def _first_deictic(words: list[str]) -> int:
     for i, w in enumerate(words):
-        if w in vocabulary.DEICTIC_WORDS:
+        if w in DEICTIC_WORDS:
             return i
     raise AssertionError(f"no deictic word in {words}")
 
@@ -166,7 +186,7 @@ def time_words(rng: np.random.Generator, phrases: list[list[str]], start: float,
                 t += float(rng.uniform(*cfg.word_gap))
             dur = person.speech_rate * (cfg.word_base + cfg.word_per_char * len(text))
             dur *= float(np.exp(rng.normal(0.0, cfg.word_jitter_sigma)))
-            words.append(Word(text, round(t, 3), round(t + dur, 3), word_kind(text), (p, i) in about,
+            words.append(Word(text, round(t, 3), round(t + dur, 3), word_kind(text, cfg), (p, i) in about,
                               round_index, p))
             t += dur
         spans.append((round(p_start, 3), round(t, 3)))

@@ -16,6 +16,7 @@ from fusion.config import FilterConfig
 from fusion.data import Dataset
 from fusion.evaluation.folds import fold_batches, prepare
 from fusion.filter.replay import replay
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 
 @dataclass(frozen=True)
@@ -35,14 +36,16 @@ class FirstDecision:
 
 
 def filter_first_decision(dataset: Dataset, k: int, threshold: float | None = None, *, model: str = "bf+tp+oa",
-                          config: FilterConfig = FilterConfig(), prepared=None) -> FirstDecision:
+                          config: FilterConfig = FilterConfig(), prepared=None,
+                          vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> FirstDecision:
     """The fusion filter's first attempt at request ``k`` (index into dataset.requests),
-    deciding at ``threshold`` (default: the config's)."""
+    deciding at ``threshold`` (default: the config's); words classified with
+    ``vocabulary`` (when ``prepared`` is not given)."""
     if threshold is not None:
         config = replace(config, threshold=threshold)
     pid = dataset.requests.participant_id[k]
     rid = int(dataset.requests.request_id[k])
-    prep = prepared if prepared is not None else prepare(dataset, config)
+    prep = prepared if prepared is not None else prepare(dataset, config, vocabulary=vocabulary)
     held = prep.participants.index(pid)
     batch = fold_batches(prep, held, (model,), config)[model]
     res, beliefs = replay(batch, config.threshold, record_beliefs=True)

@@ -19,6 +19,7 @@ from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel
 from fusion.filter.prepare import ParticipantRequests, prepare_participant
 from fusion.filter.replay import replay
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import TimingFeatures, timing_features
 from fusion.temporal.tp_model import TPModel
 
@@ -34,16 +35,17 @@ class Prepared:
 
 
 def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
-            calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False) -> Prepared:
+            calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False,
+            vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> Prepared:
     """Per participant: calibration on their own calibration data, keyword changes
-    and lag vectors.  (Serial: a participant costs ~0.3 s, less than shipping the
+    (words classified with ``vocabulary``) and lag vectors.  (Serial: a participant costs ~0.3 s, less than shipping the
     data to a worker process.)"""
     pids = dataset.participants
     it = pids
     if progress:
         it = tqdm(pids, desc="calibrate + features", unit="participant", leave=False)
     with threadpool_limits(limits=1, user_api="blas"):
-        parts = [prepare_participant(dataset, pid, calibration_config) for pid in it]
+        parts = [prepare_participant(dataset, pid, calibration_config, vocabulary=vocabulary) for pid in it]
         feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in parts]
     return Prepared(parts, feats)
 

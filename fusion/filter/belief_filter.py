@@ -17,6 +17,7 @@ from fusion.config import FilterConfig
 from fusion.filter.bf_model import BFModel, spatial_evidence
 from fusion.filter.replay import step as filter_step
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.data.schema import row_flag
 
 
@@ -27,15 +28,17 @@ class BeliefFilter:
     ``model`` (BFModel, or a TP model exposing ``live_scorer``), the person's
     fitted ``calibration``, and the ``config``.  ``temporal`` is an optional
     live temporal-prior scorer with ``observe(t, row, points) -> (N,) log-lik``.
+    ``vocabulary`` classifies the words (the one the model's data were prepared with).
     """
 
     def __init__(self, objects, model: BFModel, calibration: Calibration, config: FilterConfig | None = None,
-                 temporal=None):
+                 temporal=None, vocabulary: Vocabulary = DEFAULT_VOCABULARY):
         self.objects = list(objects)
         self.model = model
         self.calibration = calibration
         self.config = config or model.config
         self.temporal = temporal
+        self.vocabulary = vocabulary
 
     def reset(self) -> "BeliefFilter":
         """Start a new request (all objects candidates again)."""
@@ -45,7 +48,8 @@ class BeliefFilter:
         self.object_ids_ = [o["object_id"] for o in objs]
         self.xy_ = np.array([[float(o["x"]), float(o["y"])] for o in objs])
         self.attributes_ = {k: np.array([o[k] for o in objs], dtype=object) for k in ATTRIBUTE_KINDS}
-        self.classifier_ = KeywordClassifier.for_scene(*(self.attributes_[k] for k in ATTRIBUTE_KINDS))
+        self.classifier_ = KeywordClassifier.for_scene(*(self.attributes_[k] for k in ATTRIBUTE_KINDS),
+                                                       vocabulary=self.vocabulary)
         self.tables_ = {k: self.model.unigram_.table(k, self.attributes_[k]) for k in ATTRIBUTE_KINDS}
         n = len(objs)
         self.active_ = np.ones(n, bool)

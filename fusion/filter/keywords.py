@@ -1,7 +1,8 @@
 """Speech: keyword classification, incremental hypotheses, the unigram model.
 
 Words are classified as *attribute* (a colour, shape or size value of the scene,
-or a synonym of one), *deictic* ("this", "that", "here", "there", ...) or *other*.
+or a word of a synonym group holding one: :mod:`fusion.filter.vocabulary`),
+*deictic* ("this", "that", "here", "there", ...) or *other*.
 Only attribute words carry identity evidence: the unigram model scores each of
 them by p(w | x), where x enters through its value of that word's attribute kind
 (docs/model.md).  Deictic words and speech onset matter to the temporal prior.
@@ -13,9 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion.filter import vocabulary
+from fusion.filter.vocabulary import ATTRIBUTE_KINDS, DEFAULT_VOCABULARY, Vocabulary
 
-ATTRIBUTE_KINDS = ("colour", "shape", "size")
 CLASSES = ("attribute", "deictic", "other")
 
 
@@ -32,33 +32,27 @@ class Keyword:
 class KeywordClassifier:
     """Dictionary-based classifier for one scene.
 
-    The attribute vocabulary is the scene's colour, shape and size values plus
-    the synonym table of :mod:`fusion.filter.vocabulary` (only synonyms whose canonical
-    value occurs in the scene count).
+    The attribute words are the scene's colour, shape and size values plus the
+    words of the ``vocabulary``'s synonym groups that name one of them
+    (:meth:`fusion.filter.vocabulary.Vocabulary.lookup`); its deictic words are the
+    vocabulary's.
     """
 
-    def __init__(self, objects_attributes: dict[str, list[str]]):
+    def __init__(self, objects_attributes: dict[str, list[str]], vocabulary: Vocabulary = DEFAULT_VOCABULARY):
         self.objects_attributes = objects_attributes
+        self.vocabulary = vocabulary
 
     @classmethod
-    def for_scene(cls, colour, shape, size) -> "KeywordClassifier":
-        return cls({"colour": list(colour), "shape": list(shape), "size": list(size)})
+    def for_scene(cls, colour, shape, size, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> "KeywordClassifier":
+        return cls({"colour": list(colour), "shape": list(shape), "size": list(size)}, vocabulary)
 
     def _lookup(self) -> dict[str, tuple[str, str]]:
         cached = getattr(self, "_table", None)
         if cached is not None:
             return cached
-        table: dict[str, tuple[str, str]] = {}
-        for kind in ATTRIBUTE_KINDS:
-            for value in set(self.objects_attributes.get(kind, ())):
-                table[value] = (value, kind)
-        for word, value in vocabulary.SYNONYMS.items():
-            for kind in ATTRIBUTE_KINDS:
-                if value in set(self.objects_attributes.get(kind, ())):
-                    table.setdefault(word, (value, kind))
-        self._table = table
-        self._deictic = frozenset(vocabulary.DEICTIC_WORDS)
-        return table
+        self._table = self.vocabulary.lookup(self.objects_attributes)
+        self._deictic = frozenset(self.vocabulary.deictic)
+        return self._table
 
     def classify(self, word: str) -> Keyword:
         table = self._lookup()

@@ -15,6 +15,7 @@ import numpy as np
 from fusion.filter.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning
 from fusion.data import Dataset
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier, hypothesis_changes
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 
 @dataclass
@@ -66,7 +67,8 @@ def speech_onsets(speaking: np.ndarray, t: np.ndarray, offsets: np.ndarray) -> n
 
 
 def prepare_participant(
-    dataset: Dataset, pid: str, calibration_config: CalibrationConfig = CalibrationConfig(), quiet: bool = True
+    dataset: Dataset, pid: str, calibration_config: CalibrationConfig = CalibrationConfig(), quiet: bool = True,
+    vocabulary: Vocabulary = DEFAULT_VOCABULARY,
 ) -> ParticipantRequests:
     objs = dataset.objects_of(pid)
     object_ids = np.asarray(objs["object_id"], dtype=object)
@@ -103,7 +105,7 @@ def prepare_participant(
     target = np.array([slot_of[rows["target_id"][offsets[r]]] for r in range(len(lengths))], dtype=np.int64)
     onset = speech_onsets(speaking, t, offsets)
 
-    classifier = KeywordClassifier.for_scene(*(attributes[k] for k in ATTRIBUTE_KINDS))
+    classifier = KeywordClassifier.for_scene(*(attributes[k] for k in ATTRIBUTE_KINDS), vocabulary=vocabulary)
     texts = np.asarray(rows["speech_text"], dtype=object)
     added, removed, final_tokens = [], [], []
     deictic_new = np.zeros(len(t), dtype=np.int64)

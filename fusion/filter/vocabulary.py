@@ -1,61 +1,173 @@
-"""The spoken vocabulary shared by the participant simulator and the keyword
-classifier: attribute synonyms and deictic words, in one place.
+"""The words the keyword classifier knows, from the data and a synonym table.
 
-Canonical attribute values are the block catalogue's words
-(robot_assets.catalog.COLOURS, SHAPES, SIZES); each canonical word is also its
-own spelling and is not repeated in SYNONYMS.  Generic nouns ("block", "one",
-"piece") are deliberately *not* attributes: they name no colour, shape or size.
+Attribute words.  A scene's colour, shape and size values (its objects.csv
+columns) are always attribute words, each its own canonical form: whatever words
+a dataset uses for its objects are understood without a table.  A *synonym
+group* lists words of one attribute kind that mean the same ("red crimson
+scarlet"); in a scene, every word of a group that holds exactly one of the
+scene's values of that kind is an attribute word with that value as its
+canonical form.  A group holding no scene value says nothing in that scene; one
+holding two values of the scene (a dataset that tells "small" from "tiny") is
+ambiguous there and only the values themselves count.
+
+Deictic words point into space instead of describing ("this", "that", ...).
+
+``DEFAULT_VOCABULARY`` is the documented table below (docs/model.md lists it); a
+user extends it with a file (``Vocabulary.from_file``, ``mrfetch ... --vocabulary
+FILE``), one group a line::
+
+    # comment
+    colour: red cherry          # joins the default group of "red"
+    size: small teeny
+    deictic: yonder
+
+A line's words must be lowercase; a group that shares a word with another group
+of the same kind (default or earlier line) is merged with it; a word may belong
+to one kind only (attribute kinds and deictic alike).  Generic nouns ("block",
+"one", "piece") are deliberately not attributes: they name no colour, shape or
+size.  Nothing here knows the simulator: its people may say words that are in no
+group (``demo.participants``'s out-of-table synonyms), as real people would.
 """
 from __future__ import annotations
 
-from robot_assets import catalog
+import hashlib
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
 
-# spoken word -> canonical catalogue value (colour, shape or size)
-SYNONYMS: dict[str, str] = {
-    # size
-    "little": "small",
-    "tiny": "small",
-    "big": "large",
-    # shape
-    "round": "cylinder",
-    "circle": "cylinder",
-    "square": "cube",
-    "long": "brick",
-    "rectangle": "brick",
-}
+ATTRIBUTE_KINDS = ("colour", "shape", "size")
+DEICTIC = "deictic"
+KINDS = ATTRIBUTE_KINDS + (DEICTIC,)
 
-# Words that point into space rather than describe the object (the paper's
-# "deictic" speech events).
-DEICTIC_WORDS: tuple[str, ...] = ("this", "that", "here", "there")
+# The default synonym groups: common English words for colours, shapes and sizes
+# of table-top objects.  Words that also have an everyday non-attribute use in
+# requests ("middle", "back", "block", "one") are left out on purpose.
+DEFAULT_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("colour", ("red", "crimson", "scarlet", "ruby", "maroon")),
+    ("colour", ("blue", "navy", "azure", "cobalt", "turquoise")),
+    ("colour", ("green", "emerald", "lime", "olive")),
+    ("colour", ("yellow", "golden", "gold", "lemon", "amber")),
+    ("colour", ("orange", "tangerine")),
+    ("colour", ("purple", "violet", "lilac", "magenta")),
+    ("colour", ("pink", "rose")),
+    ("colour", ("white", "ivory")),
+    ("colour", ("black", "ebony")),
+    ("colour", ("grey", "gray", "silver")),
+    ("colour", ("brown", "tan", "beige")),
+    ("shape", ("cylinder", "round", "circle", "circular", "cylindrical", "tube", "disc", "disk")),
+    ("shape", ("cube", "square", "cubic", "box", "cubed")),
+    ("shape", ("brick", "long", "rectangle", "rectangular", "oblong", "elongated")),
+    ("shape", ("sphere", "ball", "spherical")),
+    ("shape", ("pyramid", "triangle", "triangular")),
+    ("size", ("small", "little", "tiny", "mini", "smaller", "smallest", "short")),
+    ("size", ("large", "big", "huge", "giant", "larger", "largest", "bigger", "biggest")),
+    ("size", ("medium", "mid-sized", "average")),
+)
+DEFAULT_DEICTIC: tuple[str, ...] = ("this", "that", "here", "there")
 
-# canonical value -> attribute kind
-ATTRIBUTE_KIND: dict[str, str] = {
-    **{c: "colour" for c in catalog.COLOURS},
-    **{s: "shape" for s in catalog.SHAPES},
-    **{z: "size" for z in catalog.SIZES},
-}
-
-
-def canonical(word: str) -> str:
-    """The canonical attribute value a spoken word names, or '' if none."""
-    if word in ATTRIBUTE_KIND:
-        return word
-    return SYNONYMS.get(word, "")
-
-
-def spellings(value: str) -> tuple[str, ...]:
-    """Every spoken word for a canonical value: itself first, then its synonyms."""
-    if value not in ATTRIBUTE_KIND:
-        raise ValueError(f"{value!r} is not a catalogue colour, shape or size")
-    return (value,) + tuple(w for w, v in SYNONYMS.items() if v == value)
+_WORD = re.compile(r"^[a-z0-9][a-z0-9'-]*$")
 
 
-def _check() -> None:
-    for word, value in SYNONYMS.items():
-        if value not in ATTRIBUTE_KIND:
-            raise ValueError(f"synonym {word!r} maps to {value!r}, not a catalogue value")
-        if word in ATTRIBUTE_KIND or word in DEICTIC_WORDS:
-            raise ValueError(f"synonym {word!r} collides with a canonical or deictic word")
+class VocabularyError(ValueError):
+    """A vocabulary file that cannot be read; the message names the file and line."""
 
 
-_check()
+@dataclass(frozen=True)
+class Vocabulary:
+    """Synonym groups ((kind, words) pairs, words sorted) and deictic words."""
+
+    groups: tuple[tuple[str, tuple[str, ...]], ...]
+    deictic: tuple[str, ...]
+
+    def __post_init__(self):
+        seen: dict[str, str] = {}
+        for kind, words in self.groups:
+            if kind not in ATTRIBUTE_KINDS:
+                raise ValueError(f"synonym group {words!r}: unknown kind {kind!r}; use one of {ATTRIBUTE_KINDS}")
+            for w in words:
+                if seen.setdefault(w, kind) != kind:
+                    raise ValueError(f"{w!r} is a {seen[w]} word and a {kind} word; a word has one kind")
+        both = sorted(set(seen) & set(self.deictic))
+        if both:
+            raise ValueError(f"{', '.join(map(repr, both))}: both deictic and attribute words")
+
+    @classmethod
+    def from_file(cls, path, base: "Vocabulary | None" = None) -> "Vocabulary":
+        """``base`` (default: DEFAULT_VOCABULARY) extended by the groups of the file
+        at ``path`` (format in the module's docstring).  Raises VocabularyError
+        naming the file and line of the first problem."""
+        base = DEFAULT_VOCABULARY if base is None else base
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise VocabularyError(f"{path}: cannot read the vocabulary file ({exc})") from None
+        groups = [(kind, set(words), "the default table") for kind, words in base.groups]
+        deictic = {w: "the default table" for w in base.deictic}
+        for n, raw in enumerate(text.splitlines(), start=1):
+            where = f"{path}:{n}"
+            line = raw.split("#", 1)[0].strip()
+            if not line:
+                continue
+            kind, sep, rest = line.partition(":")
+            kind = kind.strip()
+            if not sep:
+                raise VocabularyError(f"{where}: expected 'KIND: WORD WORD ...' (KIND one of {', '.join(KINDS)}), "
+                                      f"got {raw.strip()!r}")
+            if kind not in KINDS:
+                raise VocabularyError(f"{where}: unknown kind {kind!r}; use one of {', '.join(KINDS)}")
+            words = rest.split()
+            if not words:
+                raise VocabularyError(f"{where}: no words after '{kind}:'")
+            bad = [w for w in words if not _WORD.match(w)]
+            if bad:
+                raise VocabularyError(f"{where}: {', '.join(map(repr, bad))}: a word is lowercase letters, digits, "
+                                      "' or - (one word each; the recogniser's hypotheses are lowercase)")
+            for w in words:
+                other = next(((k, src) for k, ws, src in groups if w in ws and k != kind), None)
+                if kind == DEICTIC and other is None:
+                    continue
+                if other is not None or (kind != DEICTIC and w in deictic):
+                    k, src = other if other is not None else (DEICTIC, deictic[w])
+                    raise VocabularyError(f"{where}: {w!r} is already a {k} word ({src}); a word has one kind")
+            if kind == DEICTIC:
+                for w in words:
+                    deictic.setdefault(w, where)
+                continue
+            merged, src = set(words), where
+            keep = []
+            for k, ws, s in groups:
+                if k == kind and ws & merged:
+                    merged |= ws
+                    src = s
+                else:
+                    keep.append((k, ws, s))
+            groups = keep + [(kind, merged, src)]
+        return cls(tuple((k, tuple(sorted(ws))) for k, ws, _ in groups), tuple(sorted(deictic)))
+
+    def lookup(self, values: Mapping[str, Iterable[str]]) -> dict[str, tuple[str, str]]:
+        """{word: (canonical value, kind)} for a scene whose objects have the values
+        ``values`` ({kind: iterable of values}).  Values first (each its own
+        canonical form; for a value of two kinds, the first kind of ATTRIBUTE_KINDS),
+        then every word of a group that holds exactly one scene value of its kind."""
+        table: dict[str, tuple[str, str]] = {}
+        scene = {kind: set(values.get(kind, ())) for kind in ATTRIBUTE_KINDS}
+        for kind in ATTRIBUTE_KINDS:
+            for value in sorted(scene[kind]):
+                table.setdefault(value, (value, kind))
+        for kind, words in self.groups:
+            named = scene[kind].intersection(words)
+            if len(named) != 1:
+                continue  # no scene value (nothing to name) or two (ambiguous)
+            value = next(iter(named))
+            for w in words:
+                table.setdefault(w, (value, kind))
+        return table
+
+    def fingerprint(self) -> str:
+        """A short hash of the groups and deictic words (cache keys)."""
+        return hashlib.sha256(repr((self.groups, self.deictic)).encode()).hexdigest()[:16]
+
+
+DEFAULT_VOCABULARY = Vocabulary(tuple((k, tuple(sorted(ws))) for k, ws in DEFAULT_GROUPS), tuple(sorted(DEFAULT_DEICTIC)))

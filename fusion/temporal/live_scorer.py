@@ -5,6 +5,7 @@ Computes, row by row, the same events and lag vectors as
 :class:`fusion.temporal.tp_model.TPModel`; with ``adapt=True`` the GMMs are
 MAP-adapted after each resolved request (call :meth:`resolve`), as ``adaptation``
 says (None: the paper's OA; BF+TP+OA* passes the model's chosen ``adaptation_``).
+Speech words are classified with ``vocabulary``, as the model's data were.
 """
 from __future__ import annotations
 
@@ -14,11 +15,13 @@ import numpy as np
 
 from fusion.data.schema import row_flag
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import EVENT_TYPES, LiveTimingTracker
 
 
 class LiveTemporalScorer:
-    def __init__(self, model, objects, adapt: bool = False, adaptation=None):
+    def __init__(self, model, objects, adapt: bool = False, adaptation=None,
+                 vocabulary: Vocabulary = DEFAULT_VOCABULARY):
         self.model = model
         self.objects = list(objects)
         # an adaptation with r = inf keeps the population priors (BF+TP), as tp_evidence
@@ -28,7 +31,7 @@ class LiveTemporalScorer:
         cfg = model.config
         self.tracker = LiveTimingTracker(xy, cfg.tp_window_s, cfg.tp_after_s, delays=model.delays_)
         attrs = {k: [o[k] for o in self.objects] for k in ATTRIBUTE_KINDS}
-        self.classifier = KeywordClassifier.for_scene(*(attrs[k] for k in ATTRIBUTE_KINDS))
+        self.classifier = KeywordClassifier.for_scene(*(attrs[k] for k in ATTRIBUTE_KINDS), vocabulary=vocabulary)
         self.current = dict(model.gmms_)
         self.current_q = dict(model.background_)
         self.adapters = None

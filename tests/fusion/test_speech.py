@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from fusion.filter.keywords import KeywordClassifier, UnigramModel, hypothesis_changes
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
 
 SCENE = KeywordClassifier.for_scene(["red", "blue", "red"], ["brick", "cylinder", "brick"], ["small", "large", "small"])
 
@@ -64,3 +65,117 @@ def test_unigram_without_smoothing_gives_zero_likelihoods():
 def test_negative_smoothing_refused():
     with pytest.raises(ValueError, match="smoothing"):
         UnigramModel(smoothing=-1).fit([])
+
+
+# ------------------------------------------------------------ words from the data
+
+
+def test_the_datasets_own_values_are_attribute_words_whatever_they_are():
+    """objects.csv's values are understood without any table, and a synonym group
+    names whichever of its words the data use."""
+    scene = KeywordClassifier.for_scene(["crimson", "teal"], ["sphere", "torus"], ["tiny", "huge"])
+    for word, kind in (("crimson", "colour"), ("teal", "colour"), ("torus", "shape"), ("huge", "size")):
+        k = scene.classify(word)
+        assert (k.cls, k.canonical, k.kind) == ("attribute", word, kind)
+    # the default groups map onto the data's words: "red" names this dataset's "crimson"
+    assert scene.classify("red").canonical == "crimson" and scene.classify("scarlet").canonical == "crimson"
+    assert scene.classify("ball").canonical == "sphere" and scene.classify("little").canonical == "tiny"
+    assert scene.classify("big").canonical == "huge"
+    assert scene.classify("blue").cls == "other"  # a colour this scene does not have
+
+
+def test_a_group_holding_two_of_the_scenes_values_is_ambiguous():
+    scene = KeywordClassifier.for_scene(["red"], ["cube"], ["small", "tiny"])
+    assert scene.classify("small").canonical == "small" and scene.classify("tiny").canonical == "tiny"
+    assert scene.classify("little").cls == "other"  # small or tiny? not guessed
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "words.txt"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_a_vocabulary_file_extends_the_default_table(tmp_path):
+    path = _write(tmp_path, "# my words\n\ncolour: red cherry   # joins red\nsize: teeny wee\ncolour: cherry rusty\n"
+                            "size: small teeny\ndeictic: yonder\n")
+    voc = Vocabulary.from_file(path)
+    scene = KeywordClassifier.for_scene(["red", "blue"], ["cube"], ["small", "large"], vocabulary=voc)
+    for word in ("cherry", "rusty", "crimson", "teeny", "wee"):  # merged groups, chained through shared words
+        assert scene.classify(word).cls == "attribute", word
+    assert scene.classify("rusty").canonical == "red" and scene.classify("wee").canonical == "small"
+    assert scene.classify("yonder").cls == "deictic" and scene.classify("this").cls == "deictic"
+    # the default table alone knows none of them
+    default = KeywordClassifier.for_scene(["red", "blue"], ["cube"], ["small", "large"])
+    assert all(default.classify(w).cls == "other" for w in ("cherry", "rusty", "teeny", "wee", "yonder"))
+    assert voc.fingerprint() != DEFAULT_VOCABULARY.fingerprint()
+
+
+@pytest.mark.parametrize("text, line, message", [
+    ("colour red cherry\n", 1, "expected 'KIND: WORD WORD ...'"),
+    ("\nflavour: sweet\n", 2, "unknown kind 'flavour'"),
+    ("size:\n", 1, "no words after 'size:'"),
+    ("colour: Cherry\n", 1, "'Cherry': a word is lowercase"),
+    ("shape: red\n", 1, "'red' is already a colour word (the default table)"),
+    ("size: wee\ncolour: wee\n", 2, "'wee' is already a size word"),
+    ("colour: this\n", 1, "'this' is already a deictic word (the default table)"),
+    ("deictic: round\n", 1, "'round' is already a shape word (the default table)"),
+])
+def test_vocabulary_file_errors_name_the_file_and_line(tmp_path, text, line, message):
+    path = _write(tmp_path, text)
+    with pytest.raises(VocabularyError) as exc:
+        Vocabulary.from_file(path)
+    assert str(exc.value).startswith(f"{path}:{line}: ") and message in str(exc.value)
+
+
+def test_an_unreadable_vocabulary_file_is_an_error(tmp_path):
+    with pytest.raises(VocabularyError, match="cannot read the vocabulary file"):
+        Vocabulary.from_file(tmp_path / "missing.txt")
+
+
+@pytest.mark.parametrize("command", ["evaluate", "demo", "render", "patterns"])
+def test_every_command_that_fits_a_model_takes_a_vocabulary(tmp_path, command, capsys):
+    import argparse
+    import importlib
+
+    from demo.cli.main import COMMANDS
+
+    parser = argparse.ArgumentParser(prog=f"mrfetch {command}")
+    importlib.import_module(COMMANDS[command][0]).add_arguments(parser)
+    base = {"evaluate": [], "demo": [], "render": ["d", "--participant", "p", "--request", "0"],
+            "patterns": ["d"]}[command]
+    good = _write(tmp_path, "colour: red cherry\n")
+    assert parser.parse_args(base + ["--vocabulary", str(good)]).vocabulary.lookup({"colour": ["red"]})["cherry"] \
+        == ("red", "colour")
+    assert parser.parse_args(base).vocabulary is DEFAULT_VOCABULARY
+    bad = tmp_path / "bad.txt"
+    bad.write_text("colour: red\nshape: Barrel\n", encoding="utf-8")
+    with pytest.raises(SystemExit) as exc:
+        parser.parse_args(base + ["--vocabulary", str(bad)])
+    assert exc.value.code == 2 and f"{bad}:2: 'Barrel'" in capsys.readouterr().err
+
+
+def test_simulated_out_of_table_synonyms_are_unknown_to_the_robot_until_a_file_adds_them(tmp_path):
+    from demo.participants.simulate import simulate
+    from demo.participants.simulation_config import UNKNOWN_SYNONYMS, SimulationConfig, SpeechConfig
+    from fusion.filter.prepare import prepare_participant
+    from robot_assets import catalog
+
+    table = {w for _, ws in DEFAULT_VOCABULARY.groups for w in ws} | set(DEFAULT_VOCABULARY.deictic)
+    unknown = {w for _, ws in UNKNOWN_SYNONYMS for w in ws}
+    assert not unknown & table, "an 'out-of-table' synonym is in the default table"
+    cfg = SimulationConfig(participants=1, requests=4, speech=SpeechConfig(p_unknown_synonym=1.0))
+    ds, truth = simulate(cfg, seed=0)
+    person = next(iter(truth["participants"].values()))
+    said = {w[0] for req in person["requests"] for w in req["words"] if w[3] == "attribute"}
+    # every attribute is said with an out-of-table word (a spatial phrase may still name a neighbour's colour)
+    assert said & unknown and said - unknown <= set(catalog.COLOURS)
+    pid = ds.participants[0]
+    heard = prepare_participant(ds, pid).final_tokens
+    assert all(kind == "colour" for tokens in heard for kind, _ in tokens)  # no shape or size is understood
+    lines = "\n".join(f"{kind}: {value} {' '.join(words)}" for value, words in UNKNOWN_SYNONYMS
+                       for kind in [next(k for k, ws in DEFAULT_VOCABULARY.groups if value in ws)])
+    voc = Vocabulary.from_file(_write(tmp_path, lines))
+    with_file = prepare_participant(ds, pid, vocabulary=voc).final_tokens
+    count = lambda toks: sum(sum(t.values()) for t in toks)  # noqa: E731
+    assert count(with_file) > count(heard) and any(kind != "colour" for t in with_file for kind, _ in t)
