@@ -11,6 +11,8 @@ MODELS = ("bf", "bf+tp", "bf+tp+oa", "bf+tp+oa*")
 PAPER_MODELS = MODELS[:3]
 # The voluntary decision threshold of the paper; every default threshold is this one.
 DEFAULT_THRESHOLD = 0.85
+# The parameters of a temporal-prior GMM that online adaptation may change.
+ADAPTED_GMM_PARAMETERS = ("means", "weights", "covariances")
 
 
 def check_models(models) -> tuple[str, ...]:
@@ -94,14 +96,12 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.stay_prob must be in (0, 1], got {self.stay_prob!r}")
         if not 0.0 < self.threshold <= 1.0:
             raise ValueError(f"FilterConfig.threshold must be in (0, 1], got {self.threshold!r}")
-        bad = set(self.adapt) - {"means", "weights", "covariances"}
+        bad = set(self.adapt) - set(ADAPTED_GMM_PARAMETERS)
         if bad or "means" not in self.adapt:
             raise ValueError(
                 f"FilterConfig.adapt must include 'means' and only 'means', 'weights', 'covariances'; got {self.adapt!r}"
             )
 
-
-ADAPTED_GMM_PARAMETERS = ("means", "weights", "covariances")
 
 
 @dataclass(frozen=True)

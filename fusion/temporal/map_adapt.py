@@ -52,9 +52,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.special import logsumexp
 
+from fusion.config import ADAPTED_GMM_PARAMETERS
 from fusion.temporal.gmm import TemporalGMM, check_format, check_samples, missingness_groups
 
-ADAPTABLE_PARAMETERS = ("means", "weights", "covariances")
+ADAPTABLE_PARAMETERS = ADAPTED_GMM_PARAMETERS
 
 FORMAT = "mrfetch.map_adapter"
 FORMAT_VERSION = 1

@@ -25,6 +25,7 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
+from scipy import stats
 
 from fusion.config import ADAPTATION_CANDIDATES, Adaptation, FilterConfig
 from fusion.filter.bf_model import BFModel, build_batch
@@ -340,19 +341,17 @@ class TPModel:
         return self
 
 
-def choose_adaptation(parts: list[ParticipantRequests], feats: list[TimingFeatures], config: FilterConfig,
-                      candidates=ADAPTATION_CANDIDATES, **tp_params) -> tuple[Adaptation, dict[str, float]]:
-    """The candidate adaptation with the highest mean first-attempt accuracy (at
-    ``config.threshold``) when each of ``parts`` is held out in turn: the models
-    (BF and the temporal priors) are fitted on the others (``tp_params`` go to
-    TPModel), the held-out participant is replayed once per candidate, adapted
-    online as it says.  Ties go to the earlier candidate.  Returns the choice and
-    {label: mean accuracy in %}.  Costs one TPModel fit per participant."""
+def inner_accuracies(parts: list[ParticipantRequests], feats: list[TimingFeatures], config: FilterConfig,
+                     candidates=ADAPTATION_CANDIDATES, **tp_params) -> np.ndarray:
+    """(participants, candidates): first-attempt accuracy (%, at ``config.threshold``)
+    of each of ``parts`` held out in turn, the models (BF and the temporal priors)
+    fitted on the others (``tp_params`` go to TPModel), replayed once per candidate
+    adapted online as it says.  One TPModel fit per participant."""
     candidates = tuple(candidates)
     if not candidates:
-        raise ValueError("choose_adaptation needs at least one candidate")
+        raise ValueError("choosing an adaptation needs at least one candidate")
     if len(parts) != len(feats) or len(parts) < 2:
-        raise ValueError("choose_adaptation: one TimingFeatures per participant, at least two participants")
+        raise ValueError("choosing an adaptation needs one TimingFeatures per participant and two participants")
     S = len(candidates)
     accuracy = np.empty((len(parts), S))
     for j, (part, feat) in enumerate(zip(parts, feats)):
@@ -364,9 +363,34 @@ def choose_adaptation(parts: list[ParticipantRequests], feats: list[TimingFeatur
         batch = build_batch([part] * S, [held] * S, [speech + ev for ev in evidence], config)
         correct = replay(batch, config.threshold).first_correct.reshape(S, -1)
         accuracy[j] = 100.0 * correct.mean(axis=1)
+    return accuracy
+
+
+def pick_adaptation(accuracy: np.ndarray) -> int:
+    """The candidate (column) to use given the inner accuracies (participants,
+    candidates): the best mean, ties to the earlier column -- but the first column
+    (no adaptation) unless the best beats it by more than one standard error of
+    their paired difference across the participants (scipy.stats.sem), so that
+    adaptation is switched on only where the training folds show more than noise."""
+    accuracy = np.asarray(accuracy, dtype=float)
+    mean = accuracy.mean(axis=0)
+    best = int(np.argmax(mean))  # the first of the best
+    if best == 0:
+        return 0
+    diff = accuracy[:, best] - accuracy[:, 0]
+    margin = float(stats.sem(diff)) if len(diff) > 1 else 0.0
+    return best if mean[best] - mean[0] > margin else 0
+
+
+def choose_adaptation(parts: list[ParticipantRequests], feats: list[TimingFeatures], config: FilterConfig,
+                      candidates=ADAPTATION_CANDIDATES, **tp_params) -> tuple[Adaptation, dict[str, float]]:
+    """BF+TP+OA*'s adaptation for a fold whose training participants are ``parts``:
+    :func:`pick_adaptation` of :func:`inner_accuracies`.  Returns the choice and
+    {label: mean inner first-attempt accuracy in %}."""
+    candidates = tuple(candidates)
+    accuracy = inner_accuracies(parts, feats, config, candidates, **tp_params)
     scores = accuracy.mean(axis=0)
-    best = int(np.argmax(scores))  # the first of the best
-    return candidates[best], {c.label: float(v) for c, v in zip(candidates, scores)}
+    return candidates[pick_adaptation(accuracy)], {c.label: float(v) for c, v in zip(candidates, scores)}
 
 
 def _lag_rows(X: np.ndarray, target, dims: np.ndarray, intentional: bool) -> tuple[np.ndarray, np.ndarray]:

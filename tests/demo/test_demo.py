@@ -366,3 +366,25 @@ def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path, model)
                   zip(*(out.attempts[k] for k in ("request", "t", "slot", "voluntary", "belief"))))
     assert [g[:4] for g in got] == [w[:4] for w in want]
     np.testing.assert_allclose([g[4] for g in got], [w[4] for w in want], atol=1e-9)
+
+
+def test_a_cached_model_is_reused_only_with_the_same_vocabulary(tmp_path, monkeypatch):
+    from demo.participants.simulate import simulate_to
+    from fusion.data.reader import read_dataset
+    from fusion.filter.vocabulary import Vocabulary
+
+    monkeypatch.setenv("MRFETCH_CACHE", str(tmp_path / "cache"))
+    ds = read_dataset(simulate_to(tmp_path / "ds", SimulationConfig(participants=2, requests=2), seed=1))
+    voc_file = tmp_path / "words.txt"
+    voc_file.write_text("colour: red cherry\n", encoding="utf-8")
+    other = Vocabulary.from_file(voc_file)
+
+    def fit(**kw):
+        said = []
+        filt = fit_filter(ds, ds.participants[0], "bf", cache=True, progress=said.append, **kw)
+        return filt, any("loaded from the cache" in s for s in said)
+
+    assert not fit()[1] and fit()[1]  # fitted, then reused
+    filt, loaded = fit(vocabulary=other)
+    assert not loaded and filt.vocabulary is other  # another vocabulary: fitted anew, used live
+    assert fit(vocabulary=other)[1]

@@ -16,7 +16,8 @@ from fusion.evaluation.folds import fold_batches, prepare
 from fusion.filter.replay import replay
 from fusion.temporal import tp_model
 from fusion.temporal.gmm import TemporalGMM
-from fusion.temporal.tp_model import TemporalPriorWarning, TPModel, choose_adaptation
+from fusion.temporal.tp_model import (TemporalPriorWarning, TPModel, choose_adaptation, inner_accuracies,
+                                     pick_adaptation)
 from fusion.temporal.map_adapt import (ADAPTABLE_PARAMETERS, MapAdapter, SufficientStatistics, adapted_parameters,
                                        stacked_log_density)
 
@@ -329,22 +330,35 @@ def test_background_adapters_learn_from_every_other_object():
                                   np.stack([X[0, 0], X[0, 2], X[1, 1]])[:, [0, 2]])
 
 
-def test_the_choice_is_the_best_mean_accuracy_over_the_inner_folds(small_prepared):
+def test_the_inner_folds_refit_without_the_inner_participant(small_prepared):
     prep = small_prepared
     candidates = (NO_ADAPTATION, Adaptation(), Adaptation(1.0, ("means", "covariances"), True))
     parts, feats = prep.parts[:3], prep.feats[:3]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TemporalPriorWarning)
         warnings.simplefilter("ignore", ConvergenceWarning)
+        got = inner_accuracies(parts, feats, FilterConfig(), candidates)
         chosen, scores = choose_adaptation(parts, feats, FilterConfig(), candidates)
-    want = np.zeros(len(candidates))
+    want = np.zeros((3, len(candidates)))
     for j in range(3):  # by hand: refit without j, replay j once per candidate
         tp = _fit([p for i, p in enumerate(parts) if i != j], [f for i, f in enumerate(feats) if i != j])
         for s, c in enumerate(candidates):
             ev = tp.tp_evidence(parts[j], feats[j], adapt=c.adapts, adaptation=c if c.adapts else None)
-            want[s] += 100 * replay(tp.bf_.batch([parts[j]]).with_disc(ev), 0.85).first_correct.mean() / 3
-    np.testing.assert_allclose([scores[c.label] for c in candidates], want, rtol=1e-12)
-    assert chosen == candidates[int(np.argmax(want))]
+            want[j, s] = 100 * replay(tp.bf_.batch([parts[j]]).with_disc(ev), 0.85).first_correct.mean()
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    np.testing.assert_allclose([scores[c.label] for c in candidates], want.mean(axis=0), rtol=1e-12)
+    assert chosen == candidates[pick_adaptation(want)]
+
+
+def test_adaptation_is_chosen_only_beyond_one_standard_error_over_none():
+    # columns: none, A, B; A is best by 2 points with paired differences (2, 2, 2, 2) +- noise
+    clear = np.array([[50, 52.5, 51], [60, 61.5, 60], [55, 57.5, 55], [40, 41.5, 41]])
+    assert pick_adaptation(clear) == 1
+    # the best beats none by 0.5 on average, the differences (+3, -2, +3, -2) have SE 1.44: noise
+    noisy = np.array([[50, 53, 50], [60, 58, 60], [55, 58, 55], [40, 38, 40]], dtype=float)
+    assert noisy.mean(axis=0)[1] > noisy.mean(axis=0)[0] and pick_adaptation(noisy) == 0
+    assert pick_adaptation(np.array([[50, 60, 60], [50, 60, 60]])) == 1  # zero spread: the first of the best
+    assert pick_adaptation(np.array([[50, 40], [50, 41]])) == 0  # nothing beats none
 
 
 def test_ties_go_to_the_earlier_candidate(small_prepared):

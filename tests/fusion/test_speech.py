@@ -179,3 +179,16 @@ def test_simulated_out_of_table_synonyms_are_unknown_to_the_robot_until_a_file_a
     with_file = prepare_participant(ds, pid, vocabulary=voc).final_tokens
     count = lambda toks: sum(sum(t.values()) for t in toks)  # noqa: E731
     assert count(with_file) > count(heard) and any(kind != "colour" for t in with_file for kind, _ in t)
+
+
+def test_without_unknown_synonyms_the_simulator_draws_what_it_drew_before():
+    """p_unknown_synonym = 0 draws no random number for it: the data equal those of a
+    simulator that has no out-of-table synonyms at all."""
+    from demo.participants.simulate import simulate
+    from demo.participants.simulation_config import SimulationConfig, SpeechConfig
+
+    base = SimulationConfig(participants=2, requests=3)
+    a, _ = simulate(base, seed=4)
+    b, _ = simulate(base.with_(speech=SpeechConfig(unknown_synonyms=())), seed=4)
+    assert list(a.datapoints["speech_text"]) == list(b.datapoints["speech_text"])
+    np.testing.assert_array_equal(a.datapoints["t"], b.datapoints["t"])
