@@ -14,21 +14,26 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from demo.loop import robot_cost
+from demo.loop import session as loop_session
 from demo.loop.session import SessionConfig, fit_filter, run_session
 from demo.loop.session_report import SUMMARY_JSON, write_summary
-from fusion.data.head_pose import head_pose_from_row
+from demo.participants.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
 from fusion.config import FilterConfig
+from fusion.data.head_pose import head_pose_from_row
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import ReplayBatch, replay
-from demo.participants.simulation_config import SimulationConfig
-from demo.participants.simulate import simulate
+from planner import PlanningError, panda
 from planner import preview as pv
+from tests.demo.scene_edits import moved_out_of_reach
 from tests.planner.preview.pixels import threshold_marks
+from tests.planner.preview.saved_marks import assert_marks_guess_and_target
 
 NUDGE = 40.0  # log-likelihood added for the twin: belief ~1 after one row
 ATTEMPT_KEYS = {"object_id", "t", "belief", "voluntary", "correct", "planning_time_s", "duration_s",
@@ -38,10 +43,11 @@ SMALL = dict(size=(240, 180), clip_frames=3, planning_time_s=0.05)  # fast, and 
 
 class Nudge:
     """A stand-in temporal scorer: adds NUDGE for object slots at given rows of the
-    ``which``-th request it sees ({row index: slot}); records resolve() calls."""
+    requests it sees ({request index in order seen: {row index: [slots]}}); records
+    resolve() calls."""
 
-    def __init__(self, n: int, at: dict[int, int], which: int = 0):
-        self.n, self.at, self.which = n, dict(at), which
+    def __init__(self, n: int, at: dict[int, dict[int, int]]):
+        self.n, self.at = n, {k: dict(v) for k, v in at.items()}
         self.seen = -1
         self.resolved: list[str] = []
 
@@ -51,8 +57,7 @@ class Nudge:
 
     def observe(self, t, row, points):
         ll = np.zeros(self.n)
-        if self.seen == self.which and self._row in self.at:
-            ll[self.at[self._row]] = NUDGE
+        ll[self.at.get(self.seen, {}).get(self._row, [])] = NUDGE
         self._row += 1
         return ll
 
@@ -74,11 +79,17 @@ def small():
     return ds
 
 
+def _session_nudges(twin: str, target: str) -> dict[int, list[str]]:
+    """Rows of the first request nudged, and for which objects: the twin at row 0 (the
+    first guess, wrong) and again at row 1, with the target, while the robot is still
+    busy with the first preview.  Only the twin's exclusion lets the target win then."""
+    return {0: [twin], 1: [twin, target]}
+
+
 @pytest.fixture(scope="module")
 def session(small, tmp_path_factory):
-    """The participant's two requests.  In the first, the twin is nudged at row 0
-    (first guess wrong) and the target at row 1, while the robot is still busy
-    with the first preview: the second, right guess must wait for the answer."""
+    """The participant's two requests, the first nudged as :func:`_session_nudges`
+    says: the second, right guess must wait for the answer to the first."""
     ds = small
     pid = ds.participants[0]
     filt = fit_filter(ds, pid, "bf")
@@ -87,7 +98,8 @@ def session(small, tmp_path_factory):
     target = str(ds.request_rows(k0)["target_id"][0])
     twin = _twin(objs, target)
     ids = [o["object_id"] for o in objs]
-    filt.temporal = Nudge(len(objs), {0: ids.index(twin), 1: ids.index(target)})
+    nudges = {row: [ids.index(o) for o in oids] for row, oids in _session_nudges(twin, target).items()}
+    filt.temporal = Nudge(len(objs), {0: nudges})
     out = tmp_path_factory.mktemp("demo")
     res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
     return ds, pid, filt, res, target, twin
@@ -159,30 +171,30 @@ def test_summary_counts_and_shape_match_the_attempts(session, tmp_path):
     assert text.count("_first_person.png)") == n_att
 
 
-def test_preview_marks_the_guess_not_the_target(session):
-    """The white guess marker of the first (wrong) preview sits at the twin: the
-    image differs from one rendered without a guess near the twin, not near the target."""
+def test_saved_previews_mark_the_guess_white_and_the_target_orange(session):
+    """The files the session wrote for its first (wrong) attempt: the white cylinder over
+    the guessed twin, the orange ring around the target, in both views."""
     from planner import World
 
     ds, pid, filt, res, target, twin = session
     a = res.requests[0].attempts[0]
+    assert a.object_id == twin != target
     row = ds.request_rows(int(ds.requests.of_participant(pid)[0])).row(a.row)
     head = head_pose_from_row(row)
-    saved = pv.load_png(a.preview_png)
+    saved = np.load(a.plan_npz)
+    plan = SimpleNamespace(waypoints=saved["waypoints"], times=saved["times"], ee_path=saved["ee_path"])
+    checked = []
     with World(filt.objects) as world, pv.PreviewStage(world) as stage:
-        kw = dict(target_id=target, plan=None, head_pose=head, size=SMALL["size"], show_overlays=False)
-        with_guess = pv.render_preview(stage, guess_id=twin, **kw).astype(int)
-        without = pv.render_preview(stage, guess_id=None, **kw).astype(int)
-        cam = pv.make_camera("first_person", head_pose=head, size=SMALL["size"])
-        uv = pv.project(cam, np.array([world.object_pose(o)[0] for o in (twin, target)]))
-    assert saved.shape == (SMALL["size"][1], SMALL["size"][0], 3) and saved.std() > 5
-    diff = np.abs(with_guess - without).sum(axis=2)
-
-    def near(u, v, r=8):
-        h, w = diff.shape
-        return diff[max(0, int(v) - r):min(h, int(v) + r), max(0, int(u) - r):min(w, int(u) + r)].mean()
-
-    assert near(*uv[0]) > 10 * max(near(*uv[1]), 1.0)
+        for camera, png in (("first_person", a.preview_png), ("overview", a.overview_png)):
+            img = pv.load_png(png)
+            assert img.shape == (SMALL["size"][1], SMALL["size"][0], 3)
+            # The same preview without the guess: what the white cylinder whitened.
+            without = pv.render_preview(stage, guess_id=None, target_id=target, plan=plan, beliefs=a.beliefs,
+                                        speech_text=str(row.get("speech_text") or ""), head_pose=head,
+                                        camera=camera, size=SMALL["size"], threshold=filt.config.threshold)
+            cam = pv.make_camera(camera, head_pose=head, size=SMALL["size"])
+            checked.append(assert_marks_guess_and_target(img, without, cam, world, twin, target))
+    assert len(checked) == 2
 
 
 def test_session_decisions_equal_the_evaluation_replay_with_the_same_busy_times(session):
@@ -192,8 +204,8 @@ def test_session_decisions_equal_the_evaluation_replay_with_the_same_busy_times(
     part = prepare_participant(ds, pid)
     batch = filt.model.batch([part])
     extra = np.zeros_like(batch.disc)
-    extra[part.offsets[0], list(part.object_ids).index(twin)] = NUDGE
-    extra[part.offsets[0] + 1, list(part.object_ids).index(target)] = NUDGE
+    for row, oids in _session_nudges(twin, target).items():
+        extra[part.offsets[0] + row, [list(part.object_ids).index(o) for o in oids]] = NUDGE
     batch = batch.with_disc(extra)
     busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
     out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, part.object_ids[s])])
@@ -218,6 +230,97 @@ def test_demo_plans_cost_what_the_evaluation_cost_model_says(session):
     req = res.requests[0]
     assert req.execution["success"]  # physics' simulated time equals the estimate without physics
     assert costs[target].execution_s == pytest.approx(req.execution["sim_time_s"], abs=1e-6)
+
+
+# -- the fault paths: a guess the robot cannot plan, a right guess it cannot pick, a failed way home
+@pytest.fixture(scope="module")
+def faults(small, tmp_path_factory):
+    """The participant's two requests with the scene edited.  Request 1: its twin (the
+    first, wrong guess, nudged at row 0) is out of reach, the target (nudged at row 1)
+    is not; the way home after the handover fails (plan_home forced to).  Request 2:
+    its target, nudged at row 0 (a right first guess), is out of reach."""
+    pid = small.participants[0]
+    k0, k1 = (int(k) for k in small.requests.of_participant(pid))
+    target = str(small.request_rows(k0)["target_id"][0])
+    objects = small.objects_of(pid)
+    twin = _twin([objects.row(i) for i in range(len(objects))], target)
+    target2 = str(small.request_rows(k1)["target_id"][0])
+    assert target2 not in (target, twin), "the second request needs a target of its own"
+    ds = moved_out_of_reach(small, pid, (twin, target2))
+    filt = fit_filter(ds, pid, "bf")
+    ids = [o["object_id"] for o in filt.objects]
+    filt.temporal = Nudge(len(ids), {0: {0: [ids.index(twin)], 1: [ids.index(target)]}, 1: {0: [ids.index(target2)]}})
+    home_calls = []
+
+    def failing_home(world, start, seed=0, **kw):
+        home_calls.append(np.array(start, float))
+        raise PlanningError("timeout", "forced by the test")
+
+    out = tmp_path_factory.mktemp("faults")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(loop_session, "plan_home", failing_home)  # the name the session calls
+        res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
+    js, md = write_summary(res, {o["object_id"]: o for o in filt.objects})
+    return dict(res=res, target=target, twin=twin, target2=target2, home_calls=home_calls,
+                doc=json.loads(js.read_text()), md=md.read_text())
+
+
+def test_a_guess_that_cannot_be_planned_is_recorded_counted_and_disambiguation_goes_on(faults):
+    req = faults["res"].requests[0]
+    twin, target = faults["twin"], faults["target"]
+    first = req.attempts[0]
+    assert first.object_id == twin and not first.correct and first.row == 0
+    assert first.plan_error.startswith("unreachable: ") and twin in first.plan_error
+    assert first.planner == "" and first.plan_npz == ""
+    assert (first.duration_s, first.ee_path_length_m, first.joint_path_length_rad) == (0.0, 0.0, 0.0)
+    # The attempt costs its planning time, and the participant answers after it.
+    assert first.planning_time_s == SMALL["planning_time_s"]
+    assert first.answer_t == pytest.approx(first.t + SMALL["planning_time_s"])
+    assert Path(first.preview_png).is_file() and Path(first.overview_png).is_file()
+    # Counted, excluded, and the filter goes on to the target.
+    assert req.n_wrong == 1 and len(req.attempts) == 2
+    second = req.attempts[1]
+    assert second.object_id == target and second.correct and not second.plan_error
+    assert second.t >= first.answer_t and Path(second.plan_npz).is_file()
+    assert req.outcome == "handed_over" and req.execution["success"]
+
+
+def test_a_failed_way_home_is_reported_and_the_session_goes_on(faults):
+    req, req2 = faults["res"].requests
+    assert req.return_home == {"error": "timeout: forced by the test"}
+    # plan_home was asked once, from where the handover left the arm (not from home).
+    (start,) = faults["home_calls"]
+    assert np.abs(start - panda.HOME).max() > 0.1
+    assert req2.attempts, "the next request still runs"
+
+
+def test_a_right_guess_that_cannot_be_planned_is_pick_failed(faults):
+    req2 = faults["res"].requests[1]
+    (a,) = req2.attempts
+    assert a.object_id == faults["target2"] and a.correct and a.plan_error.startswith("unreachable: ")
+    assert req2.outcome == "pick_failed"
+    assert req2.execution is None and req2.return_home is None and req2.clip == ""
+    assert req2.robot_time_s == pytest.approx(SMALL["planning_time_s"])
+
+
+def test_the_summary_says_what_went_wrong(faults):
+    doc, md = faults["doc"], faults["md"]
+    r1, r2 = doc["requests"]
+    assert r1["outcome"] == "handed_over" and r2["outcome"] == "pick_failed"
+    assert r1["attempts"][0]["plan_error"].startswith("unreachable: ") and r1["attempts"][0]["plan_npz"] == ""
+    assert r1["n_attempts"] == 2 and r1["n_wrong"] == 1
+    assert r1["return_home"] == {"error": "timeout: forced by the test"}
+    assert r2["attempts"][0]["plan_error"].startswith("unreachable: ") and r2["execution"] is None
+    assert doc["totals"]["outcomes"] == {"handed_over": 1, "pick_failed": 1}
+    assert doc["totals"]["n_attempts"] == 3 and doc["totals"]["n_wrong"] == 1
+    # The Markdown says it in words: the failed plans, why the pick failed, the way home.
+    lines = md.splitlines()
+    rows = [ln for ln in lines if ln.startswith("| 1 |")]
+    assert len(rows) == 2 and all("[unreachable: " in ln for ln in rows)
+    outcome = [ln for ln in lines if ln.startswith("outcome: ")]
+    assert len(outcome) == 2
+    assert "return home failed (timeout: forced by the test)" in outcome[0]
+    assert "outcome: pick_failed" in outcome[1] and "no plan for the right guess (unreachable: " in outcome[1]
 
 
 def _batch(t, disc, target=0) -> ReplayBatch:
