@@ -47,7 +47,6 @@ class PlanConfig:
     """Settings of :func:`plan_pick`.
 
     time_limit : seconds RRTConnect may search before the plan fails with "timeout".
-    simplify_time : seconds of shortcutting after a solution is found.
     check_resolution : largest joint-space step (rad, Euclidean, hence also per
         joint) between collision checks along every motion.
     approach_distance : length (m) of the vertical straight-line approach.
@@ -60,7 +59,6 @@ class PlanConfig:
     """
 
     time_limit: float = 1.0
-    simplify_time: float = 0.02
     check_resolution: float = 0.01
     approach_distance: float = APPROACH_DISTANCE
     approach_step: float = 0.01
@@ -184,8 +182,11 @@ def _rrt_connect(world: World, q_start: np.ndarray, q_goal: np.ndarray, seed: in
         raise errors[0]
     if not setup.haveExactSolutionPath():
         raise PlanningError("timeout", f"RRTConnect found no path in {cfg.time_limit} s")
-    setup.simplifySolution(cfg.simplify_time)
+    # Shortcut until nothing improves (no time bound): with OMPL's generator
+    # reseeded above, the same inputs give the same path on every run and machine;
+    # a time-bounded simplification does not.
     path = setup.getSolutionPath()
+    og.PathSimplifier(si).simplifyMax(path)
     out = np.array([[path.getState(k)[i] for i in range(7)] for k in range(path.getStateCount())])
     if errors:
         raise errors[0]
