@@ -53,7 +53,8 @@ def evaluate(folder: str, jobs: int, backend: str = "loky", scheduler: str | Non
     results = run_folds(prepared, PAPER_MODELS, FilterConfig(), jobs=jobs, backend=backend, scheduler=scheduler,
                         progress=False)
     t3 = time.perf_counter()
-    ev = evaluate_results(by_threshold(results, FilterConfig().threshold), folder, FilterConfig().threshold, PAPER_MODELS)
+    threshold = FilterConfig().threshold
+    ev = evaluate_results(by_threshold(results, threshold), folder, threshold, PAPER_MODELS)
     accuracy = {m: round(ev.summaries[m]["first"].accuracy_mean, 2) for m in PAPER_MODELS}
     return {"participants": len(prepared.parts), "read": t1 - t0, "prepare": t2 - t1, "folds": t3 - t2,
             "accuracy": accuracy}

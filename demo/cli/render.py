@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from demo.cli.args import add_vocabulary_argument, positive_float_arg, read_dataset_arg, seed_arg, size_arg, threshold_arg
+from demo.cli.args import (add_vocabulary_argument, positive_float_arg, read_dataset_arg, seed_arg, size_arg,
+                           threshold_arg)
 from fusion.config import DEFAULT_THRESHOLD
 from fusion.data.head_pose import head_pose_from_row
 from fusion.evaluation.first_decision import filter_first_decision, wizard_first_decision

@@ -170,4 +170,5 @@ class Vocabulary:
         return hashlib.sha256(repr((self.groups, self.deictic)).encode()).hexdigest()[:16]
 
 
-DEFAULT_VOCABULARY = Vocabulary(tuple((k, tuple(sorted(ws))) for k, ws in DEFAULT_GROUPS), tuple(sorted(DEFAULT_DEICTIC)))
+DEFAULT_VOCABULARY = Vocabulary(tuple((k, tuple(sorted(ws))) for k, ws in DEFAULT_GROUPS),
+                                tuple(sorted(DEFAULT_DEICTIC)))

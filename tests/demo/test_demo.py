@@ -438,15 +438,23 @@ def test_session_config_validation():
 
 
 @pytest.mark.parametrize("model", ["bf+tp+oa", "bf+tp+oa*"])
-def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path, model):
+def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path, model, monkeypatch):
     """BF+TP+OA and BF+TP+OA*: the session's live scorer adapts after each request
     exactly as the evaluation's batched model does (BF+TP+OA*: with the same
     adaptation chosen over the other participants), so the guesses and beliefs agree."""
     import warnings
 
+    from fusion.config import Adaptation
     from fusion.evaluation.folds import fold_batches, prepare
+    from fusion.temporal import tp_model
     from fusion.temporal.tp_model import TemporalPriorWarning
 
+    if model == "bf+tp+oa*":
+        # Four small participants choose no adaptation (every candidate ties), which
+        # would not tell the chosen adaptation from any other: both paths are made to
+        # choose a strong one (the choice itself is tested in tests/fusion/test_map_adapt.py).
+        strong = Adaptation(1.0, ("means", "covariances"), True)
+        monkeypatch.setattr(tp_model, "choose_adaptation", lambda *a, **k: (strong, {}))
     ds, _ = simulate(SimulationConfig(participants=4, requests=6), seed=2)
     pid = ds.participants[0]
     with warnings.catch_warnings():
@@ -454,8 +462,10 @@ def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path, model)
         warnings.simplefilter("ignore", TemporalPriorWarning)
         filt = fit_filter(ds, pid, model)
         prepared = prepare(ds, FilterConfig())
-        batch = fold_batches(prepared, 0, (model,), FilterConfig())[model]
+        batches = fold_batches(prepared, 0, (model, "bf+tp"), FilterConfig())
+    batch = batches[model]
     assert filt.temporal.model.gmms_, "some event type must be scored for this test to mean anything"
+    assert not np.array_equal(batch.disc, batches["bf+tp"].disc), "the adaptation must change the evidence"
     cfg = SessionConfig(size=(160, 120), planning_time_s=0.05, overview=False, clip="none", execute=False)
     res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, model=model)
     adapted = [n for n, g in filt.temporal.current.items() if g is not filt.temporal.model.gmms_[n]]

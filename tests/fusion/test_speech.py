@@ -181,6 +181,29 @@ def test_simulated_out_of_table_synonyms_are_unknown_to_the_robot_until_a_file_a
     assert count(with_file) > count(heard) and any(kind != "colour" for t in with_file for kind, _ in t)
 
 
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_the_evaluation_prepares_with_the_vocabulary_it_is_given(tmp_path, jobs):
+    """fusion.evaluation.folds.prepare (serially and in joblib workers, as
+    ``mrfetch evaluate --jobs N --vocabulary FILE``) classifies with the vocabulary
+    passed, not the default table."""
+    from demo.participants.simulate import simulate
+    from demo.participants.simulation_config import UNKNOWN_SYNONYMS, SimulationConfig, SpeechConfig
+    from fusion.evaluation.folds import prepare
+    from fusion.filter.prepare import prepare_participant
+
+    cfg = SimulationConfig(participants=2, requests=3, speech=SpeechConfig(p_unknown_synonym=1.0))
+    ds, _ = simulate(cfg, seed=0)
+    lines = "\n".join(f"{kind}: {value} {' '.join(words)}" for value, words in UNKNOWN_SYNONYMS
+                       for kind in [next(k for k, ws in DEFAULT_VOCABULARY.groups if value in ws)])
+    voc = Vocabulary.from_file(_write(tmp_path, lines))
+    got = prepare(ds, jobs=jobs, vocabulary=voc)
+    for part in got.parts:
+        want = prepare_participant(ds, part.participant_id, vocabulary=voc).final_tokens
+        default = prepare_participant(ds, part.participant_id).final_tokens
+        assert want != default, "the file must change what is understood for this test to mean anything"
+        assert part.final_tokens == want
+
+
 def test_without_unknown_synonyms_the_simulator_draws_what_it_drew_before():
     """p_unknown_synonym = 0 draws no random number for it: the data equal those of a
     simulator that has no out-of-table synonyms at all."""
