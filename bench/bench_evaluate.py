@@ -27,7 +27,7 @@ import warnings
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from fusion.config import MODELS, FilterConfig
+from fusion.config import PAPER_MODELS, FilterConfig
 from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import fold_batches, prepare
 from fusion.evaluation.metrics import evaluate_results
@@ -87,7 +87,7 @@ def main() -> None:
     # Where one fold's time goes (fold 0, this process, single-threaded BLAS as in the runner).
     with threadpool_limits(1, "blas"):
         t = time.perf_counter()
-        batches = fold_batches(prepared, 0, MODELS, FilterConfig())
+        batches = fold_batches(prepared, 0, PAPER_MODELS, FilterConfig())
         t_fit = time.perf_counter() - t
         t = time.perf_counter()
         for b in batches.values():
@@ -97,9 +97,9 @@ def main() -> None:
           f"({100 * t_fit / (t_fit + t_replay):.0f}% fitting)")
 
     t, c = time.perf_counter(), _cpu()
-    full = run_folds(prepared, MODELS, jobs=args.jobs, progress=None)
+    full = run_folds(prepared, PAPER_MODELS, jobs=args.jobs, progress=None)
     t_folds, c_folds = time.perf_counter() - t, _cpu() - c
-    ev = evaluate_results(by_threshold(full, 0.85), str(folder), 0.85, MODELS)
+    ev = evaluate_results(by_threshold(full, 0.85), str(folder), 0.85, PAPER_MODELS)
     print(f"  folds (jobs={args.jobs})     {t_folds:7.2f} s  ({t_folds / n:.2f} s per fold; cpu here {c_folds:.2f} s)")
     print(f"  total read+prepare+folds {t_read + t_prep + t_folds:7.2f} s")
     if args.serial_baseline and args.jobs != 1:
@@ -107,7 +107,7 @@ def main() -> None:
         prepare(dataset, FilterConfig(), jobs=1)
         t_sprep = time.perf_counter() - t
         t = time.perf_counter()
-        serial = run_folds(prepared, MODELS, jobs=1, progress=None)
+        serial = run_folds(prepared, PAPER_MODELS, jobs=1, progress=None)
         t_sfolds = time.perf_counter() - t
         print(f"  baseline jobs=1: prepare {t_sprep:.2f} s, folds {t_sfolds:.2f} s; jobs={args.jobs} speed-up "
               f"x{(t_sprep + t_sfolds) / (t_prep + t_folds):.2f} (prepare x{t_sprep / t_prep:.2f}, folds "
@@ -116,7 +116,7 @@ def main() -> None:
     if args.baseline_folds > 0:
         k = min(args.baseline_folds, n)
         t = time.perf_counter()
-        base = run_folds(prepared, MODELS, jobs=1, folds=range(k), progress=None)
+        base = run_folds(prepared, PAPER_MODELS, jobs=1, folds=range(k), progress=None)
         t_base = time.perf_counter() - t
         sub = {p: full[p] for p in base}
         print(f"  baseline: {k} folds serially {t_base:.2f} s ({t_base / k:.2f} s per fold); "

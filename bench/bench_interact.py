@@ -23,7 +23,7 @@ from demo.default_data import default_dataset
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive_report import model_summary, per_model
 from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_interactive, run_people
-from fusion.config import MODELS, FilterConfig
+from fusion.config import PAPER_MODELS, FilterConfig
 from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import prepare
 from fusion.evaluation.runner import run_folds
@@ -43,22 +43,22 @@ def main() -> None:
     t0 = time.perf_counter()
     dataset = read_dataset(default_dataset("event"))
     t1 = time.perf_counter()
-    fitted = fit_interactive(dataset, MODELS, FilterConfig(), cache=cache)
+    fitted = fit_interactive(dataset, PAPER_MODELS, FilterConfig(), cache=cache)
     t2 = time.perf_counter()
-    policies = {m: ThresholdPolicy() for m in MODELS}
+    policies = {m: ThresholdPolicy() for m in PAPER_MODELS}
     runs = run_people(DEFAULT_PERSON_MODEL, args.participants, 0, fitted, args.requests, policies, jobs=args.jobs,
                       progress=False, cache=cache)
     t3 = time.perf_counter()
-    n = args.participants * args.requests * len(MODELS)
+    n = args.participants * args.requests * len(PAPER_MODELS)
     rows = sum(sum(r.rows.values()) for r in runs)
     cpu = sum(r.cpu_s for r in runs)
-    print(f"interact: {args.participants} people x {args.requests} requests x {len(MODELS)} models = {n} live "
+    print(f"interact: {args.participants} people x {args.requests} requests x {len(PAPER_MODELS)} models = {n} live "
           f"requests, {rows} rows, jobs={args.jobs}, {'cold' if args.cold else 'warm'} caches "
           f"({sum(r.planned for r in runs)} picks planned)")
     print(f"  read {t1 - t0:.1f} s, fit {t2 - t1:.1f} s, live requests {t3 - t2:.1f} s wall "
           f"({cpu:.1f} s CPU over people, {1e3 * cpu / rows:.2f} ms per row); total {t3 - t0:.1f} s (goal 60 s)")
-    people = per_model(runs, MODELS)
-    for m in MODELS:
+    people = per_model(runs, PAPER_MODELS)
+    for m in PAPER_MODELS:
         s = model_summary(people[m])
         print(f"  {m:9s} success {100 * s['success_rate']:.1f}%, time to handover {s['time_to_handover_mean']:.2f} s")
 
@@ -66,10 +66,10 @@ def main() -> None:
         sub = dataset.subset(dataset.participants[: args.participants])
         t4 = time.perf_counter()
         prepared = prepare(sub, FilterConfig())
-        run_folds(prepared, MODELS, FilterConfig(), jobs=args.jobs, progress=False)
+        run_folds(prepared, PAPER_MODELS, FilterConfig(), jobs=args.jobs, progress=False)
         t5 = time.perf_counter()
         print(f"baseline: evaluate (prepare + {len(prepared.parts)} folds) replaying "
-              f"{sum(len(p.onset) for p in prepared.parts) * len(MODELS)} recorded requests: {t5 - t4:.1f} s")
+              f"{sum(len(p.onset) for p in prepared.parts) * len(PAPER_MODELS)} recorded requests: {t5 - t4:.1f} s")
         print(f"ratio interact / evaluate: live requests {(t3 - t2) / (t5 - t4):.2f}, "
               f"read + fit + live {(t3 - t0) / (t5 - t4):.2f}")
     print(f"load average before {load0[0]:.2f}, after {os.getloadavg()[0]:.2f}")

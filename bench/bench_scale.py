@@ -21,7 +21,7 @@ from bench.measure import in_child, load
 from demo.default_data import cache_dir, default_dataset, fingerprint
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SimulationConfig
-from fusion.config import MODELS, FilterConfig
+from fusion.config import PAPER_MODELS, FilterConfig
 from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import prepare
 from fusion.evaluation.metrics import evaluate_results
@@ -50,11 +50,12 @@ def evaluate(folder: str, jobs: int, backend: str = "loky", scheduler: str | Non
     t1 = time.perf_counter()
     prepared = prepare(dataset, FilterConfig(), jobs=jobs)
     t2 = time.perf_counter()
-    results = run_folds(prepared, MODELS, FilterConfig(), jobs=jobs, backend=backend, scheduler=scheduler,
+    results = run_folds(prepared, PAPER_MODELS, FilterConfig(), jobs=jobs, backend=backend, scheduler=scheduler,
                         progress=False)
     t3 = time.perf_counter()
-    ev = evaluate_results(by_threshold(results, FilterConfig().threshold), folder, FilterConfig().threshold, MODELS)
-    accuracy = {m: round(ev.summaries[m]["first"].accuracy_mean, 2) for m in MODELS}
+    threshold = FilterConfig().threshold
+    ev = evaluate_results(by_threshold(results, threshold), folder, threshold, PAPER_MODELS)
+    accuracy = {m: round(ev.summaries[m]["first"].accuracy_mean, 2) for m in PAPER_MODELS}
     return {"participants": len(prepared.parts), "read": t1 - t0, "prepare": t2 - t1, "folds": t3 - t2,
             "accuracy": accuracy}
 

@@ -10,6 +10,10 @@ from demo.participants.protocol import load_factory
 from fusion.config import check_models
 from fusion.data import Dataset
 from fusion.data.reader import inspect_dataset
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
+
+VOCABULARY_HELP = ("a vocabulary file extending the default synonym table: one 'KIND: WORD WORD ...' group a "
+                   "line, KIND colour, shape, size or deictic (docs/model.md, 'Words')")
 
 
 def threshold_arg(text: str) -> float:
@@ -81,6 +85,21 @@ def person_model_arg(text: str) -> str:
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
+
+
+def vocabulary_arg(text: str) -> Vocabulary:
+    """A vocabulary file (fusion.filter.vocabulary's format), read into the default
+    table; a problem is reported as FILE:LINE: message."""
+    try:
+        return Vocabulary.from_file(text)
+    except VocabularyError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_vocabulary_argument(parser: argparse.ArgumentParser) -> None:
+    """``--vocabulary FILE``, the same on every command that fits a model."""
+    parser.add_argument("--vocabulary", type=vocabulary_arg, default=DEFAULT_VOCABULARY, metavar="FILE",
+                        help=VOCABULARY_HELP)
 
 
 def size_arg(text: str) -> tuple[int, int]:

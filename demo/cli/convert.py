@@ -15,10 +15,10 @@ import tempfile
 from pathlib import Path
 
 from fusion.data import schema
+from fusion.data.columnar import available as pyarrow_available
 from fusion.data.dataset import Dataset
 from fusion.data.parquet import INSTALL_HINT, PARQUET_FILES, write_parquet
 from fusion.data.parquet import SUFFIX as PARQUET_SUFFIX
-from fusion.data.columnar import available as pyarrow_available
 from fusion.data.reader import inspect_dataset
 from fusion.data.writer import write_dataset
 

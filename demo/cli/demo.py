@@ -15,11 +15,18 @@ import sys
 import time
 from pathlib import Path
 
-from demo.cli.args import person_model_arg, positive_arg, read_dataset_arg, seed_arg, threshold_arg
+from demo.cli.args import (
+    add_vocabulary_argument,
+    person_model_arg,
+    positive_arg,
+    read_dataset_arg,
+    seed_arg,
+    threshold_arg,
+)
 from demo.loop import session_report as summary
 from demo.loop.interactive import InteractConfig, ParticipantError
 from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, run_demo_session
-from demo.loop.session import SessionConfig, fit_filter, fit_models, run_session, select_requests
+from demo.loop.session import SessionConfig, fit_filter, fit_models, model_kind, run_session, select_requests
 from demo.participants.protocol import load_factory
 from fusion.config import MODELS, FilterConfig
 
@@ -44,6 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="clip of the first right pick (default), of every right pick, or none")
     parser.add_argument("--no-overview", action="store_true", help="only the first-person PNG per attempt")
     parser.add_argument("--no-execute", action="store_true", help="do not run right picks in physics")
+    add_vocabulary_argument(parser)
     parser.add_argument("--no-cache", action="store_true",
                         help="refit the models instead of reusing the ones cached for this dataset and participant")
     parser.add_argument("--interactive", action="store_true",
@@ -82,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
     try:
         filt = fit_filter(dataset, pid, args.model, config=config, seed=args.seed, cache=not args.no_cache,
-                          progress=lambda s: print(f"  {s}", flush=True))
+                          progress=lambda s: print(f"  {s}", flush=True), vocabulary=args.vocabulary)
     except ValueError as exc:
         return _error(str(exc))
     print(f"  models ready after {time.perf_counter() - t0:.1f} s (fitted on the other "
@@ -131,14 +139,15 @@ def _interactive(args, dataset, pid: str, t0: float) -> int:
     print(f"mrfetch demo --interactive: person {index} of {person_model} (seed {args.seed}), models fitted on "
           f"the other participants of {folder}, model {args.model}, {args.requests} live request(s)", flush=True)
     config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
-    fitted = fit_models(dataset, "bf" if args.model == "bf" else "tp", exclude=pid, config=config, seed=args.seed,
-                        cache=not args.no_cache, progress=lambda s: print(f"  {s}", flush=True))
+    fitted = fit_models(dataset, model_kind(args.model), exclude=pid, config=config, seed=args.seed,
+                        cache=not args.no_cache, progress=lambda s: print(f"  {s}", flush=True),
+                        vocabulary=args.vocabulary)
     scfg = SessionConfig(seed=args.seed, threshold=args.threshold, clip=args.clip, overview=not args.no_overview,
                          execute=not args.no_execute)
     try:
         session = run_demo_session(person_model, index, args.seed, fitted, args.model, args.requests, args.out,
                                    session_config=scfg, threshold=args.threshold, config=InteractConfig(seed=args.seed),
-                                   filter_config=config, cache=not args.no_cache)
+                                   filter_config=config, cache=not args.no_cache, vocabulary=args.vocabulary)
     except ParticipantError as exc:
         return _error(str(exc))
     objects = {o["object_id"]: o for o in (dataset.objects_of(pid).row(i) for i in range(len(dataset.objects_of(pid))))}

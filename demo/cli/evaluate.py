@@ -11,9 +11,9 @@ import warnings
 from dataclasses import asdict
 from pathlib import Path
 
-from demo.cli.args import jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
+from demo.cli.args import add_vocabulary_argument, jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
 from demo.loop.robot_cost import ROBOT_PNG, evaluate_with_robot, format_table, plot_robot_costs
-from fusion.config import MODELS, FilterConfig
+from fusion.config import MODELS, PAPER_MODELS, FilterConfig
 from fusion.data import atomic
 from fusion.evaluation.folds import prepare
 from fusion.evaluation.metrics import evaluate_results
@@ -29,8 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("dataset", metavar="DATASET", nargs="?",
                         help="dataset folder (mrfetch-dataset/1); default: the default simulated event-sampled "
                              "dataset (30 participants x 20 requests, seed 0), generated on first use")
-    parser.add_argument("--models", type=models_arg, default=MODELS, metavar="LIST",
-                        help=f"comma-separated models (default {','.join(MODELS)})")
+    parser.add_argument("--models", type=models_arg, default=PAPER_MODELS, metavar="LIST",
+                        help=f"comma-separated models among {', '.join(MODELS)} (default {','.join(PAPER_MODELS)}; "
+                             "bf+tp+oa* chooses its online adaptation by leave-one-participant-out inside each "
+                             "training fold, one more fit per training participant: about 20x the time)")
     parser.add_argument("--threshold", type=threshold_arg, default=d.threshold,
                         help=f"voluntary decision threshold (default {d.threshold:g}, the paper's)")
     parser.add_argument("--jobs", type=jobs_arg, default=1, metavar="N",
@@ -54,6 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also cost every guess in robot motion (OMPL pick plans in PyBullet): attempts, "
                              "robot time and end-effector distance on wrong guesses, total robot time per "
                              "request, against the plain evaluation (plot: OUT DIR/robot_cost.png)")
+    add_vocabulary_argument(parser)
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -101,7 +104,8 @@ def _run(args: argparse.Namespace) -> int:
                       f"found {len(dataset.participants)}")
 
     t0 = time.perf_counter()
-    prepared = prepare(dataset, config, progress=(progress is None and sys.stderr.isatty()), jobs=args.jobs)
+    prepared = prepare(dataset, config, progress=(progress is None and sys.stderr.isatty()), jobs=args.jobs,
+                       vocabulary=args.vocabulary)
     t1 = time.perf_counter()
     # --with-robot (robot cost of a wrong guess) plugs in here as busy_time_for.
     results = run_folds(prepared, args.models, config, thresholds, jobs=args.jobs, backend=args.backend,

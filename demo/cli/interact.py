@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from demo.cli.args import (
+    add_vocabulary_argument,
     jobs_arg,
     models_arg,
     person_model_arg,
@@ -32,7 +33,7 @@ from demo.loop.interactive_robot import RenderingRobotFactory
 from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_interactive, run_people
 from demo.loop.interactive_sweep import compare_policies, plot_sweep, sweep_table
 from demo.participants.protocol import load_factory
-from fusion.config import DEFAULT_THRESHOLD, MODELS, FilterConfig
+from fusion.config import DEFAULT_THRESHOLD, PAPER_MODELS, FilterConfig
 from fusion.data import atomic
 from fusion.evaluation.sweep import sweep_thresholds
 
@@ -52,8 +53,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed_arg, default=0,
                         help="seed of the people (the factory's), of the temporal priors' fit and of the planner "
                              "(default 0)")
-    parser.add_argument("--models", type=models_arg, default=MODELS, metavar="LIST",
-                        help=f"comma-separated models (default {','.join(MODELS)})")
+    parser.add_argument("--models", type=models_arg, default=PAPER_MODELS, metavar="LIST",
+                        help=f"comma-separated models (default {','.join(PAPER_MODELS)}; also bf+tp+oa*, "
+                             "docs/model.md)")
+    add_vocabulary_argument(parser)
     parser.add_argument("--policy", choices=POLICIES, default="threshold",
                         help="when to commit: the top belief reaches --threshold (default), or cost: a wrong guess's "
                              "cost against waiting's, learned from DATASET (docs/interactive.md)")
@@ -112,16 +115,17 @@ def run(args: argparse.Namespace) -> int:
     progress = False if args.quiet else None
     say = (lambda s: None) if args.quiet else (lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     fconfig = FilterConfig(threshold=args.threshold)
-    fitted = fit_interactive(dataset, args.models, fconfig, seed=args.seed, cache=not args.no_cache, progress=say)
+    fitted = fit_interactive(dataset, args.models, fconfig, seed=args.seed, cache=not args.no_cache, progress=say,
+                             vocabulary=args.vocabulary)
     t1 = time.perf_counter()
     config = InteractConfig(forced_after_s=args.forced_after, seed=args.seed, planning_time_s=args.planning_time)
     if args.policy == "cost":
-        policies = fit_cost_policies(dataset, fitted, fconfig, cache=not args.no_cache)
+        policies = fit_cost_policies(dataset, fitted, fconfig, cache=not args.no_cache, vocabulary=args.vocabulary)
     else:
         policies = {m: ThresholdPolicy(args.threshold) for m in args.models}
     robot_for = RenderingRobotFactory(args.renders, threshold=args.threshold, seed=args.seed) if args.renders else None
     common = dict(jobs=args.jobs, progress=progress, config=config, filter_config=fconfig,
-                  cache=not args.no_cache, robot_for=robot_for)
+                  cache=not args.no_cache, robot_for=robot_for, vocabulary=args.vocabulary)
     try:
         runs = run_people(person_model, args.participants, args.seed, fitted, args.requests, policies, **common)
     except ParticipantError as exc:

@@ -30,10 +30,18 @@ from pathlib import Path
 
 import numpy as np
 
-from demo.cli.args import positive_float_arg, read_dataset_arg, seed_arg, size_arg, threshold_arg
+from demo.cli.args import (
+    add_vocabulary_argument,
+    positive_float_arg,
+    read_dataset_arg,
+    seed_arg,
+    size_arg,
+    threshold_arg,
+)
 from fusion.config import DEFAULT_THRESHOLD
 from fusion.data.head_pose import head_pose_from_row
 from fusion.evaluation.first_decision import filter_first_decision, wizard_first_decision
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from planner import PlanningError, World, plan_pick
 from planner import preview as pv
 from planner.preview import compare
@@ -63,6 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"decision threshold of the filter, marked on the belief bars (default {DEFAULT_THRESHOLD})")
     parser.add_argument("--renderer", default="tiny", choices=("tiny", "egl", "auto"))
     parser.add_argument("--seed", type=seed_arg, default=0, help="planner seed")
+    add_vocabulary_argument(parser)
     checks = parser.add_argument_group("checks against reference images (docs/ci.md)")
     checks.add_argument("--view", default=pv.CAMERAS[0], choices=pv.CAMERAS,
                         help=f"the image that --compare and --update use (default {pv.CAMERAS[0]})")
@@ -97,8 +106,10 @@ def _find_request(dataset, pid: str, rid: int) -> int:
 
 def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = None, size=DEFAULT_RENDER_SIZE,
                    frames: int = 30, renderer: str = "tiny", seed: int = 0,
-                   threshold: float = DEFAULT_THRESHOLD, cameras=pv.CAMERAS, inspect: Callable | None = None) -> dict:
-    """Renders the first decision of one request; returns ``{"decision", "t", "plan_error", "files",
+                   threshold: float = DEFAULT_THRESHOLD, cameras=pv.CAMERAS, inspect: Callable | None = None,
+                   vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> dict:
+    """Renders the first decision of one request (the filter's words classified with
+    ``vocabulary``); returns ``{"decision", "t", "plan_error", "files",
     "inspected", "planner"}`` (planner: "direct", "RRTConnect" or None without a plan).
 
     ``cameras``: the stills, in this order.  ``inspect(stage, camera, image, render_kwargs)``,
@@ -109,7 +120,8 @@ def render_request(dataset, pid: str, rid: int, out, *, decision: str | None = N
     if name not in DECISIONS:
         raise ValueError(f"unknown decision source {name!r}; choose from {', '.join(DECISIONS)}")
     k = _find_request(dataset, pid, rid)
-    dec = DECISIONS[name](dataset, k, threshold)
+    dec = (filter_first_decision(dataset, k, threshold, vocabulary=vocabulary) if name == "filter"
+           else DECISIONS[name](dataset, k, threshold))
     row = dataset.request_rows(k).row(dec.row)
     objects = dataset.objects_of(pid)
     out = Path(out)
@@ -150,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = render_request(dataset, args.participant, args.request, args.out, decision=args.decision,
                                 size=args.size or DEFAULT_RENDER_SIZE, frames=args.frames, renderer=args.renderer,
-                                seed=args.seed, threshold=args.threshold)
+                                seed=args.seed, threshold=args.threshold, vocabulary=args.vocabulary)
     except (KeyError, ValueError) as exc:
         print(f"mrfetch render: {exc}")
         return EXIT_BAD_INPUT

@@ -60,6 +60,7 @@ from fusion.data import atomic
 from fusion.filter.calibration import CalibrationConfig
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import replay
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import timing_features
 from fusion.temporal.tp_model import TPModel
 
@@ -279,7 +280,9 @@ def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = F
             batch = fitted.bf_.batch([part])
             if model != "bf":
                 feat = timing_features(part, config.tp_window_s, config.tp_after_s)
-                batch = batch.with_disc(fitted.tp_evidence(part, feat, adapt=(model == "bf+tp+oa")))
+                chosen = fitted.adaptation_ if model == "bf+tp+oa*" else None
+                batch = batch.with_disc(fitted.tp_evidence(part, feat, adapt=model in ("bf+tp+oa", "bf+tp+oa*"),
+                                                           adaptation=chosen))
         else:
             batch = fitted.batch([part])
         _, beliefs = replay(batch, NO_DECISION, record_beliefs=True)
@@ -288,19 +291,23 @@ def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = F
 
 
 def fit_cost_policies(dataset, fitted: dict, config: FilterConfig = FilterConfig(),
-                      calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True) -> dict:
+                      calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
+                      vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> dict:
     """{model: CostPolicy} learned on ``dataset`` (the models' training data) with the
-    fitted models ``fitted`` ({model: fitted}, as interactive_session.fit_interactive)."""
+    fitted models ``fitted`` ({model: fitted}, as interactive_session.fit_interactive,
+    with ``vocabulary``)."""
     out, parts = {}, None
     for model, fit in fitted.items():
         key = fitted_key(dataset, model=model, silent=SILENT_S, thetas=THETAS.tolist(), config=asdict(config),
                          calibration=asdict(calibration_config), fitted=type(fit).__name__,
-                         seed=getattr(fit, "random_state", None)) if cache else None
+                         seed=getattr(fit, "random_state", None), vocabulary=vocabulary.fingerprint(),
+                         adaptation=str(getattr(fit, "adaptation_", None))) if cache else None
         path = cache_dir() / "cost-policy" / f"{model}-{key}.json" if key else None
         cm = _read(path)
         if cm is None:
             if parts is None:  # calibrated once for all models
-                parts = [prepare_participant(dataset, pid, calibration_config) for pid in dataset.participants]
+                parts = [prepare_participant(dataset, pid, calibration_config, vocabulary=vocabulary)
+                         for pid in dataset.participants]
             cm = learn_cost_model(training_traces(dataset, fit, model, parts, config))
             _write(path, cm)
         out[model] = CostPolicy(cm)

@@ -31,10 +31,11 @@ from demo.loop.interactive import (
     run_request,
 )
 from demo.loop.interactive_robot import CostedRobot, RenderingRobotFactory, ScenePicks
-from demo.loop.session import RequestResult, SessionConfig, SessionResult, fit_models, live_filter
+from demo.loop.session import RequestResult, SessionConfig, SessionResult, fit_models, live_filter, model_kind
 from demo.participants.protocol import Participant, load_factory
 from fusion.config import FilterConfig, check_models
 from fusion.filter.calibration import CalibrationConfig
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 PROTOCOL_MEMBERS = tuple(Participant.__annotations__) + ("start", "next_row", "show")
 _MISSING = object()
@@ -58,13 +59,16 @@ class PersonRun:
 
 def fit_interactive(dataset, models, config: FilterConfig = FilterConfig(),
                     calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = True,
-                    progress: Callable[[str], None] | None = None) -> dict:
+                    progress: Callable[[str], None] | None = None,
+                    vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> dict:
     """{model: fitted} on every participant of ``dataset``: one TPModel serves all
-    three models (BF uses its BF part, as the evaluation's folds do)."""
+    the models (BF uses its BF part, as the evaluation's folds do; with BF+TP+OA*
+    among them, its adaptation is chosen too); ``vocabulary`` classifies the words."""
     models = check_models(models)
-    kind = "bf" if models == ("bf",) else "tp"
+    kinds = {model_kind(m) for m in models}
+    kind = "tp-chosen" if "tp-chosen" in kinds else ("tp" if "tp" in kinds else "bf")
     fitted = fit_models(dataset, kind, config=config, calibration_config=calibration_config, seed=seed, cache=cache,
-                        progress=progress)
+                        progress=progress, vocabulary=vocabulary)
     return {m: fitted for m in models}
 
 
@@ -93,11 +97,12 @@ def _factory(person_model):
 def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: int, policies: Mapping, *,
                config: InteractConfig = InteractConfig(), filter_config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
-               robot_for: Callable | None = None) -> PersonRun:
+               robot_for: Callable | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> PersonRun:
     """Person ``index`` of ``person_model`` (a factory or its ``MODULE:FUNCTION``) makes
     ``requests`` requests under each model of ``fitted`` ({model: fitted models}),
     deciding with ``policies[model]``.  ``robot_for(picks, model)`` makes the robot
-    (default: :class:`CostedRobot`, no renders)."""
+    (default: :class:`CostedRobot`, no renders); ``vocabulary`` the one the models
+    were fitted with."""
     t0, c0 = time.perf_counter(), time.process_time()
     factory, spec = _factory(person_model)
     first = make_person(factory, index, seed, spec)
@@ -112,7 +117,7 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
                 raise ParticipantError(f"{spec}({index}, {seed}) gave participant {person.participant_id!r}, then "
                                        f"{first.participant_id!r}: a factory must make the same person every time")
             robot = robot_for(picks, model) if robot_for is not None else CostedRobot(picks)
-            filt = live_filter(objects, fitted[model], calibration, model, filter_config)
+            filt = live_filter(objects, fitted[model], calibration, model, filter_config, vocabulary=vocabulary)
             try:
                 out = [run_request(person, filt, robot, policies[model], request_id=r, target_id=target,
                                    config=config) for r, target in enumerate(targets)]
@@ -173,7 +178,7 @@ def as_session_request(o: RequestOutcome, wall_s: float = 0.0) -> RequestResult:
 def run_demo_session(person_model, index: int, seed: int, fitted, model: str, requests: int, out, *,
                      session_config: SessionConfig = SessionConfig(), threshold: float | None = None,
                      config: InteractConfig = InteractConfig(), filter_config: FilterConfig = FilterConfig(),
-                     cache: bool = True) -> SessionResult:
+                     cache: bool = True, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> SessionResult:
     """``mrfetch demo --interactive``: person ``index`` of ``person_model`` makes
     ``requests`` live requests under ``model``, with the replayed demo's previews,
     clip and physical handover (``session_config``) written into ``out``; returns
@@ -184,7 +189,8 @@ def run_demo_session(person_model, index: int, seed: int, fitted, model: str, re
     th = threshold if threshold is not None else filter_config.threshold
     robot_for = RenderingRobotFactory(out, th, config=session_config, per_model=False)
     run = run_person(person_model, index, seed, {model: fitted}, requests, {model: ThresholdPolicy(th)},
-                     config=config, filter_config=filter_config, cache=cache, robot_for=robot_for)
+                     config=config, filter_config=filter_config, cache=cache, robot_for=robot_for,
+                     vocabulary=vocabulary)
     reqs = [as_session_request(o) for o in run.results[model]]
     meta = {"threshold": th, "wall_s": time.perf_counter() - t0, "config": asdict(session_config),
             "interactive": {"person_model": person_model if isinstance(person_model, str) else "", "index": index,

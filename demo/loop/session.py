@@ -45,6 +45,7 @@ from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.filter.prepare import prepare_participant, speech_onsets
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import timing_features
 from fusion.temporal.live_scorer import LiveTemporalScorer
 from fusion.temporal.tp_model import TPModel
@@ -216,17 +217,20 @@ class SessionResult:
 
 def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
-               progress: Callable[[str], None] | None = None):
+               progress: Callable[[str], None] | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY):
     """The live filter of ``model`` for ``participant_id``, fitted leave-one-participant-out.
 
     Everything learned (the spatial spreads, the speech model, the temporal priors)
     is fitted on the dataset's *other* participants, as the evaluation's fold for
     that person; the person's own calibration data map their head and hands.
-    ``seed`` is the TPModel's random_state (as ``mrfetch evaluate --seed``).
+    ``seed`` is the TPModel's random_state (as ``mrfetch evaluate --seed``); ``vocabulary``
+    classifies the words, in the training data and live (as ``--vocabulary``).
     With ``cache`` the fitted model is kept on disk under the mrfetch cache folder
     (``$MRFETCH_CACHE``) and reused for a dataset read from a folder (docs/demo.md).
     Returns a :class:`fusion.filter.belief_filter.BeliefFilter` (its ``temporal`` is the
-    live temporal scorer for BF+TP and BF+TP+OA).
+    live temporal scorer for BF+TP, BF+TP+OA and BF+TP+OA*; BF+TP+OA* chooses its
+    adaptation by leave-one-participant-out over the other participants, one more
+    fit each).
     """
     check_models(model)
     pids = list(dataset.participants)
@@ -234,50 +238,71 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
         raise ValueError(f"no participant {participant_id!r} in the dataset; participants: {', '.join(pids)}")
     if len(pids) < 2:
         raise ValueError("leave-one-participant-out needs at least two participants in the dataset")
-    kind = "bf" if model == "bf" else "tp"
-    fitted = fit_models(dataset, kind, exclude=participant_id, config=config, calibration_config=calibration_config,
-                        seed=seed, cache=cache, progress=progress)
+    fitted = fit_models(dataset, model_kind(model), exclude=participant_id, config=config,
+                        calibration_config=calibration_config, seed=seed, cache=cache, progress=progress,
+                        vocabulary=vocabulary)
     objs = _objects(dataset, participant_id)
     calibration = Calibration(calibration_config).fit(dataset.calibration_of(participant_id), participant_id)
-    return live_filter(objs, fitted, calibration, model, config)
+    return live_filter(objs, fitted, calibration, model, config, vocabulary=vocabulary)
+
+
+# What each model needs fitted (fit_models' kinds): BF's spreads and speech model, the
+# temporal priors, or the temporal priors with BF+TP+OA*'s adaptation chosen as well.
+MODEL_KINDS = {"bf": "bf", "bf+tp": "tp", "bf+tp+oa": "tp", "bf+tp+oa*": "tp-chosen"}
+
+
+def model_kind(model: str) -> str:
+    """The kind of :func:`fit_models` that ``model`` needs."""
+    check_models(model)
+    return MODEL_KINDS[model]
 
 
 def live_filter(objects: list[dict], fitted, calibration: Calibration, model: str,
-                config: FilterConfig = FilterConfig()) -> BeliefFilter:
+                config: FilterConfig = FilterConfig(), *,
+                vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> BeliefFilter:
     """The live filter of ``model`` on one scene: ``fitted`` is a BFModel (model "bf")
-    or a TPModel (fit_models), ``calibration`` the person's fitted Calibration."""
+    or a TPModel (fit_models; for BF+TP+OA* one whose adaptation was chosen),
+    ``calibration`` the person's fitted Calibration; ``vocabulary`` classifies the words
+    (the one the models were fitted with)."""
     check_models(model)
     if model == "bf":
         bf = fitted.bf_ if isinstance(fitted, TPModel) else fitted
-        return BeliefFilter(objects, bf, calibration, config)
-    temporal = LiveTemporalScorer(fitted, objects, adapt=(model == "bf+tp+oa"))
-    return BeliefFilter(objects, fitted.bf_, calibration, config, temporal=temporal)
+        return BeliefFilter(objects, bf, calibration, config, vocabulary=vocabulary)
+    if model == "bf+tp+oa*" and getattr(fitted, "adaptation_", None) is None:
+        raise ValueError("BF+TP+OA* needs a TPModel whose adaptation was chosen (fit_models kind 'tp-chosen')")
+    chosen = fitted.adaptation_ if model == "bf+tp+oa*" else None
+    temporal = LiveTemporalScorer(fitted, objects, adapt=model in ("bf+tp+oa", "bf+tp+oa*"), adaptation=chosen,
+                                  vocabulary=vocabulary)
+    return BeliefFilter(objects, fitted.bf_, calibration, config, temporal=temporal, vocabulary=vocabulary)
 
 
 def fit_models(dataset, kind: str, *, exclude: str | None = None, config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
-               progress: Callable[[str], None] | None = None):
+               progress: Callable[[str], None] | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY):
     """What the live filter learns (the spatial spreads, the speech model and, for
-    kind "tp", the temporal priors), fitted on every participant of ``dataset`` but
-    ``exclude`` (None: all of them): a BFModel (kind "bf") or a TPModel ("tp").
-    ``seed`` is the TPModel's random_state; ``cache`` as :func:`fit_filter`."""
-    if kind not in ("bf", "tp"):
-        raise ValueError(f"kind must be 'bf' or 'tp', got {kind!r}")
+    kind "tp", the temporal priors; "tp-chosen": with BF+TP+OA*'s adaptation chosen),
+    fitted on every participant of ``dataset`` but ``exclude`` (None: all of them): a
+    BFModel (kind "bf") or a TPModel. ``seed`` is the TPModel's random_state;
+    ``vocabulary`` classifies the training words; ``cache`` as :func:`fit_filter`."""
+    if kind not in set(MODEL_KINDS.values()):
+        raise ValueError(f"kind must be one of {', '.join(sorted(set(MODEL_KINDS.values())))}, got {kind!r}")
     say = progress or (lambda s: None)
-    path = _cache_path(dataset, exclude, kind, config, calibration_config, seed) if cache else None
+    path = _cache_path(dataset, exclude, kind, config, calibration_config, seed, vocabulary) if cache else None
     fitted = _load(path)
     if fitted is not None:
         say(f"models fitted on the {'other ' if exclude else ''}participants loaded from the cache ({path.name})")
         return fitted
-    fitted = _fit_lopo(dataset, exclude, kind, config, calibration_config, seed, say)
+    fitted = _fit_lopo(dataset, exclude, kind, config, calibration_config, seed, say, vocabulary)
     _store(path, fitted)
     return fitted
 
 
-def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
-    """BFModel (kind "bf") or TPModel ("tp") fitted on every participant but ``pid`` (None: all)."""
+def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say, vocabulary):
+    """BFModel (kind "bf") or TPModel ("tp"; "tp-chosen": with BF+TP+OA*'s adaptation
+    chosen) fitted on every participant but ``pid`` (None: all)."""
     t0 = time.perf_counter()
-    train = [prepare_participant(dataset, p, calibration_config) for p in dataset.participants if p != pid]
+    train = [prepare_participant(dataset, p, calibration_config, vocabulary=vocabulary)
+             for p in dataset.participants if p != pid]
     say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
     if kind == "bf":
         return BFModel(config).fit(train)
@@ -285,6 +310,11 @@ def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say):
     feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in train]
     tp = TPModel(config, random_state=seed).fit(train, feats)
     say(f"fitted the temporal priors in {time.perf_counter() - t1:.1f} s")
+    if kind == "tp-chosen":
+        t2 = time.perf_counter()
+        tp.select_adaptation(train, feats)
+        say(f"chose the online adaptation ({tp.adaptation_.label}) by leave-one-participant-out over "
+            f"{len(train)} participants in {time.perf_counter() - t2:.1f} s")
     return tp
 
 
@@ -326,9 +356,9 @@ def fitted_key(dataset, **settings) -> str | None:
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
-def _cache_path(dataset, pid, kind, config, calibration_config, seed) -> Path | None:
+def _cache_path(dataset, pid, kind, config, calibration_config, seed, vocabulary) -> Path | None:
     key = fitted_key(dataset, pid=pid, kind=kind, seed=seed, config=asdict(config),
-                     calibration=asdict(calibration_config))
+                     calibration=asdict(calibration_config), vocabulary=vocabulary.fingerprint())
     return None if key is None else cache_dir() / "demo-models" / f"{pid or 'all'}-{kind}-{key}.pkl"
 
 

@@ -15,11 +15,12 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from fusion.filter.calibration import CalibrationConfig
-from fusion.config import MODELS, FilterConfig, check_models
+from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel
 from fusion.filter.prepare import ParticipantRequests, participant_datasets, prepare_participant
 from fusion.filter.replay import replay_thresholds
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import TimingFeatures, timing_features
 from fusion.temporal.tp_model import TPModel
 
@@ -34,29 +35,32 @@ class Prepared:
         return [p.participant_id for p in self.parts]
 
 
-def _prepare_one(dataset: Dataset, pid: str, config: FilterConfig, calibration_config: CalibrationConfig):
+def _prepare_one(dataset: Dataset, pid: str, config: FilterConfig, calibration_config: CalibrationConfig,
+                 vocabulary: Vocabulary):
     # Single-threaded BLAS, in whatever process runs it: the same results everywhere.
     with threadpool_limits(limits=1, user_api="blas"):
-        part = prepare_participant(dataset, pid, calibration_config)
+        part = prepare_participant(dataset, pid, calibration_config, vocabulary=vocabulary)
         return part, timing_features(part, config.tp_window_s, config.tp_after_s)
 
 
 def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
             calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False,
-            jobs: int = 1) -> Prepared:
+            jobs: int = 1, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> Prepared:
     """Per participant: calibration on their own calibration data, keyword changes
-    and lag vectors.  ``jobs`` > 1 (or -1: all cores) prepares participants in that
-    many joblib workers, each sent only its participant's rows (identical results)."""
+    (words classified with ``vocabulary``) and lag vectors.  ``jobs`` > 1 (or -1: all
+    cores) prepares participants in that many joblib workers, each sent only its
+    participant's rows (identical results)."""
     subsets = participant_datasets(dataset)
     pids = list(subsets)
     it = pids
     if progress:
         it = tqdm(pids, desc="calibrate + features", unit="participant", leave=False)
     if jobs == 1:
-        done = [_prepare_one(subsets[pid], pid, config, calibration_config) for pid in it]
+        done = [_prepare_one(subsets[pid], pid, config, calibration_config, vocabulary) for pid in it]
     else:
         par = Parallel(n_jobs=jobs, backend="loky", return_as="generator")
-        done = list(par(delayed(_prepare_one)(subsets[pid], pid, config, calibration_config) for pid in it))
+        done = list(par(delayed(_prepare_one)(subsets[pid], pid, config, calibration_config, vocabulary)
+                        for pid in it))
     return Prepared([p for p, _ in done], [f for _, f in done])
 
 
@@ -73,7 +77,8 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
     if "bf" in models and not any(m.startswith("bf+tp") for m in models):
         out["bf"] = BFModel(config).fit(train).batch([part])
         return out
-    tp = TPModel(config, random_state=seed).fit(train, [prepared.feats[i] for i in train_idx])
+    train_feats = [prepared.feats[i] for i in train_idx]
+    tp = TPModel(config, random_state=seed).fit(train, train_feats)
     base = tp.bf_.batch([part])
     if "bf" in models:
         out["bf"] = base
@@ -81,10 +86,14 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
         out["bf+tp"] = base.with_disc(tp.tp_evidence(part, feat, adapt=False))
     if "bf+tp+oa" in models:
         out["bf+tp+oa"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True))
+    if "bf+tp+oa*" in models:
+        # chosen by leave-one-participant-out over the training participants only
+        tp.select_adaptation(train, train_feats)
+        out["bf+tp+oa*"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True, adaptation=tp.adaptation_))
     return out
 
 
-def run_fold(prepared: Prepared, held: int, models=MODELS, config: FilterConfig = FilterConfig(),
+def run_fold(prepared: Prepared, held: int, models=PAPER_MODELS, config: FilterConfig = FilterConfig(),
              thresholds=None, busy_time=None, seed: int = 0) -> dict:
     """{model: {threshold: ReplayResult}} for one held-out participant."""
     thresholds = [config.threshold] if thresholds is None else list(thresholds)

@@ -437,27 +437,39 @@ def test_session_config_validation():
     assert math.isnan(robot_cost.PickCost("o", 0.1, 0.0, 0.0, 0.0, math.nan, "unreachable").execution_s)
 
 
-def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path):
-    """BF+TP+OA: the session's live scorer adapts after each request exactly as the
-    evaluation's batched BF+TP+OA does, so the guesses and beliefs agree."""
+@pytest.mark.parametrize("model", ["bf+tp+oa", "bf+tp+oa*"])
+def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path, model, monkeypatch):
+    """BF+TP+OA and BF+TP+OA*: the session's live scorer adapts after each request
+    exactly as the evaluation's batched model does (BF+TP+OA*: with the same
+    adaptation chosen over the other participants), so the guesses and beliefs agree."""
     import warnings
 
+    from fusion.config import Adaptation
     from fusion.evaluation.folds import fold_batches, prepare
+    from fusion.temporal import tp_model
     from fusion.temporal.tp_model import TemporalPriorWarning
 
+    if model == "bf+tp+oa*":
+        # Four small participants choose no adaptation (every candidate ties), which
+        # would not tell the chosen adaptation from any other: both paths are made to
+        # choose a strong one (the choice itself is tested in tests/fusion/test_map_adapt.py).
+        strong = Adaptation(1.0, ("means", "covariances"), True)
+        monkeypatch.setattr(tp_model, "choose_adaptation", lambda *a, **k: (strong, {}))
     ds, _ = simulate(SimulationConfig(participants=4, requests=6), seed=2)
     pid = ds.participants[0]
     with warnings.catch_warnings():
         # Four small participants leave one event type without a prior (reported, not scored) in both paths.
         warnings.simplefilter("ignore", TemporalPriorWarning)
-        filt = fit_filter(ds, pid, "bf+tp+oa")
+        filt = fit_filter(ds, pid, model)
         prepared = prepare(ds, FilterConfig())
-        batch = fold_batches(prepared, 0, ("bf+tp+oa",), FilterConfig())["bf+tp+oa"]
+        batches = fold_batches(prepared, 0, (model, "bf+tp"), FilterConfig())
+    batch = batches[model]
     assert filt.temporal.model.gmms_, "some event type must be scored for this test to mean anything"
+    assert not np.array_equal(batch.disc, batches["bf+tp"].disc), "the adaptation must change the evidence"
     cfg = SessionConfig(size=(160, 120), planning_time_s=0.05, overview=False, clip="none", execute=False)
-    res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, model="bf+tp+oa")
+    res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, model=model)
     adapted = [n for n, g in filt.temporal.current.items() if g is not filt.temporal.model.gmms_[n]]
-    assert adapted, "the priors must have been adapted after the requests"
+    assert adapted or not filt.temporal.adapt, "the priors must have been adapted after the requests"
     ids = list(prepared.parts[0].object_ids)
     busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
     out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, ids[s])])
@@ -467,3 +479,25 @@ def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path):
                   zip(*(out.attempts[k] for k in ("request", "t", "slot", "voluntary", "belief"))))
     assert [g[:4] for g in got] == [w[:4] for w in want]
     np.testing.assert_allclose([g[4] for g in got], [w[4] for w in want], atol=1e-9)
+
+
+def test_a_cached_model_is_reused_only_with_the_same_vocabulary(tmp_path, monkeypatch):
+    from demo.participants.simulate import simulate_to
+    from fusion.data.reader import read_dataset
+    from fusion.filter.vocabulary import Vocabulary
+
+    monkeypatch.setenv("MRFETCH_CACHE", str(tmp_path / "cache"))
+    ds = read_dataset(simulate_to(tmp_path / "ds", SimulationConfig(participants=2, requests=2), seed=1))
+    voc_file = tmp_path / "words.txt"
+    voc_file.write_text("colour: red cherry\n", encoding="utf-8")
+    other = Vocabulary.from_file(voc_file)
+
+    def fit(**kw):
+        said = []
+        filt = fit_filter(ds, ds.participants[0], "bf", cache=True, progress=said.append, **kw)
+        return filt, any("loaded from the cache" in s for s in said)
+
+    assert not fit()[1] and fit()[1]  # fitted, then reused
+    filt, loaded = fit(vocabulary=other)
+    assert not loaded and filt.vocabulary is other  # another vocabulary: fitted anew, used live
+    assert fit(vocabulary=other)[1]

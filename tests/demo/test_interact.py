@@ -233,7 +233,13 @@ def test_the_answer_is_heard_after_a_speech_onset_not_at_a_late_word():
 
 # ----------------------------------------------------------------------------- replay agreement
 
-@pytest.mark.parametrize("model", MODELS)
+# BF+TP+OA*'s inner leave-one-participant-out fits four of the small study's people:
+# too few deictic events to fit that prior, which it says (and scores without it).
+REPLAY_MODELS = [pytest.param(m, marks=pytest.mark.filterwarnings("ignore::fusion.temporal.tp_model.TemporalPriorWarning"))
+                 if m == "bf+tp+oa*" else m for m in MODELS]
+
+
+@pytest.mark.parametrize("model", REPLAY_MODELS)
 def test_replayed_people_get_the_replays_first_decisions(small, model):
     """A participant who replays their recording and ignores show: with the models
     fitted on the other participants (as the evaluation's fold), no forced
@@ -257,7 +263,7 @@ def test_replayed_people_get_the_replays_first_decisions(small, model):
     a = res.attempts
     checked = 0
     for r, out in enumerate(outs):
-        if model == "bf+tp+oa" and not all(o.handed_over for o in outs[:r]):
+        if model in ("bf+tp+oa", "bf+tp+oa*") and not all(o.handed_over for o in outs[:r]):
             break  # the evaluation's OA learns from every target, the live loop from confirmed blocks only
         first = np.flatnonzero(a["request"] == r)[0]
         if a["voluntary"][first]:
