@@ -1,11 +1,14 @@
-"""``mrfetch simulate OUT``: write a simulated dataset folder (with truth.json)."""
+"""``mrfetch simulate OUT``: write a simulated dataset folder (with truth.json); with
+``--person-model MODULE:FUNCTION``, the people of that participant factory recorded by
+a wizard that uses only the participant protocol (no truth.json; docs/simulator.md)."""
 from __future__ import annotations
 
 import argparse
 import sys
 import time
 
-from demo.cli.args import seed_arg
+from demo.cli.args import person_model_arg, seed_arg
+from demo.participants.protocol_wizard import record_people_to
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SAMPLING_EVENT, SceneConfig, SimulationConfig
 
@@ -37,6 +40,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-calibration", dest="calibration", action="store_false",
                         help="do not write calibration.csv")
     parser.add_argument("--compress", action="store_true", help="write the CSV files gzip-compressed")
+    parser.add_argument("--person-model", type=person_model_arg, default=None, metavar="MODULE:FUNCTION",
+                        help="record the people of this participant factory make_participant(index, seed) "
+                             "(indices 0..N-1, --seed) with a wizard that uses only the participant protocol; "
+                             "no truth.json (default: the project's simulator and its wizard, docs/simulator.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"mrfetch simulate: error: {exc}", file=sys.stderr)
         return 2
     start = time.perf_counter()
+    if args.person_model is not None:
+        return _run_person_model(args, cfg, start)
     try:  # all or nothing: killed midway, OUT is left absent, as it was, or complete
         folder = simulate_to(args.out, cfg, args.seed, compress=args.compress)
     except ValueError as exc:  # e.g. OUT holds files that are not a dataset
@@ -57,4 +66,25 @@ def run(args: argparse.Namespace) -> int:
         return 2
     print(f"wrote {folder} ({cfg.participants} participants x {cfg.requests} requests, sampling "
           f"{cfg.sampling}, seed {args.seed}) in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _run_person_model(args: argparse.Namespace, cfg: SimulationConfig, start: float) -> int:
+    # These options shape the project's simulated people; a factory makes its own.
+    own = [opt for opt, given in (("--sampling", args.sampling != SAMPLING_EVENT),
+                                  ("--no-timing-link", not args.timing_link),
+                                  ("--objects", args.objects != SceneConfig().n_objects)) if given]
+    if own:
+        print(f"mrfetch simulate: error: {', '.join(own)} configure the project's simulated people; with "
+              "--person-model the factory makes the people (drop the option, or drop --person-model)",
+              file=sys.stderr)
+        return 2
+    try:  # all or nothing, as above
+        folder = record_people_to(args.out, args.person_model, cfg.participants, cfg.requests, args.seed,
+                                  calibration=cfg.calibration, compress=args.compress, wizard=cfg.wizard)
+    except ValueError as exc:  # ParticipantError (a bad person or row), or OUT holds files that are not a dataset
+        print(f"mrfetch simulate: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {folder} ({cfg.participants} participants x {cfg.requests} requests of {args.person_model}, "
+          f"protocol wizard, seed {args.seed}) in {time.perf_counter() - start:.1f} s")
     return 0

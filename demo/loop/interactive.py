@@ -55,18 +55,20 @@ import numpy as np
 
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock
 from demo.loop.session import Attempt
+from demo.participants.protocol_checks import (
+    MAX_REQUEST_S,
+    ParticipantError,
+    check_row,
+    person_calibration_table,
+    where,
+    words_after,
+)
 from demo.participants.reactive import target_order
-from fusion.data.reader import RowError
-from fusion.data.rows import RowStream, check_rows
-from fusion.data.schema import DatasetError, row_flag
+from fusion.data.rows import RowStream
+from fusion.data.schema import row_flag
 from fusion.filter.calibration import Calibration, CalibrationConfig
 
 OUTCOMES = ("handed_over", "gave_up", "pick_failed")  # pick_failed: confirmed, but the pick could not be made
-
-
-class ParticipantError(ValueError):
-    """A participant broke the protocol or handed over a bad row; the message names
-    the participant, the request, the row's t and the column."""
 
 
 @dataclass(frozen=True)
@@ -86,7 +88,7 @@ class InteractConfig:
 
     forced_after_s: float | None = FORCED_AFTER_S
     after_onset: bool = True
-    max_request_s: float = 900.0
+    max_request_s: float = MAX_REQUEST_S
     seed: int = 0
     planning_time_s: float | None = None
 
@@ -168,52 +170,10 @@ class RequestOutcome:
 
 # ----------------------------------------------------------------------------- the person's table
 
-def _where(person, request_id=None, t=None) -> str:
-    pid = getattr(person, "participant_id", "?")
-    parts = [f"participant {pid}"]
-    if request_id is not None:
-        parts.append(f"request {request_id}")
-    if t is not None:
-        parts.append(f"t={t}")
-    return ", ".join(parts)
-
-
-def person_objects(person) -> list[dict]:
-    """The person's table, checked as objects.csv would be (participant_id filled in
-    where the rows leave it out); ParticipantError naming the row and column."""
-    pid = getattr(person, "participant_id", None)
-    if not isinstance(pid, str) or not pid:
-        raise ParticipantError(f"a participant needs a participant_id (a non-empty str), got {pid!r}")
-    objects = getattr(person, "objects", None)
-    if not isinstance(objects, (list, tuple)) or not objects:
-        raise ParticipantError(f"participant {pid}: objects must be a non-empty list of objects.csv rows")
-    rows = [{"participant_id": pid, **o} if isinstance(o, Mapping) else o for o in objects]
-    try:
-        table = check_rows(rows, "objects", f"participant {pid} objects")
-    except DatasetError as exc:
-        raise ParticipantError("; ".join(exc.problems)) from None
-    if set(table["participant_id"].tolist()) != {pid}:
-        raise ParticipantError(f"participant {pid}: objects rows name another participant: "
-                               f"{sorted(set(table['participant_id'].tolist()) - {pid})}")
-    return [table.row(i) for i in range(len(table))]
-
-
 def person_calibration(person, config: CalibrationConfig = CalibrationConfig()) -> Calibration:
     """The person's Calibration, fitted on their calibration rows (checked as
     calibration.csv would be); no rows: the geometric fallback (with a warning)."""
-    pid = person.participant_id
-    rows = getattr(person, "calibration", None)
-    if rows is None:
-        rows = []
-    if not isinstance(rows, (list, tuple)):
-        raise ParticipantError(f"participant {pid}: calibration must be a list of calibration.csv rows")
-    table = None
-    if rows:
-        try:
-            table = check_rows(rows, "calibration", f"participant {pid} calibration")
-        except DatasetError as exc:
-            raise ParticipantError("; ".join(exc.problems[:5])) from None
-    return Calibration(config).fit(table, pid)
+    return Calibration(config).fit(person_calibration_table(person), person.participant_id)
 
 
 # ----------------------------------------------------------------------------- the answer
@@ -244,9 +204,7 @@ class AnswerListener:
 
     def said(self, text: str) -> str:
         """The words after the preview's start, from the text now."""
-        if text.startswith(self.text_before):
-            return text[len(self.text_before):].strip()
-        return text
+        return words_after(self.text_before, text)
 
 
 # ----------------------------------------------------------------------------- one request
@@ -270,7 +228,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
     filt.reset()
     ids = filt.object_ids_
     if target_id not in ids:
-        raise ValueError(f"{_where(person, request_id)}: target {target_id!r} is not on the table")
+        raise ValueError(f"{where(person, request_id)}: target {target_id!r} is not on the table")
     stream = RowStream(pid, request_id, ids)
     clock = SilenceClock(config.forced_after_s)
     needs_cost = getattr(policy, "needs_cost", False)
@@ -289,16 +247,9 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         if raw is None:
             break
         k += 1
-        try:
-            row = stream.check(raw)
-        except RowError as exc:
-            t_raw = raw.get("t") if isinstance(raw, Mapping) else None
-            raise ParticipantError(f"{_where(person, request_id, t_raw)}: column {exc.column}: {exc.message}") from None
+        row = check_row(stream, person, request_id, raw, config.max_request_s,
+                        f" (after a preview was refused: {refused})" if refused else "")
         t = row["t"]
-        if t > config.max_request_s:
-            raise ParticipantError(f"{_where(person, request_id, t)}: the request goes on past "
-                                   f"{config.max_request_s:g} s; next_row must return None once the person is done"
-                                   + (f" (after a preview was refused: {refused})" if refused else ""))
         b = filt.step(row)
         if math.isnan(onset) and row["speaking"] != 0:  # as fusion.filter.prepare.speech_onsets
             onset = t
@@ -350,7 +301,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         free_at = end
 
     if row is None:
-        raise ParticipantError(f"{_where(person, request_id)}: the request ended before its first row")
+        raise ParticipantError(f"{where(person, request_id)}: the request ended before its first row")
     if previews:
         _close(previews[-1], person, listener, text)
     end_t = row["t"]

@@ -13,7 +13,6 @@ import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
-from inspect import getattr_static
 from pathlib import Path
 
 from joblib import Parallel, delayed
@@ -23,21 +22,17 @@ from tqdm import tqdm
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import (
     InteractConfig,
-    ParticipantError,
     RequestOutcome,
     person_calibration,
-    person_objects,
     person_targets,
     run_request,
 )
 from demo.loop.interactive_robot import CostedRobot, RenderingRobotFactory, ScenePicks
 from demo.loop.session import RequestResult, SessionConfig, SessionResult, fit_models, live_filter
-from demo.participants.protocol import Participant, load_factory
+from demo.participants.protocol import load_factory
+from demo.participants.protocol_checks import ParticipantError, make_person, person_objects
 from fusion.config import FilterConfig, check_models
 from fusion.filter.calibration import CalibrationConfig
-
-PROTOCOL_MEMBERS = tuple(Participant.__annotations__) + ("start", "next_row", "show")
-_MISSING = object()
 
 # The project's simulated people (demo/participants/reactive.py, issue 13 section 2).
 DEFAULT_PERSON_MODEL = "demo.participants.reactive:make_participant"
@@ -66,22 +61,6 @@ def fit_interactive(dataset, models, config: FilterConfig = FilterConfig(),
     fitted = fit_models(dataset, kind, config=config, calibration_config=calibration_config, seed=seed, cache=cache,
                         progress=progress)
     return {m: fitted for m in models}
-
-
-def make_person(factory, index: int, seed: int, spec: str = ""):
-    """``factory(index, seed)``, checked to implement the protocol."""
-    name = spec or getattr(factory, "__name__", "the factory")
-    try:
-        person = factory(index, seed)
-    except Exception as exc:
-        raise ParticipantError(f"{name}({index}, {seed}) failed: {type(exc).__name__}: {exc}") from exc
-    # Looked up statically: isinstance(person, Participant) would evaluate every
-    # attribute, and a person's calibration may be a property that builds thousands of rows.
-    missing = [a for a in PROTOCOL_MEMBERS if getattr_static(person, a, _MISSING) is _MISSING]
-    if missing:
-        raise ParticipantError(f"{name}({index}, {seed}) returned a {type(person).__name__}, not a Participant "
-                               f"(missing: {', '.join(missing)}; see demo/participants/protocol.py)")
-    return person
 
 
 def _factory(person_model):

@@ -105,6 +105,15 @@ def target_order(rng: np.random.Generator, ids: list[str], n: int) -> list[str]:
     return out[:n]
 
 
+def study_targets(object_ids, n: int, seed: int, index: int) -> list[str]:
+    """The first ``n`` targets the simulated study (seed ``seed``) asks participant
+    ``index`` for, at a table of ``object_ids`` (in objects.csv order):
+    :func:`target_order` drawn from that participant's targets stream.  Needs only
+    the table, so it serves any participant (``simulate --person-model``)."""
+    rng = np.random.default_rng(child_seed(participant_seed(seed, index), _TARGETS))
+    return target_order(rng, list(object_ids), n)
+
+
 def make_participant(index: int, seed: int) -> ReactivePerson:
     """Participant ``index`` (0-based) of ``mrfetch simulate --seed SEED`` with the
     default simulator parameters (the protocol's factory)."""
@@ -228,8 +237,7 @@ class ReactivePerson:
         return request_seed(self.seed, self.index, request_id)
 
     def targets(self, n: int) -> list[str]:
-        rng = np.random.default_rng(child_seed(self._participant_seed, _TARGETS))
-        return target_order(rng, self.scene.ids, n)
+        return study_targets(self.scene.ids, n, self.seed, self.index)
 
     def calibration_columns(self) -> dict:
         """This person's calibration.csv as columns (arrays), as simulate writes them."""
