@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 
-from fusion.filter.calibration import INPUT_COLUMNS, MODALITIES, Calibration, CalibrationConfig, loo_report
 from fusion.data import Table
+from fusion.filter.calibration import INPUT_COLUMNS, MODALITIES, Calibration, CalibrationConfig, loo_report
 
 HEAD = np.array([-0.72, 0.0, 0.42])
 TIP = {"left": np.array([-0.55, 0.18, 0.25]), "right": np.array([-0.55, -0.18, 0.25])}

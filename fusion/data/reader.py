@@ -312,6 +312,19 @@ def _plain_numbers(values: list, allowed: bytes) -> bool:
     return not joined.translate(None, allowed)
 
 
+def _parse_each(arr: np.ndarray, kind: str, values: list, bad: np.ndarray, lines: np.ndarray, file: str, col: str,
+                problems: Problems) -> np.ndarray:
+    """The slow path of a column: every cell by the careful rule (parse_cell), each
+    problem reported with its line; ``arr`` holds the fill value of a bad cell."""
+    for i, v in enumerate(values):
+        try:
+            arr[i] = parse_cell(kind, v)
+        except ValueError as e:
+            problems.add(file, lines[i], col, str(e))
+            bad[i] = True
+    return arr
+
+
 def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: str, col: str,
              problems: Problems) -> tuple[np.ndarray, np.ndarray]:
     """Column strings -> numpy array of the kind, plus a mask of bad values."""
@@ -328,13 +341,7 @@ def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: 
         try:
             arr = np.fromiter(map(_BOOL_CODES.__getitem__, values), np.int8, n)
         except KeyError:
-            arr = np.full(n, MISSING_BOOL, np.int8)
-            for i, v in enumerate(values):
-                try:
-                    arr[i] = parse_cell("bool", v)
-                except ValueError as e:
-                    problems.add(file, lines[i], col, str(e))
-                    bad[i] = True
+            arr = _parse_each(np.full(n, MISSING_BOOL, np.int8), "bool", values, bad, lines, file, col, problems)
         if non_empty and "" in values:
             for i in np.flatnonzero(arr == MISSING_BOOL).tolist():
                 if values[i] == "":
@@ -355,13 +362,7 @@ def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: 
             except ValueError:  # e.g. "1e" or "+-1": find it below
                 arr = None
         if arr is None:  # slow path: find the bad values
-            arr = np.full(n, np.nan)
-            for i, v in enumerate(values):
-                try:
-                    arr[i] = parse_cell("float", v)
-                except ValueError as e:
-                    problems.add(file, lines[i], col, str(e))
-                    bad[i] = True
+            arr = _parse_each(np.full(n, np.nan), "float", values, bad, lines, file, col, problems)
         # inf and overflow (1e999) are refused everywhere; NaN ("nan", or empty) is a
         # missing value, refused where the column must not be empty
         nonfinite = np.isinf(arr)
@@ -385,13 +386,7 @@ def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: 
             except (ValueError, OverflowError):
                 arr = None
         if arr is None:
-            arr = np.zeros(n, np.int64)
-            for i, v in enumerate(values):
-                try:
-                    arr[i] = parse_cell("int", v)
-                except ValueError as e:
-                    problems.add(file, lines[i], col, str(e))
-                    bad[i] = True
+            arr = _parse_each(np.zeros(n, np.int64), "int", values, bad, lines, file, col, problems)
         return arr, bad
     raise ValueError(f"unknown column kind {kind!r}")  # pragma: no cover - schema is data
 

@@ -14,10 +14,10 @@ from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from fusion.filter.calibration import CalibrationConfig
 from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel
+from fusion.filter.calibration import CalibrationConfig
 from fusion.filter.prepare import ParticipantRequests, participant_datasets, prepare_participant
 from fusion.filter.replay import replay_thresholds
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary

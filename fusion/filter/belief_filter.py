@@ -16,13 +16,13 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from fusion.filter import bayes
-from fusion.filter.calibration import Calibration
 from fusion.config import FilterConfig
+from fusion.data.schema import MISSING_BOOL, SENSOR_COLUMNS, row_flag, row_value
+from fusion.filter import bayes
 from fusion.filter.bf_model import BFModel, spatial_evidence
+from fusion.filter.calibration import Calibration
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
-from fusion.data.schema import MISSING_BOOL, SENSOR_COLUMNS, row_flag, row_value
 
 _NUMBERS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "float")
 _FLAGS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "bool") + ("speaking",)

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from fusion.filter import bayes
 from fusion.config import FilterConfig
+from fusion.filter import bayes
+from fusion.filter.keywords import UnigramModel
 from fusion.filter.prepare import ParticipantRequests
 from fusion.filter.replay import ReplayBatch
 from fusion.filter.spatial import MODALITIES, fit_precision, spatial_loglik
-from fusion.filter.keywords import UnigramModel
 
 
 def scored_points(points: dict[str, np.ndarray], fixation, config: FilterConfig) -> dict[str, np.ndarray]:

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion.filter.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning
 from fusion.data import Dataset
+from fusion.filter.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier, hypothesis_changes
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 

@@ -31,10 +31,15 @@ from fusion.config import ADAPTATION_CANDIDATES, Adaptation, FilterConfig
 from fusion.filter.bf_model import BFModel, build_batch
 from fusion.filter.prepare import ParticipantRequests
 from fusion.filter.replay import replay
-from fusion.temporal.features import EVENT_TYPES, TimingFeatures, pair_candidates, recognition_delay
+from fusion.temporal.features import EVENT_TYPES, TimingFeatures, recognition_delay
 from fusion.temporal.gmm import TemporalGMM
-from fusion.temporal.map_adapt import (MapAdapter, SufficientStatistics, adapted_parameters,
-                                       default_covariance_floor, stacked_log_density)
+from fusion.temporal.map_adapt import (
+    MapAdapter,
+    SufficientStatistics,
+    adapted_parameters,
+    default_covariance_floor,
+    stacked_log_density,
+)
 
 MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
 # Intentional vectors too, in a large study (the 30-participant default has < 1000 per

@@ -17,11 +17,25 @@ compose (the one compositing path), still (render_preview), clip, image_io,
 compare (checks against reference images, for CI: docs/ci.md).
 See docs/rendering.md.
 """
-from planner.preview.camera import CAMERAS, DEFAULT_SIZE, Camera, make_camera, nominal_head_pose, project
-from planner.preview.camera import first_person_camera, overview_camera
+from planner.preview.camera import (
+    CAMERAS,
+    DEFAULT_SIZE,
+    Camera,
+    first_person_camera,
+    make_camera,
+    nominal_head_pose,
+    overview_camera,
+    project,
+)
 from planner.preview.clip import clip_frames, read_clip, render_clip, write_clip
-from planner.preview.compare import ImageComparison, MarkerCheck, check_markers, compare_images, diff_image
-from planner.preview.compare import marker_exclusions
+from planner.preview.compare import (
+    ImageComparison,
+    MarkerCheck,
+    check_markers,
+    compare_images,
+    diff_image,
+    marker_exclusions,
+)
 from planner.preview.image_io import load_png, save_png
 from planner.preview.plan_sampling import configurations_along, configurations_at, path_fractions
 from planner.preview.renderer import RENDERERS, resolve_renderer

@@ -5,9 +5,9 @@ import json
 import warnings
 
 from demo.cli import main
-from fusion.data.writer import write_dataset
-from demo.participants.simulation_config import SimulationConfig
 from demo.participants.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
+from fusion.data.writer import write_dataset
 from fusion.temporal.tp_model import TemporalPriorWarning
 
 

@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from fusion.data.reader import read_dataset
-from fusion.data.writer import write_dataset
-from demo.participants.simulation_config import SamplingConfig, SceneConfig, SimulationConfig, SpeechConfig
 from demo.participants.scene import make_scene
 from demo.participants.simulate import TRUTH_FILE, simulate, simulate_to, truth_json
+from demo.participants.simulation_config import SamplingConfig, SceneConfig, SimulationConfig, SpeechConfig
+from fusion.data.reader import read_dataset
+from fusion.data.writer import write_dataset
 from robot_assets import catalog
 
 

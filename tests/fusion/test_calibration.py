@@ -10,6 +10,7 @@ import pytest
 from sklearn.exceptions import NotFittedError
 from sklearn.svm import SVR
 
+from fusion.data import Table
 from fusion.filter.calibration import (
     INPUT_COLUMNS,
     MODALITIES,
@@ -20,7 +21,6 @@ from fusion.filter.calibration import (
     finger_ray_point,
     loo_report,
 )
-from fusion.data import Table
 from robot_assets import catalog
 
 HEAD = np.array(catalog.PARTICIPANT_HEAD)

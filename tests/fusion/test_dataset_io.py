@@ -5,16 +5,16 @@ import csv
 import gzip
 import io
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fusion.data.dataset import Dataset, Table
 from fusion.data.reader import read_dataset
-from fusion.data.writer import write_dataset
 from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA
+from fusion.data.writer import write_dataset
 from tests.random_dataset import random_dataset
-from pathlib import Path
 
 HANDMADE = Path(__file__).parents[1] / "data" / "handmade"
 

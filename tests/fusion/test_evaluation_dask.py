@@ -20,8 +20,8 @@ MODELS = ("bf", "bf+tp")
 
 @pytest.fixture(scope="module")
 def prepared():
-    from demo.participants.simulation_config import SceneConfig, SimulationConfig
     from demo.participants.simulate import simulate
+    from demo.participants.simulation_config import SceneConfig, SimulationConfig
 
     dataset, _ = simulate(SimulationConfig(participants=3, requests=2, scene=SceneConfig(n_objects=8)), seed=1)
     return prepare(dataset)

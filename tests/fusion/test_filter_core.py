@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from filterpy.discrete_bayes import update as fp_update
 
-from fusion.filter import bayes
 from fusion.config import FilterConfig
+from fusion.filter import bayes
 from fusion.filter.reference import reference_replay
 from fusion.filter.replay import ReplayBatch, replay, replay_thresholds
 

@@ -8,11 +8,11 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from fusion.config import FilterConfig
 from fusion.filter import bayes
 from fusion.filter.belief_filter import BeliefFilter
-from fusion.filter.calibration import Calibration, CalibrationFallbackWarning
-from fusion.config import FilterConfig
 from fusion.filter.bf_model import BFModel
+from fusion.filter.calibration import Calibration, CalibrationFallbackWarning
 from fusion.filter.keywords import UnigramModel
 
 OBJECTS = [

@@ -8,16 +8,16 @@ import warnings
 import numpy as np
 import pytest
 
-from fusion.filter.calibration import Calibration, CalibrationConfig
-from fusion.filter.belief_filter import BeliefFilter
+from demo.participants.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
 from fusion.config import Adaptation, FilterConfig
 from fusion.data.schema import DATAPOINT_COLUMNS, MISSING_BOOL, row_flag, row_value
 from fusion.evaluation.folds import prepare
+from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
+from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.filter.reference import reference_replay
 from fusion.filter.replay import replay
-from demo.participants.simulation_config import SimulationConfig
-from demo.participants.simulate import simulate
 from fusion.temporal.features import EVENT_TYPES
 from fusion.temporal.live_scorer import LiveTemporalScorer
 from fusion.temporal.tp_model import TemporalPriorWarning, TPModel

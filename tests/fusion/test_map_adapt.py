@@ -16,10 +16,14 @@ from fusion.evaluation.folds import fold_batches, prepare
 from fusion.filter.replay import replay
 from fusion.temporal import tp_model
 from fusion.temporal.gmm import TemporalGMM
-from fusion.temporal.tp_model import (TemporalPriorWarning, TPModel, choose_adaptation, inner_accuracies,
-                                     pick_adaptation)
-from fusion.temporal.map_adapt import (ADAPTABLE_PARAMETERS, MapAdapter, SufficientStatistics, adapted_parameters,
-                                       stacked_log_density)
+from fusion.temporal.map_adapt import (
+    ADAPTABLE_PARAMETERS,
+    MapAdapter,
+    SufficientStatistics,
+    adapted_parameters,
+    stacked_log_density,
+)
+from fusion.temporal.tp_model import TemporalPriorWarning, TPModel, choose_adaptation, inner_accuracies, pick_adaptation
 
 ALL = ("means", "weights", "covariances")
 

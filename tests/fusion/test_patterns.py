@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from fusion.evaluation.folds import prepare
-from demo.participants.simulation_config import SimulationConfig
 from demo.participants.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig
+from fusion.evaluation.folds import prepare
 from fusion.temporal.patterns import describe_patterns, population_priors
 
 

@@ -15,8 +15,14 @@ from hypothesis.extra.numpy import arrays
 
 from fusion.data.dataset import Dataset, Table
 from fusion.data.reader import read_dataset
-from fusion.data.schema import (CALIBRATION_COLUMNS, DATAPOINT_COLUMNS, MISSING_BOOL, OBJECT_COLUMNS, SCHEMA,
-                                SENSOR_COLUMNS)
+from fusion.data.schema import (
+    CALIBRATION_COLUMNS,
+    DATAPOINT_COLUMNS,
+    MISSING_BOOL,
+    OBJECT_COLUMNS,
+    SCHEMA,
+    SENSOR_COLUMNS,
+)
 from fusion.data.writer import write_dataset
 
 _DTYPES = {"str": object, "float": np.float64, "int": np.int64, "bool": np.int8}
