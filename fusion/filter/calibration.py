@@ -212,10 +212,16 @@ class _KernelMap:
         with _blas_controller().limit(limits=1, user_api="blas"):
             return self._blocks(X)
 
-    def _blocks(self, X: np.ndarray) -> np.ndarray:
+    @functools.cached_property
+    def _kernel_terms(self) -> tuple[np.ndarray, np.ndarray]:
+        # g|sv|^2 and 2g sv^T, computed once: the live filter maps one row at a time,
+        # where these were a fifth of a head point's cost.
         sv, g = self.support_vectors, self.gamma
-        sv2 = (sv * sv).sum(axis=1) * g
-        sv_scaled = (2.0 * g) * sv.T
+        return (sv * sv).sum(axis=1) * g, (2.0 * g) * sv.T
+
+    def _blocks(self, X: np.ndarray) -> np.ndarray:
+        g = self.gamma
+        sv2, sv_scaled = self._kernel_terms
         out = np.empty((len(X), 2))
         for a in range(0, len(X), _PREDICT_CHUNK):
             x = X[a : a + _PREDICT_CHUNK]
