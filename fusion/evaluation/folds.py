@@ -8,7 +8,7 @@ in any order, in parallel, or on a cluster, with identical results.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
@@ -16,23 +16,45 @@ from tqdm import tqdm
 
 from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.data import Dataset
-from fusion.filter.bf_model import BFModel
+from fusion.filter.bf_model import BFModel, BFStatistics
 from fusion.filter.calibration import CalibrationConfig
 from fusion.filter.prepare import ParticipantRequests, participant_datasets, prepare_participant
 from fusion.filter.replay import replay_thresholds
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import TimingFeatures, timing_features
-from fusion.temporal.tp_model import TPModel
+from fusion.temporal.tp_model import TimingStatistics, TPModel
 
 
 @dataclass
 class Prepared:
     parts: list[ParticipantRequests]
     feats: list[TimingFeatures]
+    # The study's statistics for leave-one-out fits, gathered on first use in each
+    # process (not pickled to workers: each gathers its own once).
+    _statistics: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def participants(self) -> list[str]:
         return [p.participant_id for p in self.parts]
+
+    def bf_statistics(self, config: FilterConfig) -> BFStatistics:
+        """BFStatistics of every participant (once per configuration)."""
+        key = ("bf", config)
+        if key not in self._statistics:
+            self._statistics[key] = BFStatistics.of(self.parts, config)
+        return self._statistics[key]
+
+    def timing_statistics(self) -> TimingStatistics:
+        """TimingStatistics of every participant (once)."""
+        if "timing" not in self._statistics:
+            self._statistics["timing"] = TimingStatistics.of(self.parts, self.feats)
+        return self._statistics["timing"]
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "_statistics"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state, _statistics={})
 
 
 def _prepare_one(dataset: Dataset, pid: str, config: FilterConfig, calibration_config: CalibrationConfig,
@@ -71,14 +93,14 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
     train_idx = [i for i in range(len(prepared.parts)) if i != held]
     if not train_idx:
         raise ValueError("leave-one-participant-out needs at least two participants")
-    train = [prepared.parts[i] for i in train_idx]
     part, feat = prepared.parts[held], prepared.feats[held]
     out = {}
+    # fitted on the study's statistics less the held-out participant's, as on the list of the others
     if "bf" in models and not any(m.startswith("bf+tp") for m in models):
-        out["bf"] = BFModel(config).fit(train).batch([part])
+        out["bf"] = BFModel(config).fit_statistics(prepared.bf_statistics(config), held).batch([part])
         return out
-    train_feats = [prepared.feats[i] for i in train_idx]
-    tp = TPModel(config, random_state=seed).fit(train, train_feats)
+    tp = TPModel(config, random_state=seed).fit_statistics(prepared.bf_statistics(config),
+                                                           prepared.timing_statistics(), held)
     base = tp.bf_.batch([part])
     if "bf" in models:
         out["bf"] = base
@@ -88,7 +110,8 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
         out["bf+tp+oa"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True))
     if "bf+tp+oa*" in models:
         # chosen by leave-one-participant-out over the training participants only
-        tp.select_adaptation(train, train_feats)
+        train = [prepared.parts[i] for i in train_idx]
+        tp.select_adaptation(train, [prepared.feats[i] for i in train_idx])
         out["bf+tp+oa*"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True, adaptation=tp.adaptation_))
     return out
 

@@ -8,11 +8,15 @@ The temporal prior adds its own evidence on top (fusion.temporal.tp_model).
 """
 from __future__ import annotations
 
+from collections import Counter
+from dataclasses import dataclass
+
 import numpy as np
 
 from fusion.config import FilterConfig
 from fusion.filter import bayes
-from fusion.filter.keywords import UnigramModel
+from fusion.filter.keywords import UnigramModel, unigram_counts
+from fusion.filter.vocabulary import ATTRIBUTE_KINDS
 from fusion.filter.prepare import ParticipantRequests
 from fusion.filter.replay import ReplayBatch
 from fusion.filter.spatial import MODALITIES, fit_precision, spatial_loglik
@@ -39,6 +43,67 @@ def spatial_evidence(points: dict[str, np.ndarray], fixation, objects_xy: np.nda
     return ll
 
 
+@dataclass(frozen=True)
+class BFStatistics:
+    """What :meth:`BFModel.fit` reads from each participant, gathered once for a
+    study, so that a leave-one-participant-out fold does not revisit the others.
+
+    residuals: modality -> (n, 2) the rows' scored point minus the target's
+    position, rows with both coordinates finite, participants in order
+    (``owner[m]``: the participant of each row).  A fold takes the training rows
+    by a mask: the same values in the same order as concatenating the training
+    participants, so the precisions are bit-identical.  The unigram counts are
+    integers: a fold's are the study's total minus the held-out participant's.
+    """
+
+    participants: list[str]
+    residuals: dict[str, np.ndarray]
+    owner: dict[str, np.ndarray]
+    counts: list[dict[str, Counter]]  # per participant, unigram_counts
+    vocabulary: list[dict[str, set]]
+    n_requests: list[int]
+    total_counts: dict[str, Counter]
+    vocabulary_counts: dict[str, Counter]  # per kind: word -> participants that have it
+
+    @classmethod
+    def of(cls, parts: list[ParticipantRequests], config: FilterConfig) -> "BFStatistics":
+        residuals, owner = {}, {}
+        for m in MODALITIES:
+            res, own = [], []
+            for i, p in enumerate(parts):
+                tgt_xy = p.objects_xy[np.repeat(p.target, np.diff(p.offsets))]
+                r = (scored_points(p.points, p.fixation, config)[m] - tgt_xy).reshape(-1, 2)
+                r = r[np.isfinite(r).all(axis=1)]  # fit_precision ignores the others
+                res.append(r)
+                own.append(np.full(len(r), i))
+            residuals[m] = np.concatenate(res) if res else np.zeros((0, 2))
+            owner[m] = np.concatenate(own) if own else np.zeros(0, int)
+        counts, vocabulary, n_requests = [], [], []
+        for p in parts:
+            c, v, n = unigram_counts((p.final_tokens[r], p.target_attributes(r)) for r in range(len(p.target)))
+            counts.append(c)
+            vocabulary.append(v)
+            n_requests.append(n)
+        total = {k: sum((c[k] for c in counts), Counter()) for k in ATTRIBUTE_KINDS}
+        vocab_counts = {k: Counter(w for v in vocabulary for w in v[k]) for k in ATTRIBUTE_KINDS}
+        return cls([p.participant_id for p in parts], residuals, owner, counts, vocabulary, n_requests, total,
+                   vocab_counts)
+
+    def residuals_of(self, modality: str, held: int | None = None) -> np.ndarray:
+        """The residual rows of every participant but ``held`` (None: all)."""
+        r = self.residuals[modality]
+        return r if held is None else r[self.owner[modality] != held]
+
+    def unigram_counts(self, held: int | None = None) -> tuple[dict[str, Counter], dict[str, set], int]:
+        """:func:`unigram_counts` of every participant's requests but ``held``'s."""
+        if held is None:
+            return self.total_counts, {k: set(self.vocabulary_counts[k]) for k in ATTRIBUTE_KINDS}, sum(self.n_requests)
+        counts = {k: self.total_counts[k] - self.counts[held][k] for k in ATTRIBUTE_KINDS}
+        vocab = {k: {w for w, n in (self.vocabulary_counts[k] - Counter(self.vocabulary[held][k])).items() if n > 0}
+                 for k in ATTRIBUTE_KINDS}
+        return counts, vocab, sum(self.n_requests) - self.n_requests[held]
+
+
 class BFModel:
     """The control condition of the paper: Bayes filter with spatial and speech evidence."""
 
@@ -48,17 +113,18 @@ class BFModel:
     def fit(self, train: list[ParticipantRequests]) -> "BFModel":
         if not train:
             raise ValueError("BFModel.fit needs at least one training participant")
+        return self.fit_statistics(BFStatistics.of(train, self.config))
+
+    def fit_statistics(self, stats: "BFStatistics", held: int | None = None) -> "BFModel":
+        """Fit on the participants of ``stats`` but ``held`` (None: all of them),
+        as :meth:`fit` on that list would."""
         cfg = self.config
-        self.precision_ = {}
-        for m in MODALITIES:
-            res = []
-            for p in train:
-                tgt_xy = p.objects_xy[np.repeat(p.target, np.diff(p.offsets))]
-                res.append(scored_points(p.points, p.fixation, cfg)[m] - tgt_xy)
-            self.precision_[m] = fit_precision(np.concatenate(res), cfg.min_sigma_m)
-        pairs = [(p.final_tokens[r], p.target_attributes(r)) for p in train for r in range(len(p.target))]
-        self.unigram_ = UnigramModel(cfg.unigram_smoothing).fit(pairs)
-        self.train_participants_ = [p.participant_id for p in train]
+        keep = [i for i in range(len(stats.participants)) if i != held]
+        if not keep:
+            raise ValueError("BFModel.fit needs at least one training participant")
+        self.precision_ = {m: fit_precision(stats.residuals_of(m, held), cfg.min_sigma_m) for m in MODALITIES}
+        self.unigram_ = UnigramModel(cfg.unigram_smoothing).fit_counts(*stats.unigram_counts(held))
+        self.train_participants_ = [stats.participants[i] for i in keep]
         return self
 
     # -- evidence -----------------------------------------------------------------

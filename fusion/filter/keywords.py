@@ -97,6 +97,23 @@ def hypothesis_changes(texts, classifier: KeywordClassifier):
     return added, removed
 
 
+def unigram_counts(requests) -> tuple[dict[str, Counter], dict[str, set], int]:
+    """What :class:`UnigramModel` learns from (final attribute-token Counter, target
+    attribute dict) pairs: per kind the Counter of (word, target value), the set of
+    words and target values seen, and the number of requests."""
+    counts: dict[str, Counter] = {k: Counter() for k in ATTRIBUTE_KINDS}
+    vocab: dict[str, set] = {k: set() for k in ATTRIBUTE_KINDS}
+    n_requests = 0
+    for tokens, target in requests:
+        n_requests += 1
+        for kind in ATTRIBUTE_KINDS:
+            vocab[kind].add(target[kind])
+        for (kind, word), n in tokens.items():
+            counts[kind][(word, target[kind])] += n
+            vocab[kind].add(word)
+    return counts, vocab, n_requests
+
+
 class UnigramModel:
     """p(w | x) for attribute words, learned from training requests.
 
@@ -112,21 +129,17 @@ class UnigramModel:
     def fit(self, requests) -> "UnigramModel":
         """``requests``: iterable of (final attribute-token Counter, target attribute
         dict {kind: value}) pairs from the training participants."""
+        return self.fit_counts(*unigram_counts(requests))
+
+    def fit_counts(self, counts: dict[str, Counter], vocabulary: dict[str, set], n_requests: int) -> "UnigramModel":
+        """Fit from :func:`unigram_counts` of the training requests (or sums of
+        several participants' counts: a leave-one-out fold takes the study's total
+        minus the held-out participant's, the same integers)."""
         if self.smoothing < 0:
             raise ValueError(f"smoothing must be >= 0, got {self.smoothing}")
-        counts: dict[str, Counter] = {k: Counter() for k in ATTRIBUTE_KINDS}
-        vocab: dict[str, set] = {k: set() for k in ATTRIBUTE_KINDS}
-        n_requests = 0
-        for tokens, target in requests:
-            n_requests += 1
-            for kind in ATTRIBUTE_KINDS:
-                vocab[kind].add(target[kind])
-            for (kind, word), n in tokens.items():
-                counts[kind][(word, target[kind])] += n
-                vocab[kind].add(word)
-        self.counts_ = counts
-        self.vocabulary_ = {k: sorted(v) for k, v in vocab.items()}
-        self.n_requests_ = n_requests
+        self.counts_ = {k: Counter(counts[k]) for k in ATTRIBUTE_KINDS}
+        self.vocabulary_ = {k: sorted(vocabulary[k]) for k in ATTRIBUTE_KINDS}
+        self.n_requests_ = int(n_requests)
         return self
 
     def log_prob(self, kind: str, word: str, values: np.ndarray) -> np.ndarray:

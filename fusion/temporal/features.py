@@ -158,20 +158,29 @@ def timing_features(part, window_s: float = 3.0, after_s: float = 1.0, jump_m: d
                           np.array(times, float), X, C)
 
 
+def recognition_delays(part) -> np.ndarray:
+    """Per request of ``part`` with speech, the delay from speech onset (voice
+    activity) to the first non-empty hypothesis (s), negative ones left out."""
+    d = []
+    said = (part.texts != "")[part.text_code]
+    for r in range(len(part.target)):
+        a, b = part.offsets[r], part.offsets[r + 1]
+        nonempty = np.flatnonzero(said[a:b])
+        if nonempty.size and np.any(part.speaking[a:b]):
+            d.append(part.t[a + nonempty[0]] - part.onset[r])
+    d = np.asarray(d, dtype=float)
+    return d[d >= 0]
+
+
+def median_delay(delays: np.ndarray) -> float:
+    """The recognition delay of a set of :func:`recognition_delays`: their median (0 if none)."""
+    return float(np.median(delays)) if delays.size else 0.0
+
+
 def recognition_delay(parts) -> float:
     """Median delay from speech onset (voice activity) to the first non-empty
     hypothesis (s): how late the recogniser shows a word, measured without labels."""
-    d = []
-    for p in parts:
-        said = (p.texts != "")[p.text_code]
-        for r in range(len(p.target)):
-            a, b = p.offsets[r], p.offsets[r + 1]
-            nonempty = np.flatnonzero(said[a:b])
-            if nonempty.size and np.any(p.speaking[a:b]):
-                d.append(p.t[a + nonempty[0]] - p.onset[r])
-    d = np.asarray(d)
-    d = d[d >= 0]
-    return float(np.median(d)) if d.size else 0.0
+    return median_delay(np.concatenate([recognition_delays(p) for p in parts]) if parts else np.zeros(0))
 
 
 class LiveTimingTracker:

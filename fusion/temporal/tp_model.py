@@ -23,15 +23,22 @@ leave-one-participant-out over the training participants (:meth:`TPModel.select_
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
 
 from fusion.config import ADAPTATION_CANDIDATES, Adaptation, FilterConfig
-from fusion.filter.bf_model import BFModel, build_batch
+from fusion.filter.bf_model import BFModel, BFStatistics, build_batch
 from fusion.filter.prepare import ParticipantRequests
 from fusion.filter.replay import replay
-from fusion.temporal.features import EVENT_TYPES, TimingFeatures, recognition_delay
+from fusion.temporal.features import (
+    EVENT_TYPES,
+    TimingFeatures,
+    median_delay,
+    pair_candidates,
+    recognition_delays,
+)
 from fusion.temporal.gmm import TemporalGMM
 from fusion.temporal.map_adapt import (
     MapAdapter,
@@ -70,6 +77,137 @@ def _mode(x: np.ndarray, bandwidth: float = PAIRING_BANDWIDTH_S) -> float:
     return float(grid[np.argmax(dens)])
 
 
+# The pairing offsets' density is taken on at most this many of a type's events (a
+# fixed-seed subsample): the 30-participant default has < 1500 a type, so it is not
+# subsampled; a larger study's fold then costs the same however many participants train it.
+MAX_PAIRING_SAMPLES = 2000
+
+
+def _pad_candidates(C: np.ndarray, K: int) -> np.ndarray:
+    """Candidates (..., k) padded with NaN to K: pair_candidates never picks a NaN
+    over a finite one, and picks the first (as before padding) when all are NaN."""
+    if C.shape[-1] == K:
+        return C
+    return np.concatenate([C, np.full(C.shape[:-1] + (K - C.shape[-1],), np.nan)], axis=-1)
+
+
+@dataclass(frozen=True)
+class TimingStatistics:
+    """What the temporal prior's fit reads from each participant, gathered once for
+    a study, so that a leave-one-participant-out fold selects its training rows by
+    a mask instead of revisiting every participant (same values, same order as the
+    training participants' lists: the fits are bit-identical).
+
+    delays, delay_owner: :func:`recognition_delays` of every participant, concatenated.
+    pairing[e]: (head candidates (n, K) of the target, owner (n,)) of the type's
+    events with at least one finite candidate (learn_pairing_delays).
+    intentional[e] / accidental[e]: (X (n, 3) paired at offset 0, C (n, 3, K)
+    candidates, observed (n, 3): a finite candidate, owner (n,)) of the target's (every other object's) lag vectors of
+    the type's events that have something observed (training_samples).
+    """
+
+    n_participants: int
+    delays: np.ndarray
+    delay_owner: np.ndarray
+    pairing: tuple
+    intentional: tuple
+    accidental: tuple
+
+    @classmethod
+    def of(cls, parts: list[ParticipantRequests], feats: list[TimingFeatures]) -> "TimingStatistics":
+        delays = [recognition_delays(p) for p in parts]
+        K = max([f.C.shape[-1] for f in feats if f.C is not None] or [1])
+        pairing, intentional, accidental = [], [], []
+        for e in range(len(EVENT_TYPES)):
+            cand, cand_own, rows = [], [], {True: ([], [], []), False: ([], [], [])}
+            for i, (p, f) in enumerate(zip(parts, feats)):
+                sel = np.flatnonzero(f.etype == e)
+                if not sel.size:
+                    continue
+                tgt = p.target[f.request[sel]]
+                X = f.X[sel]
+                # no candidates kept: X is the only one, whatever the offset
+                C = _pad_candidates(f.C[sel] if f.C is not None else X[..., None], K)
+                if f.C is not None:
+                    c = C[np.arange(len(sel)), tgt, 0]
+                    c = c[np.isfinite(c).any(axis=1)]  # the others pair with nothing
+                    cand.append(c)
+                    cand_own.append(np.full(len(c), i))
+                mask = np.zeros(X.shape[:2], bool)
+                mask[np.arange(len(sel)), tgt] = True
+                for intent, pick in ((True, mask), (False, ~mask)):
+                    x, c = X[pick], C[pick]
+                    keep = np.isfinite(c).any(axis=(1, 2))  # a row's paired lags are finite where a candidate is
+                    rows[intent][0].append(x[keep])
+                    rows[intent][1].append(c[keep])
+                    rows[intent][2].append(np.full(int(keep.sum()), i))
+            cat = lambda a, shape: np.concatenate(a) if a else np.zeros(shape)  # noqa: E731
+            pairing.append((cat(cand, (0, K)), cat(cand_own, (0,)).astype(int)))
+            for intent, out in ((True, intentional), (False, accidental)):
+                xs, cs, own = rows[intent]
+                C = cat(cs, (0, 3, K))
+                out.append((cat(xs, (0, 3)), C, np.isfinite(C).any(axis=-1), cat(own, (0,)).astype(int)))
+        return cls(len(parts), np.concatenate(delays) if delays else np.zeros(0),
+                   np.concatenate([np.full(len(d), i) for i, d in enumerate(delays)]).astype(int) if delays
+                   else np.zeros(0, int), tuple(pairing), tuple(intentional), tuple(accidental))
+
+    def training(self, held: int | None, owner: np.ndarray) -> np.ndarray:
+        """Mask of the rows of every participant but ``held`` (None: all)."""
+        return np.ones(len(owner), bool) if held is None else owner != held
+
+    def recognition_delay(self, held: int | None = None) -> float:
+        """:func:`recognition_delay` of every participant but ``held``."""
+        return median_delay(self.delays[self.training(held, self.delay_owner)])
+
+    def pairing_delays(self, held: int | None = None, rng: np.random.Generator | None = None,
+                       max_samples: int | None = None) -> np.ndarray:
+        """:func:`learn_pairing_delays` of every participant but ``held``; with
+        ``max_samples``, each type's density on at most that many events (a subsample
+        drawn from ``rng``, only where there are more)."""
+        delays = np.zeros(len(EVENT_TYPES))
+        start = self.recognition_delay(held)
+        for e, name in enumerate(EVENT_TYPES):
+            if name == "onset":
+                continue
+            cand, owner = self.pairing[e]
+            cand = cand[self.training(held, owner)]
+            if max_samples is not None and len(cand) > max_samples:
+                cand = cand[np.sort(rng.choice(len(cand), max_samples, replace=False))]
+            d = start
+            for _ in range(PAIRING_REFINEMENTS):
+                # pair_candidates' rule on the target's head lags (the nearest to d; ties: the earliest)
+                dist = np.abs(cand - d)
+                h = np.take_along_axis(cand, np.argmin(np.where(np.isnan(dist), np.inf, dist), axis=1)[:, None], 1)[:, 0]
+                h = h[np.isfinite(h)]
+                if len(h) < 10:
+                    break
+                d = _mode(h)
+            delays[e] = d
+        return delays
+
+    def samples(self, name: str, intentional: bool, delays=None, held: int | None = None,
+                rows: np.ndarray | None = None) -> np.ndarray:
+        """The type's intentional (or accidental) lag vectors (n, 3) of every
+        participant but ``held``, paired with ``delays`` (:meth:`TimingFeatures.paired`'s
+        rule), as :func:`training_samples`; ``rows``: only those of them (indices)."""
+        e = EVENT_TYPES.index(name)
+        X, C, _, owner = (self.intentional if intentional else self.accidental)[e]
+        idx = np.flatnonzero(self.training(held, owner))
+        if rows is not None:
+            idx = idx[rows]
+        if delays is None or not np.any(delays):
+            return X[idx]
+        # pair_candidates pairs (events, objects, 3, K): one row per event here
+        return pair_candidates(C[idx][:, None], np.full(len(idx), float(np.asarray(delays, float)[e])))[:, 0]
+
+    def observed(self, name: str, intentional: bool, held: int | None = None) -> np.ndarray:
+        """(n, 3) which lags of :meth:`samples` are observed (the same whatever the
+        offset: a lag is paired with a finite candidate where there is one)."""
+        e = EVENT_TYPES.index(name)
+        _, _, observed, owner = (self.intentional if intentional else self.accidental)[e]
+        return observed if held is None else observed[owner != held]
+
+
 def learn_pairing_delays(parts, feats) -> np.ndarray:
     """Per event type, the offset at which a speech event is paired with an
     object's intervals (docs/model.md, "Pairing").  The onset is timed by voice
@@ -78,52 +216,13 @@ def learn_pairing_delays(parts, feats) -> np.ndarray:
     starts at the recognition delay measured without labels (speech onset to the
     first recognised word) and moves to the mode of the target's head lags under
     the current pairing, a few times (training data only)."""
-    delays = np.zeros(len(EVENT_TYPES))
-    start = recognition_delay(parts)
-    for e, name in enumerate(EVENT_TYPES):
-        if name == "onset":
-            continue
-        # the target's head-lag candidates of every event of the type, all participants at once
-        cand = []
-        for p, f in zip(parts, feats):
-            sel = np.flatnonzero(f.etype == e)
-            if sel.size and f.C is not None:
-                cand.append(f.C[sel, p.target[f.request[sel]], 0])
-        cand = np.concatenate(cand) if cand else np.zeros((0, 1))
-        d = start
-        for _ in range(PAIRING_REFINEMENTS):
-            # pair_candidates' rule on the target's head lags (the nearest to d; ties: the earliest)
-            dist = np.abs(cand - d)
-            h = np.take_along_axis(cand, np.argmin(np.where(np.isnan(dist), np.inf, dist), axis=1)[:, None], 1)[:, 0]
-            h = h[np.isfinite(h)]
-            if len(h) < 10:
-                break
-            d = _mode(h)
-        delays[e] = d
-    return delays
+    return TimingStatistics.of(parts, feats).pairing_delays()
 
 
 def training_samples(parts, feats, delays=None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Intentional and accidental lag vectors per event type from labelled requests."""
-    out = {}
-    for e, name in enumerate(EVENT_TYPES):
-        inten, acc = [], []
-        for p, f in zip(parts, feats):
-            sel = np.flatnonzero(f.etype == e)
-            if not sel.size:
-                continue
-            tgt = p.target[f.request[sel]]
-            X = f.paired(delays, sel)  # (E, N, 3)
-            inten.append(X[np.arange(len(sel)), tgt])
-            mask = np.ones(X.shape[:2], bool)
-            mask[np.arange(len(sel)), tgt] = False
-            acc.append(X[mask])
-        cat = lambda a: np.concatenate(a) if a else np.zeros((0, 3))  # noqa: E731
-        xi, xa = cat(inten), cat(acc)
-        xi = xi[np.isfinite(xi).any(axis=1)]
-        xa = xa[np.isfinite(xa).any(axis=1)]
-        out[name] = (xi, xa)
-    return out
+    stats = TimingStatistics.of(parts, feats)
+    return {name: (stats.samples(name, True, delays), stats.samples(name, False, delays)) for name in EVENT_TYPES}
 
 
 class TPModel:
@@ -143,29 +242,40 @@ class TPModel:
     def fit(self, train: list[ParticipantRequests], feats: list[TimingFeatures]) -> "TPModel":
         if len(train) != len(feats):
             raise ValueError("TPModel.fit: one TimingFeatures per training participant is needed")
-        self.bf_ = BFModel(self.config).fit(train)
-        self.delays_ = learn_pairing_delays(train, feats)
+        if not train:
+            raise ValueError("BFModel.fit needs at least one training participant")
+        return self.fit_statistics(BFStatistics.of(train, self.config), TimingStatistics.of(train, feats))
+
+    def fit_statistics(self, bf: BFStatistics, timing: TimingStatistics, held: int | None = None) -> "TPModel":
+        """Fit on the participants of the statistics but ``held`` (None: all), as
+        :meth:`fit` on that list would: a leave-one-participant-out fold gathers
+        nothing from the training participants, it masks the study's rows."""
+        self.bf_ = BFModel(self.config).fit_statistics(bf, held)
         rng = np.random.default_rng(self.random_state)
+        self.delays_ = timing.pairing_delays(held, rng, MAX_PAIRING_SAMPLES)
         self.gmms_: dict[str, TemporalGMM] = {}
         self.background_: dict[str, TemporalGMM] = {}
         self.n_samples_: dict[str, tuple[int, int]] = {}
         self.dims_: dict[str, np.ndarray] = {}
         self.observed_counts_: dict[str, list[int]] = {}
-        for name, (xi, xa) in training_samples(train, feats, self.delays_).items():
-            self.n_samples_[name] = (len(xi), len(xa))
-            dims = np.flatnonzero((np.isfinite(xi).sum(axis=0) >= MIN_DIM_OBSERVATIONS)
-                                  & (np.isfinite(xa).sum(axis=0) >= MIN_DIM_OBSERVATIONS))
+        for name in EVENT_TYPES:
+            oi, oa = timing.observed(name, True, held), timing.observed(name, False, held)
+            self.n_samples_[name] = (len(oi), len(oa))
+            dims = np.flatnonzero((oi.sum(axis=0) >= MIN_DIM_OBSERVATIONS) & (oa.sum(axis=0) >= MIN_DIM_OBSERVATIONS))
             if not dims.size:
                 warnings.warn(f"temporal prior for {name!r} events not fitted (no modality observed "
                               f"{MIN_DIM_OBSERVATIONS} times); they are not scored", TemporalPriorWarning, stacklevel=2)
                 continue
-            xi, xa = xi[:, dims], xa[:, dims]
-            xi = xi[np.isfinite(xi).any(axis=1)]
-            xa = xa[np.isfinite(xa).any(axis=1)]
-            if len(xa) > MAX_BACKGROUND_SAMPLES:
-                xa = xa[np.sort(rng.choice(len(xa), MAX_BACKGROUND_SAMPLES, replace=False))]
-            if len(xi) > MAX_INTENTIONAL_SAMPLES:
-                xi = xi[np.sort(rng.choice(len(xi), MAX_INTENTIONAL_SAMPLES, replace=False))]
+            # the rows with something observed in the prior's dimensions, subsampled
+            # before pairing: only the rows fitted are paired
+            ri = np.flatnonzero(oi[:, dims].any(axis=1))
+            ra = np.flatnonzero(oa[:, dims].any(axis=1))
+            if len(ra) > MAX_BACKGROUND_SAMPLES:
+                ra = ra[np.sort(rng.choice(len(ra), MAX_BACKGROUND_SAMPLES, replace=False))]
+            if len(ri) > MAX_INTENTIONAL_SAMPLES:
+                ri = ri[np.sort(rng.choice(len(ri), MAX_INTENTIONAL_SAMPLES, replace=False))]
+            xi = timing.samples(name, True, self.delays_, held, ri)[:, dims]
+            xa = timing.samples(name, False, self.delays_, held, ra)[:, dims]
             try:
                 g = self._gmm().fit(xi)
                 q = self._gmm().fit(xa)
