@@ -48,11 +48,12 @@ from fusion.temporal.map_adapt import (
     stacked_log_density,
 )
 
-MAX_BACKGROUND_SAMPLES = 2000  # accidental vectors are plentiful; a fixed-seed subsample suffices
-# Intentional vectors too, in a large study (the 30-participant default has < 1000 per
-# type, so it is not subsampled): a fold's fit then costs the same however many
-# participants train it.
-MAX_INTENTIONAL_SAMPLES = 2000
+# A fold fits each GMM on at most this many vectors (a fixed-seed subsample), so that it
+# costs the same however many participants train it.  The default study (30
+# participants, seeds 0-4) has at most 1397 a type (attribute events, seed 4), so it is
+# never subsampled; a larger study is (docs/benchmarks.md, "The 10x study").
+MAX_BACKGROUND_SAMPLES = 1500
+MAX_INTENTIONAL_SAMPLES = 1500
 # A lag dimension enters an event type's prior only if it is observed at least
 # this often among both the intentional and the accidental training vectors;
 # otherwise that modality is left out of the prior (marginalised) for that type.
@@ -78,9 +79,8 @@ def _mode(x: np.ndarray, bandwidth: float = PAIRING_BANDWIDTH_S) -> float:
 
 
 # The pairing offsets' density is taken on at most this many of a type's events (a
-# fixed-seed subsample): the 30-participant default has < 1500 a type, so it is not
-# subsampled; a larger study's fold then costs the same however many participants train it.
-MAX_PAIRING_SAMPLES = 2000
+# fixed-seed subsample), as the GMMs: the default study has at most 1379 a type.
+MAX_PAIRING_SAMPLES = 1500
 
 
 def _pad_candidates(C: np.ndarray, K: int) -> np.ndarray:
@@ -478,9 +478,9 @@ def inner_accuracies(parts: list[ParticipantRequests], feats: list[TimingFeature
         raise ValueError("choosing an adaptation needs one TimingFeatures per participant and two participants")
     S = len(candidates)
     accuracy = np.empty((len(parts), S))
+    bf, timing = BFStatistics.of(parts, config), TimingStatistics.of(parts, feats)  # gathered once, as a fold's
     for j, (part, feat) in enumerate(zip(parts, feats)):
-        others = [i for i in range(len(parts)) if i != j]
-        tp = TPModel(config, **tp_params).fit([parts[i] for i in others], [feats[i] for i in others])
+        tp = TPModel(config, **tp_params).fit_statistics(bf, timing, j)
         evidence = tp.candidate_evidence(part, feat, candidates)
         held, speech = tp.bf_.held_evidence(part), tp.bf_.speech_evidence(part)
         # every candidate's replay of the person in one batch: S copies of their requests
