@@ -22,6 +22,12 @@ def _run(target: str, args, kwargs, conn) -> None:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     conn.send((wall, cpu, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, value))
     conn.close()
+    # A spawned process's normal exit joins its non-daemon children first, and joblib's
+    # idle loky workers count as such (they wait out their 300 s idle timeout): stop
+    # them, so that a step that ran joblib ends when its work does.
+    for worker in mp.active_children():
+        worker.terminate()
+        worker.join(10)
 
 
 def in_child(target: str, *args, **kwargs):
