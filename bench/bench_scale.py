@@ -80,10 +80,14 @@ def main() -> None:
     _show(f"{out['participants']} participants, jobs={args.jobs}", w, c, p, out)
     print(f"  ratio {w / bw:.1f}x the 30-participant time (goal <= 10x)")
     if not args.skip_dask:
+        # The same two studies on the dask backend: its own baseline, since the cluster's
+        # start and the scatter of the prepared data are a fixed cost of each run.
+        sw, sc, sp, s30 = in_child("bench.bench_scale:evaluate", base, 2, "dask", "local")
+        _show("baseline: 30 participants, dask LocalCluster x2", sw, sc, sp, s30)
         dw, dc, dp, d = in_child("bench.bench_scale:evaluate", big, 2, "dask", "local")
         _show(f"{d['participants']} participants, dask LocalCluster x2", dw, dc, dp, d)
-        print(f"  ratio {dw / bw:.1f}x the 30-participant time; results equal to loky's: "
-              f"{d['accuracy'] == out['accuracy']}")
+        print(f"  ratio {dw / sw:.1f}x dask's 30-participant time ({dw / bw:.1f}x loky's); results equal to "
+              f"loky's: {d['accuracy'] == out['accuracy'] and s30['accuracy'] == b['accuracy']}")
     print(f"load average {load()} at the end")
 
 
