@@ -280,9 +280,8 @@ def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = F
             batch = fitted.bf_.batch([part])
             if model != "bf":
                 feat = timing_features(part, config.tp_window_s, config.tp_after_s)
-                chosen = fitted.adaptation_ if model == "bf+tp+oa*" else None
-                batch = batch.with_disc(fitted.tp_evidence(part, feat, adapt=model in ("bf+tp+oa", "bf+tp+oa*"),
-                                                           adaptation=chosen))
+                adapt, adaptation = fitted.adaptation_of(model)
+                batch = batch.with_disc(fitted.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation))
         else:
             batch = fitted.batch([part])
         _, beliefs = replay(batch, NO_DECISION, record_beliefs=True)

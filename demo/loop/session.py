@@ -268,11 +268,8 @@ def live_filter(objects: list[dict], fitted, calibration: Calibration, model: st
     if model == "bf":
         bf = fitted.bf_ if isinstance(fitted, TPModel) else fitted
         return BeliefFilter(objects, bf, calibration, config, vocabulary=vocabulary)
-    if model == "bf+tp+oa*" and getattr(fitted, "adaptation_", None) is None:
-        raise ValueError("BF+TP+OA* needs a TPModel whose adaptation was chosen (fit_models kind 'tp-chosen')")
-    chosen = fitted.adaptation_ if model == "bf+tp+oa*" else None
-    temporal = LiveTemporalScorer(fitted, objects, adapt=model in ("bf+tp+oa", "bf+tp+oa*"), adaptation=chosen,
-                                  vocabulary=vocabulary)
+    adapt, adaptation = fitted.adaptation_of(model)  # BF+TP+OA*: fit_models kind 'tp-chosen'
+    temporal = LiveTemporalScorer(fitted, objects, adapt=adapt, adaptation=adaptation, vocabulary=vocabulary)
     return BeliefFilter(objects, fitted.bf_, calibration, config, temporal=temporal, vocabulary=vocabulary)
 
 

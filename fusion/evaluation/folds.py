@@ -104,15 +104,14 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
     base = tp.bf_.batch([part])
     if "bf" in models:
         out["bf"] = base
-    if "bf+tp" in models:
-        out["bf+tp"] = base.with_disc(tp.tp_evidence(part, feat, adapt=False))
-    if "bf+tp+oa" in models:
-        out["bf+tp+oa"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True))
     if "bf+tp+oa*" in models:
         # chosen by leave-one-participant-out over the training participants only
         train = [prepared.parts[i] for i in train_idx]
         tp.select_adaptation(train, [prepared.feats[i] for i in train_idx])
-        out["bf+tp+oa*"] = base.with_disc(tp.tp_evidence(part, feat, adapt=True, adaptation=tp.adaptation_))
+    for model in models:
+        if model != "bf":
+            adapt, adaptation = tp.adaptation_of(model)
+            out[model] = base.with_disc(tp.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation))
     return out
 
 

@@ -452,6 +452,21 @@ class TPModel:
                 np.add.at(disc[s_], feat.row[sel], ll[s_])
         return disc
 
+    def adaptation_of(self, model: str) -> tuple[bool, Adaptation | None]:
+        """How ``model`` scores with these priors, as ``(adapt, adaptation)`` for
+        :meth:`tp_evidence` and the live scorer: BF+TP does not adapt, BF+TP+OA adapts
+        the paper's way, BF+TP+OA* as :meth:`select_adaptation` chose (it must have run)."""
+        if model == "bf+tp":
+            return False, None
+        if model == "bf+tp+oa":
+            return True, None
+        if model == "bf+tp+oa*":
+            chosen = getattr(self, "adaptation_", None)
+            if chosen is None:
+                raise ValueError("BF+TP+OA* needs a TPModel whose adaptation was chosen (select_adaptation)")
+            return True, chosen
+        raise ValueError(f"{model!r} is not a temporal-prior model (bf+tp, bf+tp+oa, bf+tp+oa*)")
+
     def select_adaptation(self, parts: list[ParticipantRequests], feats: list[TimingFeatures],
                           candidates=ADAPTATION_CANDIDATES) -> "TPModel":
         """BF+TP+OA*: choose the online adaptation among ``candidates`` by
