@@ -55,6 +55,7 @@ from demo.participants.protocol_checks import (
     person_calibration_table,
     person_objects,
     show_preview,
+    where,
     words_after,
 )
 from demo.participants.reactive import WIZARD_STREAM, child_seed, request_seed, study_targets
@@ -141,8 +142,7 @@ def record_request(person, wizard: ProtocolWizard, request_id: int, target_id: s
             continue
         wizard.shown_at(start, guess)
     if not rows:
-        raise ParticipantError(f"participant {person.participant_id}, request {request_id}: the request ended "
-                               "before its first row")
+        raise ParticipantError(f"{where(person, request_id)}: the request ended before its first row")
     shows = wizard.shown
     k = 0
     for row in rows:

@@ -16,10 +16,10 @@ import numpy as np
 from fusion.config import FilterConfig
 from fusion.filter import bayes
 from fusion.filter.keywords import UnigramModel, unigram_counts
-from fusion.filter.vocabulary import ATTRIBUTE_KINDS
 from fusion.filter.prepare import ParticipantRequests
 from fusion.filter.replay import ReplayBatch
 from fusion.filter.spatial import MODALITIES, fit_precision, spatial_loglik
+from fusion.filter.vocabulary import ATTRIBUTE_KINDS
 
 
 def scored_points(points: dict[str, np.ndarray], fixation, config: FilterConfig) -> dict[str, np.ndarray]:

@@ -228,21 +228,22 @@ def test_a_person_model_that_cannot_be_loaded_exits_2(args, message, tmp_path, c
     (["--person-model", SPEC, "--sampling", "60"], "--sampling configure the project's simulated people"),
 ])
 def test_a_factory_that_makes_no_participant_exits_2(args, message, tmp_path, capsys):
+    assert message in _refused(tmp_path, capsys, *args, requests=1)
+
+
+def _refused(tmp_path, capsys, *args, requests: int = 2) -> str:
+    """``mrfetch simulate`` of one person with ``args``: it must exit 2 with an error and
+    no traceback, and leave no OUT (all or nothing); the error text."""
     out = tmp_path / "x"
-    assert main(["simulate", str(out), "--participants", "1", "--requests", "1", *args]) == 2
+    assert main(["simulate", str(out), "--participants", "1", "--requests", str(requests), *args]) == 2
     err = capsys.readouterr().err
-    assert message in err and "Traceback" not in err
-    assert not out.exists()
+    assert "Traceback" not in err and not out.exists()
+    return err
 
 
 def test_a_bad_row_names_participant_request_t_and_column(tmp_path, capsys):
-    out = tmp_path / "x"
-    code = main(["simulate", str(out), "--participants", "1", "--requests", "2",
-                 "--person-model", "tests.demo.test_simulate_person_model:make_bad_participant"])
-    assert code == 2
-    err = capsys.readouterr().err
+    err = _refused(tmp_path, capsys, "--person-model", "tests.demo.test_simulate_person_model:make_bad_participant")
     assert "participant s01, request 0, t=1.5: column head_x: expected a number, found 'abc'" in err
-    assert "Traceback" not in err and not out.exists()  # all or nothing
 
 
 class FaultyShowPerson(SayingPerson):
@@ -256,10 +257,6 @@ def make_faulty_participant(index: int, seed: int) -> FaultyShowPerson:
 
 def test_a_fault_in_show_stops_the_recording_naming_it(tmp_path, capsys):
     # show_preview (protocol_checks): only ValueError is a refused preview; a bug is not recorded around.
-    out = tmp_path / "x"
-    code = main(["simulate", str(out), "--participants", "1", "--requests", "2",
-                 "--person-model", "tests.demo.test_simulate_person_model:make_faulty_participant"])
-    assert code == 2
-    err = capsys.readouterr().err
+    err = _refused(tmp_path, capsys, "--person-model",
+                   "tests.demo.test_simulate_person_model:make_faulty_participant")
     assert "participant s01, request 0, t=" in err and "raised TypeError: a bug in the participant" in err
-    assert "Traceback" not in err and not out.exists()

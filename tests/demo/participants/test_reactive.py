@@ -221,7 +221,13 @@ def test_waiting_person_repeats_then_gives_up_after_the_documented_time():
     assert person.outcome == "gave_up" and rows[-1]["t"] == person.end
     # the forced-decision rule of the robot falls due before the person repeats
     clock = SilenceClock()
-    due = next(r["t"] for r in rows if clock.observe(r["t"], r) or clock.due(r["t"]))
+    due = None
+    for r in rows:
+        clock.observe(r["t"], r)
+        if clock.due(r["t"]):
+            due = r["t"]
+            break
+    assert due is not None
     assert person.utterances[0]["end"] + RC.forced_after <= due < person.utterances[1]["start"]
 
 
