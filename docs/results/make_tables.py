@@ -2,6 +2,7 @@
 across seeds plus each seed's value, beside the paper's numbers.
 
     PYTHONPATH=. python docs/results/make_tables.py [--seeds 0 1 2 3 4] [--jobs 2] [--null]
+                                                    [--models bf,bf+tp,bf+tp+oa,bf+tp+oa*]
 
 For each seed S it evaluates the default simulated study of that seed
 (``default_dataset(seed=S)``, cached like the default data) and writes
@@ -9,8 +10,9 @@ For each seed S it evaluates the default simulated study of that seed
 also the study simulated with the timing link removed
 (``docs/results/null_seed{S}.json``).  Then it writes ``seeds.json`` and
 ``seeds.md`` (the tables, Markdown) from those files.  ``--tables-only``
-rebuilds the tables from the JSON files already there.  Every model found in
-the JSON files gets a row, in the order of ``mrfetch evaluate``.
+rebuilds the tables from the JSON files already there.  ``--models`` is passed to
+``mrfetch evaluate`` (default: its default, the paper's three models).  Every model
+found in the JSON files gets a row, in the order of ``mrfetch evaluate``.
 """
 from __future__ import annotations
 
@@ -35,14 +37,15 @@ PAPER = {
     "multiple": {"bf": ((25.50, 8.11), (57.38, 12.24), 1.14), "bf+tp": ((18.85, 3.73), (86.22, 4.34), 2.58),
                  "bf+tp+oa": ((18.92, 3.70), (89.16, 4.28), 2.63)},
 }
-NAMES = {"bf": "BF", "bf+tp": "BF+TP", "bf+tp+oa": "BF+TP+OA"}
+NAMES = {"bf": "BF", "bf+tp": "BF+TP", "bf+tp+oa": "BF+TP+OA", "bf+tp+oa*": "BF+TP+OA*"}
 PROTOCOLS = {"first": "first attempt", "multiple": "multiple attempts"}
 METRICS = (("time_mean", "Time (s)", "{:.2f}"), ("accuracy_mean", "Accuracy (%)", "{:.2f}"),
            ("attempts_mean", "# Attempts", "{:.2f}"), ("forced_share", "Forced (%)", "{:.1f}"))
 
 
-def evaluate(folder: Path, out: Path, jobs: int) -> None:
-    rc = mrfetch(["evaluate", str(folder), "--jobs", str(jobs), "--json", str(out), "--quiet"])
+def evaluate(folder: Path, out: Path, jobs: int, models: str | None = None) -> None:
+    rc = mrfetch(["evaluate", str(folder), "--jobs", str(jobs), "--json", str(out), "--quiet",
+                  *(["--models", models] if models else [])])
     if rc != 0:
         raise SystemExit(f"mrfetch evaluate {folder} failed with exit status {rc}")
 
@@ -121,6 +124,8 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--null", action="store_true", help="also evaluate the null-check studies")
     ap.add_argument("--tables-only", action="store_true", help="only rebuild the tables from the JSON files")
+    ap.add_argument("--models", default=None,
+                    help="comma-separated models for mrfetch evaluate (default: its default, the paper's three)")
     args = ap.parse_args()
     kinds = [("seed", "Tables 1 and 2 on the simulator's default study")]
     if args.null:
@@ -131,11 +136,11 @@ def main() -> None:
             out = HERE / f"{prefix}{s}.json"
             if not args.tables_only:
                 if prefix == "seed":
-                    evaluate(default_dataset(seed=s), out, args.jobs)
+                    evaluate(default_dataset(seed=s), out, args.jobs, args.models)
                 else:
                     with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
                         folder = simulate_to(Path(tmp) / "null", SimulationConfig(timing_link=False), s)
-                        evaluate(folder, out, args.jobs)
+                        evaluate(folder, out, args.jobs, args.models)
         docs = {s: json.loads((HERE / f"{prefix}{s}.json").read_text()) for s in args.seeds}
         summary = summarise(docs)
         doc_all[prefix] = {"seeds": args.seeds, "summary": summary}
