@@ -50,6 +50,11 @@ class Prepared:
             self._statistics["timing"] = TimingStatistics.of(self.parts, self.feats)
         return self._statistics["timing"]
 
+    def gmm_fits(self) -> dict:
+        """The GMM fits of this process's folds (TPModel.fit_statistics's ``fits``):
+        folds of a study above the caps share their training vectors."""
+        return self._statistics.setdefault("gmm_fits", {})
+
     def __getstate__(self):
         return {k: v for k, v in self.__dict__.items() if k != "_statistics"}
 
@@ -100,7 +105,7 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
         out["bf"] = BFModel(config).fit_statistics(prepared.bf_statistics(config), held).batch([part])
         return out
     tp = TPModel(config, random_state=seed).fit_statistics(prepared.bf_statistics(config),
-                                                           prepared.timing_statistics(), held)
+                                                           prepared.timing_statistics(), held, prepared.gmm_fits())
     base = tp.bf_.batch([part])
     if "bf" in models:
         out["bf"] = base

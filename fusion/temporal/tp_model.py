@@ -22,6 +22,7 @@ leave-one-participant-out over the training participants (:meth:`TPModel.select_
 """
 from __future__ import annotations
 
+import hashlib
 import warnings
 from dataclasses import dataclass
 
@@ -48,10 +49,10 @@ from fusion.temporal.map_adapt import (
     stacked_log_density,
 )
 
-# A fold fits each GMM on at most this many vectors (a fixed-seed subsample), so that it
-# costs the same however many participants train it.  The default study (30
-# participants, seeds 0-4) has at most 1397 a type (attribute events, seed 4), so it is
-# never subsampled; a larger study is (docs/benchmarks.md, "The 10x study").
+# A fold fits each GMM on at most this many vectors, so that it costs the same however
+# many participants train it.  The default study (30 participants, seeds 0-4) has at
+# most 1397 a type (attribute events, seed 4), so it is never subsampled; a larger study
+# is (capped_rows; docs/benchmarks.md, "The 10x study").
 MAX_BACKGROUND_SAMPLES = 1500
 MAX_INTENTIONAL_SAMPLES = 1500
 # A lag dimension enters an event type's prior only if it is observed at least
@@ -78,9 +79,30 @@ def _mode(x: np.ndarray, bandwidth: float = PAIRING_BANDWIDTH_S) -> float:
     return float(grid[np.argmax(dens)])
 
 
-# The pairing offsets' density is taken on at most this many of a type's events (a
-# fixed-seed subsample), as the GMMs: the default study has at most 1379 a type.
+# The pairing offsets' density is taken on at most this many of a type's events, as
+# the GMMs: the default study has at most 1379 a type.
 MAX_PAIRING_SAMPLES = 1500
+
+
+def participant_ranks(n_participants: int, seed: int) -> np.ndarray:
+    """A fixed-seed order of a study's participants (rank of each), the order in
+    which :func:`capped_rows` takes them."""
+    return np.random.default_rng(seed).permutation(n_participants)
+
+
+def capped_rows(owner: np.ndarray, cap: int, rank: np.ndarray) -> np.ndarray:
+    """Positions (ascending) of at most ``cap`` of the rows whose participants are
+    ``owner``: whole participants in the order of ``rank``, then the first rows of
+    the last one taken.  All rows where there are no more than ``cap``.
+
+    The subsample does not depend on which participant a fold holds out unless that
+    participant is among those taken, so most folds of a large study fit their
+    priors on the same rows (and a fit can be reused: TPModel.fit_statistics's
+    ``fits``); the held-out participant is never among them."""
+    owner = np.asarray(owner)
+    if len(owner) <= cap:
+        return np.arange(len(owner))
+    return np.sort(np.lexsort((np.arange(len(owner)), rank[owner]))[:cap])
 
 
 def _pad_candidates(C: np.ndarray, K: int) -> np.ndarray:
@@ -155,24 +177,31 @@ class TimingStatistics:
         """Mask of the rows of every participant but ``held`` (None: all)."""
         return np.ones(len(owner), bool) if held is None else owner != held
 
-    def recognition_delay(self, held: int | None = None) -> float:
-        """:func:`recognition_delay` of every participant but ``held``."""
-        return median_delay(self.delays[self.training(held, self.delay_owner)])
+    def recognition_delay(self, held: int | None = None, rank: np.ndarray | None = None,
+                          max_samples: int | None = None) -> float:
+        """:func:`recognition_delay` of every participant but ``held``; with
+        ``max_samples``, of at most that many requests (:func:`capped_rows`)."""
+        train = self.training(held, self.delay_owner)
+        delays = self.delays[train]
+        if max_samples is not None:
+            delays = delays[capped_rows(self.delay_owner[train], max_samples, rank)]
+        return median_delay(delays)
 
-    def pairing_delays(self, held: int | None = None, rng: np.random.Generator | None = None,
+    def pairing_delays(self, held: int | None = None, rank: np.ndarray | None = None,
                        max_samples: int | None = None) -> np.ndarray:
         """:func:`learn_pairing_delays` of every participant but ``held``; with
-        ``max_samples``, each type's density on at most that many events (a subsample
-        drawn from ``rng``, only where there are more)."""
+        ``max_samples``, each type's density on at most that many events
+        (:func:`capped_rows` in the participant order ``rank``, only where there are more)."""
         delays = np.zeros(len(EVENT_TYPES))
-        start = self.recognition_delay(held)
+        start = self.recognition_delay(held, rank, max_samples)
         for e, name in enumerate(EVENT_TYPES):
             if name == "onset":
                 continue
             cand, owner = self.pairing[e]
-            cand = cand[self.training(held, owner)]
-            if max_samples is not None and len(cand) > max_samples:
-                cand = cand[np.sort(rng.choice(len(cand), max_samples, replace=False))]
+            train = self.training(held, owner)
+            cand = cand[train]
+            if max_samples is not None:
+                cand = cand[capped_rows(owner[train], max_samples, rank)]
             d = start
             for _ in range(PAIRING_REFINEMENTS):
                 # pair_candidates' rule on the target's head lags (the nearest to d; ties: the earliest)
@@ -203,9 +232,13 @@ class TimingStatistics:
     def observed(self, name: str, intentional: bool, held: int | None = None) -> np.ndarray:
         """(n, 3) which lags of :meth:`samples` are observed (the same whatever the
         offset: a lag is paired with a finite candidate where there is one)."""
+        return self.of_training(name, intentional, held)[0]
+
+    def of_training(self, name: str, intentional: bool, held: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`observed` and the participant of each of its rows."""
         e = EVENT_TYPES.index(name)
         _, _, observed, owner = (self.intentional if intentional else self.accidental)[e]
-        return observed if held is None else observed[owner != held]
+        return (observed, owner) if held is None else (observed[owner != held], owner[owner != held])
 
 
 def learn_pairing_delays(parts, feats) -> np.ndarray:
@@ -246,20 +279,27 @@ class TPModel:
             raise ValueError("BFModel.fit needs at least one training participant")
         return self.fit_statistics(BFStatistics.of(train, self.config), TimingStatistics.of(train, feats))
 
-    def fit_statistics(self, bf: BFStatistics, timing: TimingStatistics, held: int | None = None) -> "TPModel":
+    def fit_statistics(self, bf: BFStatistics, timing: TimingStatistics, held: int | None = None,
+                       fits: dict | None = None) -> "TPModel":
         """Fit on the participants of the statistics but ``held`` (None: all), as
         :meth:`fit` on that list would: a leave-one-participant-out fold gathers
-        nothing from the training participants, it masks the study's rows."""
+        nothing from the training participants, it masks the study's rows.
+
+        ``fits``: a dict kept between folds (one per process) in which each GMM fit
+        is stored with its training vectors; a fold whose vectors are equal to a
+        stored fit's takes that fit (the same parameters a new fit would give: the
+        fit is a deterministic function of the vectors).  Only studies above the caps
+        have such folds (:func:`capped_rows`)."""
         self.bf_ = BFModel(self.config).fit_statistics(bf, held)
-        rng = np.random.default_rng(self.random_state)
-        self.delays_ = timing.pairing_delays(held, rng, MAX_PAIRING_SAMPLES)
+        rank = participant_ranks(timing.n_participants, self.random_state)
+        self.delays_ = timing.pairing_delays(held, rank, MAX_PAIRING_SAMPLES)
         self.gmms_: dict[str, TemporalGMM] = {}
         self.background_: dict[str, TemporalGMM] = {}
         self.n_samples_: dict[str, tuple[int, int]] = {}
         self.dims_: dict[str, np.ndarray] = {}
         self.observed_counts_: dict[str, list[int]] = {}
         for name in EVENT_TYPES:
-            oi, oa = timing.observed(name, True, held), timing.observed(name, False, held)
+            (oi, own_i), (oa, own_a) = timing.of_training(name, True, held), timing.of_training(name, False, held)
             self.n_samples_[name] = (len(oi), len(oa))
             dims = np.flatnonzero((oi.sum(axis=0) >= MIN_DIM_OBSERVATIONS) & (oa.sum(axis=0) >= MIN_DIM_OBSERVATIONS))
             if not dims.size:
@@ -270,15 +310,13 @@ class TPModel:
             # before pairing: only the rows fitted are paired
             ri = np.flatnonzero(oi[:, dims].any(axis=1))
             ra = np.flatnonzero(oa[:, dims].any(axis=1))
-            if len(ra) > MAX_BACKGROUND_SAMPLES:
-                ra = ra[np.sort(rng.choice(len(ra), MAX_BACKGROUND_SAMPLES, replace=False))]
-            if len(ri) > MAX_INTENTIONAL_SAMPLES:
-                ri = ri[np.sort(rng.choice(len(ri), MAX_INTENTIONAL_SAMPLES, replace=False))]
+            ri = ri[capped_rows(own_i[ri], MAX_INTENTIONAL_SAMPLES, rank)]
+            ra = ra[capped_rows(own_a[ra], MAX_BACKGROUND_SAMPLES, rank)]
             xi = timing.samples(name, True, self.delays_, held, ri)[:, dims]
             xa = timing.samples(name, False, self.delays_, held, ra)[:, dims]
             try:
-                g = self._gmm().fit(xi)
-                q = self._gmm().fit(xa)
+                g = self._fit_gmm(xi, fits)
+                q = self._fit_gmm(xa, fits)
             except ValueError as exc:
                 warnings.warn(f"temporal prior for {name!r} events not fitted ({exc}); they are not scored",
                               TemporalPriorWarning, stacklevel=2)
@@ -292,6 +330,19 @@ class TPModel:
     def _gmm(self) -> TemporalGMM:
         return TemporalGMM(self.n_components_range, random_state=self.random_state, tol=self.tol,
                            max_iter=self.max_iter, n_init=self.n_init)
+
+    def _fit_gmm(self, X: np.ndarray, fits: dict | None) -> TemporalGMM:
+        """A GMM fitted on X, or the stored fit of equal vectors (``fits``)."""
+        if fits is None:
+            return self._gmm().fit(X)
+        key = (tuple(self.n_components_range), self.random_state, self.tol, self.max_iter, self.n_init,
+               X.shape, hashlib.blake2b(np.ascontiguousarray(X).tobytes(), digest_size=16).digest())
+        hit = fits.get(key)
+        if hit is not None and np.array_equal(hit[0], X, equal_nan=True):
+            return hit[1]
+        gmm = self._gmm().fit(X)
+        fits[key] = (X.copy(), gmm)
+        return gmm
 
     @property
     def paper_adaptation(self) -> Adaptation:

@@ -22,7 +22,9 @@ from fusion.temporal.tp_model import (
     TemporalPriorWarning,
     TimingStatistics,
     TPModel,
+    capped_rows,
     learn_pairing_delays,
+    participant_ranks,
     training_samples,
 )
 
@@ -116,31 +118,67 @@ def test_training_samples_pair_each_row_with_its_nearest_candidate(prepared):
     np.testing.assert_array_equal(TimingStatistics.of(parts, feats).samples("deictic", True, delays), want)
 
 
-class _Recording:
-    """A Generator that records its choice calls."""
+def test_capped_rows_takes_whole_participants_in_rank_order():
+    owner = np.array([2, 0, 1, 2, 0, 1, 2, 0])
+    rank = np.array([1, 2, 0])  # participant 2 first, then 0, then 1
+    np.testing.assert_array_equal(capped_rows(owner, 8, rank), np.arange(8))  # under the cap: all
+    np.testing.assert_array_equal(capped_rows(owner, 3, rank), [0, 3, 6])  # participant 2 whole
+    np.testing.assert_array_equal(capped_rows(owner, 5, rank), [0, 1, 3, 4, 6])  # ... and 0's first two rows
+    # the same rank for every fold: without participant 0 the next in order fills in
+    keep = owner != 0
+    np.testing.assert_array_equal(np.flatnonzero(keep)[capped_rows(owner[keep], 4, rank)], [0, 2, 3, 6])
+    assert participant_ranks(30, 0).tolist() == participant_ranks(30, 0).tolist()
+    assert sorted(participant_ranks(30, 0).tolist()) == list(range(30))
 
-    def __init__(self, seed):
-        self.rng = np.random.default_rng(seed)
-        self.calls = []
 
-    def choice(self, n, size, replace):
-        self.calls.append((n, size, replace))
-        return self.rng.choice(n, size, replace=replace)
-
-
-def test_pairing_density_on_a_capped_deterministic_sample(prepared):
+def test_pairing_density_on_a_capped_sample_of_whole_participants(prepared):
     stats = prepared.timing_statistics()
     n = {e: len(stats.pairing[e][0]) for e in (1, 2)}
     cap = min(n.values()) - 5
     assert cap >= 10
-    rec = _Recording(0)
-    capped = stats.pairing_delays(None, rec, cap)
-    assert rec.calls == [(n[1], cap, False), (n[2], cap, False)]  # one draw of `cap` events a word type
-    np.testing.assert_array_equal(capped, stats.pairing_delays(None, np.random.default_rng(0), cap))  # seeded
-    # under the cap: no draw, the density of every event
-    rec = _Recording(0)
-    np.testing.assert_array_equal(stats.pairing_delays(None, rec, max(n.values())), stats.pairing_delays())
-    assert rec.calls == []
+    rank = participant_ranks(stats.n_participants, 0)
+    capped = stats.pairing_delays(None, rank, cap)
+    # as learned on exactly those events
+    picked = replace(stats, pairing=tuple(
+        (c[capped_rows(o, cap, rank)], o[capped_rows(o, cap, rank)]) for c, o in stats.pairing))
+    np.testing.assert_array_equal(capped, picked.pairing_delays())
+    assert not np.array_equal(capped, stats.pairing_delays())  # the cap did bite
+    # under the cap: the density of every event
+    np.testing.assert_array_equal(stats.pairing_delays(None, rank, max(n.values())), stats.pairing_delays())
+
+
+def test_folds_above_the_cap_share_their_fits(prepared, monkeypatch):
+    # with a small cap, folds that hold out a participant the cap does not reach fit the
+    # same vectors; a fits dict gives them the first one's GMMs, equal to a fresh fit
+    from fusion.temporal import tp_model
+
+    cap = 12
+    monkeypatch.setattr(tp_model, "MAX_INTENTIONAL_SAMPLES", cap)
+    monkeypatch.setattr(tp_model, "MAX_BACKGROUND_SAMPLES", cap)
+    monkeypatch.setattr(tp_model, "MAX_PAIRING_SAMPLES", cap)
+    n_fits = Counter()
+    fit = tp_model.TemporalGMM.fit
+    monkeypatch.setattr(tp_model.TemporalGMM, "fit",
+                        lambda self, X, y=None: (n_fits.update([X.tobytes()]), fit(self, X))[1])
+    bf, timing = prepared.bf_statistics(FilterConfig()), prepared.timing_statistics()
+    rank = participant_ranks(timing.n_participants, 0)
+    last, second_last = np.argsort(rank)[::-1][:2]  # the participants the caps reach last
+    first = int(np.argmin(rank))
+    fits = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        shared = [TPModel(FilterConfig()).fit_statistics(bf, timing, h, fits) for h in (last, first, second_last)]
+        fresh = TPModel(FilterConfig()).fit_statistics(bf, timing, last)
+    assert max(n_fits.values()) == 2  # each distinct vector set fitted once with the dict, once fresh
+    a, b, c = shared
+    assert a.gmms_["deictic"] is c.gmms_["deictic"]  # another fold, the same rows: reused
+    assert a.gmms_["deictic"] is not b.gmms_["deictic"]  # holding out the first participant taken changes the rows
+    for name in a.gmms_:
+        for x, y in ((a.gmms_[name], fresh.gmms_[name]), (a.background_[name], fresh.background_[name])):
+            np.testing.assert_array_equal(x.means_, y.means_)
+            np.testing.assert_array_equal(x.covariances_, y.covariances_)
+            np.testing.assert_array_equal(x.weights_, y.weights_)
 
 
 def test_fold_statistics_are_not_pickled(prepared):
