@@ -46,22 +46,34 @@ WEIGHTS = ("twin", "same_colour", "robot", "previous", "guess", "other")
 # Per stage: the distractor weights' ranges (head.distractor_weights, in WEIGHTS order),
 # then (parameter, low, high, scale, decimals), drawn in this order.  scale "log" is
 # log-uniform; a parameter ending in "_beta" draws the Beta's first shape (b = 2).
+STAGE_1 = {"seed": 1000,
+           "weights": ((0.05, 0.25), (0.08, 0.3), (0.05, 0.6), (0.03, 0.12), (0.0, 0.3), (0.1, 0.4)),
+           "params": (("head.fixation_median", 1.6, 3.0, "lin", 2), ("head.gap_median", 0.5, 1.2, "lin", 2),
+                      ("wizard.deliberation_median", 8, 22, "lin", 1), ("wizard.p_base", 0.2, 0.6, "lin", 2),
+                      ("speech.first_attribute_scale", 0.25, 0.9, "lin", 2),
+                      ("reaction.repeat_after", 12, 26, "lin", 1), ("reaction.forced_after", 10, 20, "lin", 1),
+                      ("person.head_noise_median", 0.006, 0.04, "log", 4),
+                      ("person.hand_noise_median", 0.015, 0.06, "log", 4), ("person.point_beta", 1.0, 4.0, "lin", 2),
+                      ("hands.accidental_rate_speaking", 0.02, 0.12, "lin", 3), ("patterns.p_p3", 0.5, 0.9, "lin", 2))}
+
+
+def narrowed(stage: dict, seed: int, weights: dict, ranges: dict, dropped: tuple) -> dict:
+    """``stage`` with some weights' and parameters' ranges replaced (name -> (low, high))
+    and the ``dropped`` parameters left out; the draw order is kept."""
+    return {"seed": seed,
+            "weights": tuple(weights.get(w, r) for w, r in zip(WEIGHTS, stage["weights"])),
+            "params": tuple((name, *ranges.get(name, (lo, hi)), scale, decimals)
+                            for name, lo, hi, scale, decimals in stage["params"] if name not in dropped)}
+
+
 STAGES = {
-    1: {"seed": 1000,
-        "weights": ((0.05, 0.25), (0.08, 0.3), (0.05, 0.6), (0.03, 0.12), (0.0, 0.3), (0.1, 0.4)),
-        "params": (("head.fixation_median", 1.6, 3.0, "lin", 2), ("head.gap_median", 0.5, 1.2, "lin", 2),
-                   ("wizard.deliberation_median", 8, 22, "lin", 1), ("wizard.p_base", 0.2, 0.6, "lin", 2),
-                   ("speech.first_attribute_scale", 0.25, 0.9, "lin", 2), ("reaction.repeat_after", 12, 26, "lin", 1),
-                   ("reaction.forced_after", 10, 20, "lin", 1), ("person.head_noise_median", 0.006, 0.04, "log", 4),
-                   ("person.hand_noise_median", 0.015, 0.06, "log", 4), ("person.point_beta", 1.0, 4.0, "lin", 2),
-                   ("hands.accidental_rate_speaking", 0.02, 0.12, "lin", 3), ("patterns.p_p3", 0.5, 0.9, "lin", 2))},
-    2: {"seed": 5000,
-        "weights": ((0.05, 0.25), (0.08, 0.3), (0.0, 0.15), (0.03, 0.12), (0.0, 0.3), (0.3, 0.7)),
-        "params": (("head.fixation_median", 1.6, 3.0, "lin", 2), ("head.gap_median", 0.5, 1.2, "lin", 2),
-                   ("wizard.deliberation_median", 5, 14, "lin", 1), ("wizard.p_base", 0.35, 0.7, "lin", 2),
-                   ("speech.first_attribute_scale", 0.2, 0.8, "lin", 2), ("reaction.repeat_after", 8, 22, "lin", 1),
-                   ("reaction.forced_after", 8, 18, "lin", 1), ("person.head_noise_median", 0.006, 0.04, "log", 4),
-                   ("person.point_beta", 1.0, 4.0, "lin", 2), ("patterns.p_p3", 0.5, 0.9, "lin", 2))},
+    1: STAGE_1,
+    # towards what correlated with fewer attempts in stage 1
+    2: narrowed(STAGE_1, 5000, weights={"robot": (0.0, 0.15), "other": (0.3, 0.7)},
+                ranges={"wizard.deliberation_median": (5, 14), "wizard.p_base": (0.35, 0.7),
+                        "speech.first_attribute_scale": (0.2, 0.8), "reaction.repeat_after": (8, 22),
+                        "reaction.forced_after": (8, 18)},
+                dropped=("person.hand_noise_median", "hands.accidental_rate_speaking")),
 }
 
 

@@ -238,7 +238,8 @@ class TimingStatistics:
         """:meth:`observed` and the participant of each of its rows."""
         e = EVENT_TYPES.index(name)
         _, _, observed, owner = (self.intentional if intentional else self.accidental)[e]
-        return (observed, owner) if held is None else (observed[owner != held], owner[owner != held])
+        train = self.training(held, owner)
+        return observed[train], owner[train]
 
 
 def learn_pairing_delays(parts, feats) -> np.ndarray:
