@@ -205,7 +205,9 @@ def test_damaged_model_cache_file_is_rebuilt_with_a_warning(tmp_path, monkeypatc
     fresh = fit_filter(dataset, pid, "bf", cache=True)
     [path] = (tmp_path / "cache" / "demo-models").iterdir()
     good = path.read_bytes()
-    path.write_bytes(good[: len(good) // 2] if damage == "truncated" else os.urandom(len(good)))
+    # seeded garbage: os.urandom made the unpickling error, and so the warning's text, vary by run
+    garbage = np.random.default_rng(0).bytes(len(good))
+    path.write_bytes(good[: len(good) // 2] if damage == "truncated" else garbage)
     with pytest.warns(UserWarning, match=r"ignoring the cached model .*; refitting"):
         rebuilt = fit_filter(dataset, pid, "bf", cache=True)
     assert path.read_bytes() == good  # rewritten whole
