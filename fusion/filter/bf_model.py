@@ -16,7 +16,7 @@ import numpy as np
 from fusion.config import FilterConfig
 from fusion.filter import bayes
 from fusion.filter.keywords import UnigramModel, unigram_counts
-from fusion.filter.prepare import ParticipantRequests
+from fusion.filter.prepare import ParticipantRequests, training_rows
 from fusion.filter.replay import ReplayBatch
 from fusion.filter.spatial import MODALITIES, fit_precision, spatial_loglik
 from fusion.filter.vocabulary import ATTRIBUTE_KINDS
@@ -92,7 +92,7 @@ class BFStatistics:
     def residuals_of(self, modality: str, held: int | None = None) -> np.ndarray:
         """The residual rows of every participant but ``held`` (None: all)."""
         r = self.residuals[modality]
-        return r if held is None else r[self.owner[modality] != held]
+        return r if held is None else r[training_rows(self.owner[modality], held)]
 
     def unigram_counts(self, held: int | None = None) -> tuple[dict[str, Counter], dict[str, set], int]:
         """:func:`unigram_counts` of every participant's requests but ``held``'s."""

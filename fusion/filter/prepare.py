@@ -18,6 +18,14 @@ from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier, hypothesi
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 
+def training_rows(owner: np.ndarray, held: int | None) -> np.ndarray:
+    """Mask of the rows whose participant (``owner``, an index per row) is not
+    ``held`` (None: every row): the one rule for a leave-one-participant-out
+    fold's training rows, in BF's statistics and the temporal prior's."""
+    owner = np.asarray(owner)
+    return np.ones(len(owner), bool) if held is None else owner != held
+
+
 @dataclass
 class ParticipantRequests:
     """One participant's requests, prepared: numpy arrays only, per row or per

@@ -31,7 +31,7 @@ from scipy import stats
 
 from fusion.config import ADAPTATION_CANDIDATES, Adaptation, FilterConfig
 from fusion.filter.bf_model import BFModel, BFStatistics, build_batch
-from fusion.filter.prepare import ParticipantRequests
+from fusion.filter.prepare import ParticipantRequests, training_rows
 from fusion.filter.replay import replay
 from fusion.temporal.features import (
     EVENT_TYPES,
@@ -173,15 +173,11 @@ class TimingStatistics:
                    np.concatenate([np.full(len(d), i) for i, d in enumerate(delays)]).astype(int) if delays
                    else np.zeros(0, int), tuple(pairing), tuple(intentional), tuple(accidental))
 
-    def training(self, held: int | None, owner: np.ndarray) -> np.ndarray:
-        """Mask of the rows of every participant but ``held`` (None: all)."""
-        return np.ones(len(owner), bool) if held is None else owner != held
-
     def recognition_delay(self, held: int | None = None, rank: np.ndarray | None = None,
                           max_samples: int | None = None) -> float:
         """:func:`recognition_delay` of every participant but ``held``; with
         ``max_samples``, of at most that many requests (:func:`capped_rows`)."""
-        train = self.training(held, self.delay_owner)
+        train = training_rows(self.delay_owner, held)
         delays = self.delays[train]
         if max_samples is not None:
             delays = delays[capped_rows(self.delay_owner[train], max_samples, rank)]
@@ -198,7 +194,7 @@ class TimingStatistics:
             if name == "onset":
                 continue
             cand, owner = self.pairing[e]
-            train = self.training(held, owner)
+            train = training_rows(owner, held)
             cand = cand[train]
             if max_samples is not None:
                 cand = cand[capped_rows(owner[train], max_samples, rank)]
@@ -221,7 +217,7 @@ class TimingStatistics:
         rule), as :func:`training_samples`; ``rows``: only those of them (indices)."""
         e = EVENT_TYPES.index(name)
         X, C, _, owner = (self.intentional if intentional else self.accidental)[e]
-        idx = np.flatnonzero(self.training(held, owner))
+        idx = np.flatnonzero(training_rows(owner, held))
         if rows is not None:
             idx = idx[rows]
         if delays is None or not np.any(delays):
@@ -238,7 +234,7 @@ class TimingStatistics:
         """:meth:`observed` and the participant of each of its rows."""
         e = EVENT_TYPES.index(name)
         _, _, observed, owner = (self.intentional if intentional else self.accidental)[e]
-        train = self.training(held, owner)
+        train = training_rows(owner, held)
         return observed[train], owner[train]
 
 
@@ -277,7 +273,7 @@ class TPModel:
         if len(train) != len(feats):
             raise ValueError("TPModel.fit: one TimingFeatures per training participant is needed")
         if not train:
-            raise ValueError("BFModel.fit needs at least one training participant")
+            raise ValueError("TPModel.fit needs at least one training participant")
         return self.fit_statistics(BFStatistics.of(train, self.config), TimingStatistics.of(train, feats))
 
     def fit_statistics(self, bf: BFStatistics, timing: TimingStatistics, held: int | None = None,
@@ -289,8 +285,8 @@ class TPModel:
         ``fits``: a dict kept between folds (one per process) in which each GMM fit
         is stored with its training vectors; a fold whose vectors are equal to a
         stored fit's takes that fit (the same parameters a new fit would give: the
-        fit is a deterministic function of the vectors).  Only studies above the caps
-        have such folds (:func:`capped_rows`)."""
+        fit is a deterministic function of the vectors).  Only capped fits are
+        stored: only studies above the caps have such folds (:func:`capped_rows`)."""
         self.bf_ = BFModel(self.config).fit_statistics(bf, held)
         rank = participant_ranks(timing.n_participants, self.random_state)
         self.delays_ = timing.pairing_delays(held, rank, MAX_PAIRING_SAMPLES)
@@ -309,15 +305,17 @@ class TPModel:
                 continue
             # the rows with something observed in the prior's dimensions, subsampled
             # before pairing: only the rows fitted are paired
-            ri = np.flatnonzero(oi[:, dims].any(axis=1))
-            ra = np.flatnonzero(oa[:, dims].any(axis=1))
-            ri = ri[capped_rows(own_i[ri], MAX_INTENTIONAL_SAMPLES, rank)]
-            ra = ra[capped_rows(own_a[ra], MAX_BACKGROUND_SAMPLES, rank)]
+            eligible_i = np.flatnonzero(oi[:, dims].any(axis=1))
+            eligible_a = np.flatnonzero(oa[:, dims].any(axis=1))
+            ri = eligible_i[capped_rows(own_i[eligible_i], MAX_INTENTIONAL_SAMPLES, rank)]
+            ra = eligible_a[capped_rows(own_a[eligible_a], MAX_BACKGROUND_SAMPLES, rank)]
             xi = timing.samples(name, True, self.delays_, held, ri)[:, dims]
             xa = timing.samples(name, False, self.delays_, held, ra)[:, dims]
             try:
-                g = self._fit_gmm(xi, fits)
-                q = self._fit_gmm(xa, fits)
+                # only a capped fit can recur in another fold: an uncapped one holds
+                # every training participant, a different set in each fold
+                g = self._fit_gmm(xi, fits if len(ri) < len(eligible_i) else None)
+                q = self._fit_gmm(xa, fits if len(ra) < len(eligible_a) else None)
             except ValueError as exc:
                 warnings.warn(f"temporal prior for {name!r} events not fitted ({exc}); they are not scored",
                               TemporalPriorWarning, stacklevel=2)

@@ -181,6 +181,19 @@ def test_folds_above_the_cap_share_their_fits(prepared, monkeypatch):
             np.testing.assert_array_equal(x.weights_, y.weights_)
 
 
+
+def test_folds_under_the_caps_store_no_fits(prepared):
+    # an uncapped fit holds every training participant, a set no other fold has:
+    # storing it would only cost memory
+    bf, timing = prepared.bf_statistics(FilterConfig()), prepared.timing_statistics()
+    fits = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        models = [TPModel(FilterConfig()).fit_statistics(bf, timing, h, fits) for h in range(3)]
+    assert all(m.gmms_ for m in models)
+    assert fits == {}
+
 def test_fold_statistics_are_not_pickled(prepared):
     # workers get the prepared data only and gather the statistics themselves
     fresh = Prepared(prepared.parts, prepared.feats)
@@ -227,3 +240,10 @@ def test_gmms_fit_a_capped_subsample_of_the_training_vectors(prepared, monkeypat
             idx = [int(np.flatnonzero(np.all((rows == x) | (np.isnan(rows) & np.isnan(x)), axis=1))[0]) for x in X]
             assert idx == sorted(idx)
     assert capped["g"] >= 1 and capped["q"] >= 1
+
+
+def test_fits_on_no_participant_name_the_model():
+    with pytest.raises(ValueError, match="TPModel.fit needs at least one training participant"):
+        TPModel(FilterConfig()).fit([], [])
+    with pytest.raises(ValueError, match="BFModel.fit needs at least one training participant"):
+        BFModel(FilterConfig()).fit([])
