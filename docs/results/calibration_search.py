@@ -2,6 +2,7 @@
 
     PYTHONPATH=. python docs/results/calibration_search.py --stage 1 --count 82
     PYTHONPATH=. python docs/results/calibration_search.py --stage 2 --count 120
+    PYTHONPATH=. python docs/results/calibration_search.py --stage 3 --count 60
     PYTHONPATH=. python docs/results/calibration_search.py --plot-only
 
 Each configuration draws the parameters of its stage (STAGES, below) with the
@@ -74,6 +75,17 @@ STAGES = {
                         "speech.first_attribute_scale": (0.2, 0.8), "reaction.repeat_after": (8, 22),
                         "reaction.forced_after": (8, 18)},
                 dropped=("person.hand_noise_median", "hands.accidental_rate_speaking")),
+    # The region the paper's own figures imply (docs/simulator.md): its BF makes at
+    # most 0.14 extra attempts, so it commits wrongly in at most 14 % of requests, and
+    # with 55.8 % right it is then forced in about half of them, in 43 s requests.
+    # That is evidence which stays split for long but is seldom wrong: more identical
+    # blocks (speech narrows to 2-4 of them), weaker unbiased spatial evidence (head
+    # noise, per-fixation aim offsets), a slow wizard.  Drawn from stage 1's weights.
+    3: {"seed": 9000, "weights": STAGE_1["weights"],
+        "params": (("scene.copies", 2, 4, "int", 0), ("person.head_noise_median", 0.006, 0.08, "log", 4),
+                   ("head.aim_offset_sd", 0.003, 0.04, "log", 4), ("wizard.deliberation_median", 12, 22, "lin", 1),
+                   ("wizard.p_base", 0.3, 0.6, "lin", 2), ("speech.first_attribute_scale", 0.3, 0.9, "lin", 2),
+                   ("reaction.repeat_after", 15, 26, "lin", 1))},
 }
 
 
@@ -86,6 +98,9 @@ def sample(stage: int, index: int) -> dict:
     params = {"head.distractor_weights": tuple((w, round(rng.uniform(lo, hi), 3))
                                                for w, (lo, hi) in zip(WEIGHTS, spec["weights"]))}
     for name, lo, hi, scale, decimals in spec["params"]:
+        if scale == "int":  # lo..hi inclusive
+            params[name] = int(rng.integers(lo, hi + 1))
+            continue
         x = float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) if scale == "log" else rng.uniform(lo, hi)
         params[name] = (round(x, decimals), 2.0) if name.endswith("_beta") else round(x, decimals)
     return params
@@ -102,6 +117,8 @@ def bf_row(params: dict, seed: int) -> dict:
     for key, value in params.items():
         group, field = key.split(".")
         cfg = cfg.with_(**{group: replace(getattr(cfg, group), **{field: value})})
+        if key == "scene.copies":  # as many blocks as the 16-cell grid holds
+            cfg = cfg.with_(scene=replace(cfg.scene, n_objects=16 - 16 % value))
     dataset, truth = simulate(cfg, seed)
     durations = [r["duration"] for p in truth["participants"].values() for r in p["requests"]]
     with tempfile.TemporaryDirectory() as tmp:
@@ -134,7 +151,7 @@ def plot(rows: list[dict]) -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, x in zip(axes, ("ft", "ma")):
-        for stage, marker in ((1, "o"), (2, "s")):
+        for stage, marker in ((1, "o"), (2, "s"), (3, "^")):
             sel = [r for r in rows if r["stage"] == stage]
             four = [len(r["in_band"]) == 4 for r in sel]
             ax.scatter([r["mean"][x] for r in sel], [r["mean"]["att"] for r in sel], marker=marker, s=22,
