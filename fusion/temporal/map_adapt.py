@@ -79,6 +79,28 @@ class SufficientStatistics:
     n_samples: int
 
 
+def grouped_statistics(prior: TemporalGMM, X: np.ndarray, group: np.ndarray, n_groups: int) -> SufficientStatistics:
+    """The statistics of the rows of X (n, d; NaN missing, each row observing
+    something) against ``prior``, summed per group: every array gets a leading axis
+    of ``n_groups`` (row t counts in ``group[t]``) and ``n_samples`` is the rows per
+    group.  The one place the statistics are computed: :meth:`MapAdapter.accumulate`
+    takes one group, the adaptation search one per request."""
+    k, d = prior.means_.shape
+    zeroth = np.zeros((n_groups, k))
+    pairs, first, second = (np.zeros((n_groups, k, d, d)) for _ in range(3))
+    count = np.zeros(n_groups)
+    if len(X):
+        gamma = prior.predict_proba(X)  # (n, k), against the prior, never an adapted model
+        o = (~np.isnan(X)).astype(float)
+        x0 = np.where(o > 0, X, 0.0)  # missing entries contribute nothing
+        np.add.at(zeroth, group, gamma)
+        np.add.at(pairs, group, gamma[:, :, None, None] * (o[:, :, None] * o[:, None, :])[:, None])
+        np.add.at(first, group, gamma[:, :, None, None] * (x0[:, :, None] * o[:, None, :])[:, None])
+        np.add.at(second, group, gamma[:, :, None, None] * (x0[:, :, None] * x0[:, None, :])[:, None])
+        np.add.at(count, group, 1.0)
+    return SufficientStatistics(zeroth, pairs, first, second, count)
+
+
 def default_covariance_floor(prior: TemporalGMM) -> float:
     """The smaller of the prior's ``reg_covar`` and its covariances' smallest
     eigenvalue: an adapted covariance is never floored above what the prior has."""
@@ -251,15 +273,14 @@ class MapAdapter:
         observed = ~np.isnan(X)
         keep = observed.any(axis=1)
         self.n_rows_ignored_ += int((~keep).sum())
-        X, observed = X[keep], observed[keep].astype(float)
+        X = X[keep]
         if X.shape[0] == 0:
             return self
-        gamma = self.prior.predict_proba(X)  # (n, k), never an adapted model
-        x0 = np.where(observed > 0, X, 0.0)  # missing entries contribute nothing
-        self._zeroth += gamma.sum(axis=0)
-        self._pairs += np.einsum("nk,nd,ne->kde", gamma, observed, observed, optimize=True)
-        self._pair_first += np.einsum("nk,nd,ne->kde", gamma, x0, observed, optimize=True)
-        self._second += np.einsum("nk,nd,ne->kde", gamma, x0, x0, optimize=True)
+        s = grouped_statistics(self.prior, X, np.zeros(len(X), np.intp), 1)
+        self._zeroth += s.zeroth[0]
+        self._pairs += s.pair_counts[0]
+        self._pair_first += s.pair_first[0]
+        self._second += s.second[0]
         self.n_samples_ += int(X.shape[0])
         return self
 

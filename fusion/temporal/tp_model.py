@@ -46,6 +46,7 @@ from fusion.temporal.map_adapt import (
     SufficientStatistics,
     adapted_parameters,
     default_covariance_floor,
+    grouped_statistics,
     stacked_log_density,
 )
 
@@ -597,22 +598,10 @@ def _lag_rows(X: np.ndarray, target, dims: np.ndarray, intentional: bool) -> tup
 def _running_statistics(prior: TemporalGMM, x: np.ndarray, req: np.ndarray, R: int) -> SufficientStatistics:
     """MapAdapter's statistics of the rows ``x`` (n, d) of requests ``req``, as running
     sums: entry r holds the rows of requests < r (R + 1 entries, the first empty)."""
-    k, d = prior.means_.shape
-    zeroth = np.zeros((R + 1, k))
-    pairs, first, second = (np.zeros((R + 1, k, d, d)) for _ in range(3))
-    count = np.zeros(R + 1)
-    if len(x):
-        gamma = prior.predict_proba(x)  # against the prior, as MapAdapter
-        o = (~np.isnan(x)).astype(float)
-        x0 = np.where(o > 0, x, 0.0)
-        at = req + 1
-        np.add.at(zeroth, at, gamma)
-        np.add.at(pairs, at, gamma[:, :, None, None] * (o[:, :, None] * o[:, None, :])[:, None])
-        np.add.at(first, at, gamma[:, :, None, None] * (x0[:, :, None] * o[:, None, :])[:, None])
-        np.add.at(second, at, gamma[:, :, None, None] * (x0[:, :, None] * x0[:, None, :])[:, None])
-        np.add.at(count, at, 1.0)
+    s = grouped_statistics(prior, x, req + 1, R + 1)
     cum = lambda a: np.cumsum(a, axis=0)  # noqa: E731
-    return SufficientStatistics(cum(zeroth), cum(pairs), cum(first), cum(second), cum(count))
+    return SufficientStatistics(cum(s.zeroth), cum(s.pair_counts), cum(s.pair_first), cum(s.second),
+                                cum(s.n_samples))
 
 
 def _adapted_stack(prior: TemporalGMM, stats: SufficientStatistics, relevance: np.ndarray, adapt):
