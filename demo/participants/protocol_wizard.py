@@ -62,13 +62,10 @@ from demo.participants.reactive import WIZARD_STREAM, child_seed, request_seed, 
 from demo.participants.simulation_config import SAMPLING_EVENT, WizardConfig
 from demo.participants.wizard import wizard_guess
 from fusion.data.dataset import Dataset, Table
-from fusion.data.rows import RowStream
+from fusion.data.rows import RowStream, row_columns
 from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS, OBJECT_COLUMNS, SCHEMA
 from fusion.data.writer import write_dataset
 from fusion.filter.vocabulary import ATTRIBUTE_KINDS, DEFAULT_VOCABULARY, Vocabulary
-
-_DTYPES = {"str": object, "float": np.float64, "int": np.int64, "bool": np.int8}
-
 
 def scene_words(objects: list[dict], vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> dict:
     """{word: (value, kind)}: the words that name a colour, shape or size of this table
@@ -153,11 +150,6 @@ def record_request(person, wizard: ProtocolWizard, request_id: int, target_id: s
     return rows
 
 
-def _table(rows: list[dict], columns) -> Table:
-    return Table({name: np.array([r[name] for r in rows], dtype=_DTYPES[kind]) if rows
-                  else np.zeros(0, _DTYPES[kind]) for name, kind, _ in columns})
-
-
 def record_people(person_model: str, participants: int, requests: int, seed: int = 0, *,
                   calibration: bool = True, wizard: WizardConfig = WizardConfig()) -> Dataset:
     """People 0..participants-1 of the factory ``person_model`` (``MODULE:FUNCTION``,
@@ -191,7 +183,8 @@ def record_people(person_model: str, participants: int, requests: int, seed: int
     cal_table = None
     if calib:
         cal_table = Table({name: np.concatenate([c[name] for c in calib]) for name, _, _ in CALIBRATION_COLUMNS})
-    return Dataset(meta, _table(objects, OBJECT_COLUMNS), _table(datapoints, DATAPOINT_COLUMNS), cal_table)
+    return Dataset(meta, Table(row_columns(objects, OBJECT_COLUMNS)),
+                   Table(row_columns(datapoints, DATAPOINT_COLUMNS)), cal_table)
 
 
 def record_people_to(folder, person_model: str, participants: int, requests: int, seed: int = 0, *,

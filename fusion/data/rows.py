@@ -26,6 +26,14 @@ _TABLE_CHECKS = {"objects": check_objects, "calibration": check_calibration}
 _DTYPES = {"str": object, "float": np.float64, "int": np.int64, "bool": np.int8}
 
 
+def row_columns(rows: list[Mapping], columns) -> dict[str, np.ndarray]:
+    """The column arrays, in the schema's dtypes, of rows already parsed (dicts as
+    :func:`~fusion.data.reader.parse_row` gives them) for a table's ``columns``
+    (``schema.COLUMNS[name]``); empty arrays where there are no rows."""
+    return {col: np.array([r[col] for r in rows], dtype=_DTYPES[kind]) if rows else np.zeros(0, _DTYPES[kind])
+            for col, kind, _ in columns}
+
+
 def check_rows(rows, name: str, source: str = "") -> Table:
     """The rows of one objects or calibration table (an iterable of mappings) as a
     :class:`Table`, after the reader's field checks and the validator's table
@@ -45,8 +53,7 @@ def check_rows(rows, name: str, source: str = "") -> Table:
             lines.append(i + 1)
         except RowError as e:
             problems.add(file, i + 1, e.column, e.message)
-    columns = {col: np.array([r[col] for r in parsed], dtype=_DTYPES[kind]) if parsed
-               else np.zeros(0, _DTYPES[kind]) for col, kind, _ in COLUMNS[name]}
+    columns = row_columns(parsed, COLUMNS[name])
     table = ParsedTable(file, name, columns, np.array(lines, np.int64), set(columns))
     _TABLE_CHECKS[name](table, problems)
     if problems:
