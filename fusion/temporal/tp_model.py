@@ -226,13 +226,10 @@ class TimingStatistics:
         # pair_candidates pairs (events, objects, 3, K): one row per event here
         return pair_candidates(C[idx][:, None], np.full(len(idx), float(np.asarray(delays, float)[e])))[:, 0]
 
-    def observed(self, name: str, intentional: bool, held: int | None = None) -> np.ndarray:
-        """(n, 3) which lags of :meth:`samples` are observed (the same whatever the
-        offset: a lag is paired with a finite candidate where there is one)."""
-        return self.of_training(name, intentional, held)[0]
-
     def of_training(self, name: str, intentional: bool, held: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`observed` and the participant of each of its rows."""
+        """(n, 3) which lags of :meth:`samples` are observed (the same whatever the
+        offset: a lag is paired with a finite candidate where there is one), and the
+        participant of each of its rows."""
         e = EVENT_TYPES.index(name)
         _, _, observed, owner = (self.intentional if intentional else self.accidental)[e]
         train = training_rows(owner, held)

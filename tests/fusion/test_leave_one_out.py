@@ -88,7 +88,7 @@ def test_tp_model_from_the_study_statistics_equals_a_fit_on_the_others(prepared,
         for intentional, want in ((True, direct_samples[name][0]), (False, direct_samples[name][1])):
             got = stats.samples(name, intentional, delays, held)
             np.testing.assert_array_equal(got, want)
-            np.testing.assert_array_equal(stats.observed(name, intentional, held), np.isfinite(want))
+            np.testing.assert_array_equal(stats.of_training(name, intentional, held)[0], np.isfinite(want))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TemporalPriorWarning)
         warnings.simplefilter("ignore", ConvergenceWarning)
