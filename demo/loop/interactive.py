@@ -160,6 +160,19 @@ class RequestOutcome:
                 "wrong_motion_s": sum(p.robot_time_s for p in wrong),
                 "wrong_ee_path_m": sum(p.ee_path_length_m for p in wrong)}
 
+    @property
+    def handed_over_id(self) -> str | None:
+        """The block handed over (the confirmed preview's), None unless handed over."""
+        return self.previews[-1].object_id if self.handed_over and self.previews else None
+
+    def record(self) -> dict:
+        """This request's ``per_request`` entry of ``interact``'s and ``live``'s JSON: what
+        happened, in the person's terms (docs/interactive.md)."""
+        tth = self.time_to_handover_s
+        return {"participant_id": self.participant_id, "request_id": self.request_id, "outcome": self.outcome,
+                "attempts": len(self.previews), "wrong_attempts": self.n_wrong,
+                "handed_over_id": self.handed_over_id, "time_to_handover": None if math.isnan(tth) else tth}
+
     def to_dict(self) -> dict:
         return {"participant_id": self.participant_id, "request_id": self.request_id, "target_id": self.target_id,
                 "outcome": self.outcome, "previews": [asdict(p) for p in self.previews], "onset_s": self.onset_s,

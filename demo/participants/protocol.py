@@ -6,6 +6,11 @@ it too, so its names and semantics are an interface and do not change.  People
 are made by a factory, a module-level function ``make_participant(index: int,
 seed: int) -> Participant``, named on the command line as ``MODULE:FUNCTION``
 (``--person-model``) and loaded with :func:`load_factory`.
+
+Optional, beside the three methods: ``answer() -> str | None``, an explicit answer
+("yes" or "no") to the preview shown last, where the participant gives one (a
+button, an operator: ``feedback`` in ``mrfetch-live/1``); None while there is none.
+Where it is absent or None the robot hears the answer in the person's speech.
 """
 from __future__ import annotations
 
