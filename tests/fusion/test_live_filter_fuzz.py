@@ -68,9 +68,9 @@ SPEECH = st.one_of(st.lists(st.sampled_from(WORDS), max_size=6).map(" ".join), s
 def requests(draw, base_rows):
     """A request's rows: real rows with some fields replaced, times moved, keys dropped."""
     rows, t = [], 0.0
-    for k in range(draw(st.integers(1, 8), label="rows")):
+    for k in range(draw(st.integers(1, 8))):
         row = dict(base_rows[k % len(base_rows)])
-        how = draw(st.sampled_from(["forward", "forward", "forward", "same", "back", "odd"]), label="t")
+        how = draw(st.sampled_from(["forward", "forward", "forward", "same", "back", "odd"]))
         if how == "forward":
             t += draw(st.floats(0.0, 5.0))
             row["t"] = t
@@ -80,18 +80,18 @@ def requests(draw, base_rows):
             row["t"] = t - draw(st.floats(1e-9, 5.0))
         else:
             row["t"] = draw(VALUE)
-        hand = draw(st.sampled_from([None, "left", "right"]), label="pointing hand")
+        hand = draw(st.sampled_from([None, "left", "right"]))
         if hand is not None:  # a tracked, pointing hand, so that what is edited below is scored
             tip = draw(st.tuples(st.floats(-0.6, 0.6), st.floats(-0.6, 0.6), st.floats(0.0, 0.5)))
             row.update({f"{hand}_tip_{a}": v for a, v in zip("xyz", tip)})
             row.update({f"{hand}_dir_x": 0.8, f"{hand}_dir_y": 0.0, f"{hand}_dir_z": -0.6, f"{hand}_pointing": 1})
-        for column in draw(st.lists(st.sampled_from(NUMBERS + FLAGS), max_size=4, unique=True), label="edited"):
+        for column in draw(st.lists(st.sampled_from(NUMBERS + FLAGS), max_size=4, unique=True)):
             row[column] = draw(VALUE)
-        for column in draw(st.lists(st.sampled_from(sorted(row)), max_size=2, unique=True), label="dropped"):
+        for column in draw(st.lists(st.sampled_from(sorted(row)), max_size=2, unique=True)):
             del row[column]
-        if draw(st.booleans(), label="new speech"):
+        if draw(st.booleans()):
             row["speech_text"] = draw(SPEECH)
-        rows.append((row, draw(st.integers(0, 20), label="exclude")))
+        rows.append((row, draw(st.integers(0, 20))))
     return rows
 
 

@@ -59,11 +59,11 @@ def _table(columns: dict, decl) -> Table:
 
 @st.composite
 def datasets(draw) -> Dataset:
-    pids = draw(st.lists(IDS, min_size=1, max_size=3, unique=True), label="participants")
+    pids = draw(st.lists(IDS, min_size=1, max_size=3, unique=True))
     ob = {c: [] for c, _, _ in OBJECT_COLUMNS}
     dp = {c: [] for c, _, _ in DATAPOINT_COLUMNS}
     for pid in pids:
-        oids = draw(st.lists(IDS, min_size=1, max_size=3, unique=True), label="objects")
+        oids = draw(st.lists(IDS, min_size=1, max_size=3, unique=True))
         n = len(oids)
         ob["participant_id"] += [pid] * n
         ob["object_id"] += oids
@@ -72,8 +72,8 @@ def datasets(draw) -> Dataset:
         for c in ("colour", "shape", "size"):
             ob[c] += draw(st.lists(WORD, min_size=n, max_size=n))
         ob["yaw"] += _column(draw, "float", n, False)
-        for r in range(draw(st.integers(1, 2), label="requests")):
-            m = draw(st.integers(1, 3), label="rows")
+        for r in range(draw(st.integers(1, 2))):
+            m = draw(st.integers(1, 3))
             dp["participant_id"] += [pid] * m
             dp["request_id"] += [r] * m
             dp["t"] += sorted(_column(draw, "float", m, True))
@@ -83,8 +83,8 @@ def datasets(draw) -> Dataset:
             dp["target_id"] += [draw(st.sampled_from(oids))] * m
             dp["wizard_guess_id"] += draw(st.lists(st.sampled_from([""] + oids), min_size=m, max_size=m))
     cal = None
-    if draw(st.booleans(), label="calibration"):
-        k = draw(st.integers(1, 4), label="calibration rows")
+    if draw(st.booleans()):
+        k = draw(st.integers(1, 4))
         cal = {"participant_id": sorted(draw(st.lists(st.sampled_from(pids), min_size=k, max_size=k))),
                "modality": draw(st.lists(st.sampled_from(["head", "left", "right"]), min_size=k, max_size=k)),
                "point_id": draw(st.lists(IDS, min_size=k, max_size=k)),
