@@ -33,7 +33,6 @@ import numpy as np
 
 from bench.measure import in_child, load
 from demo.cli.main import main as mrfetch
-from fusion.data.columnar import available as pyarrow_available
 from fusion.data.reader import inspect_dataset
 from fusion.data.writer import write_dataset
 from tests.random_dataset import random_dataset
@@ -114,7 +113,7 @@ def main() -> None:
             del ds
         folder = str(folder)
         size = sum(p.stat().st_size for p in Path(folder).iterdir() if p.suffix in (".csv", ".gz")) / 1e6
-        print(f"{folder}: {size:.0f} MB of CSV; pyarrow {'installed' if pyarrow_available() else 'not installed'}; "
+        print(f"{folder}: {size:.0f} MB of CSV; "
               f"load average {load()} (1/5/15 min) at the start")
         wall, cpu, peak, (n, bad) = in_child("bench.bench_validate:read", folder)
         if bad:
@@ -123,13 +122,12 @@ def main() -> None:
         if not args.no_baseline:
             bw, bc, bp, _ = in_child("bench.bench_validate:read", folder, fast=False)
             _line("baseline: careful parser only", bw, bc, bp, f"x{bw / wall:.2f} wall, x{bc / cpu:.2f} cpu")
-        if pyarrow_available():
-            pq = str(Path(tmp) / "parquet")
-            cw, cc, cp, _ = in_child("bench.bench_validate:convert", folder, pq)
-            _line("mrfetch convert --to parquet", cw, cc, cp)
-            pw, pc, pp, _ = in_child("bench.bench_validate:read", pq)
-            psize = sum(p.stat().st_size for p in Path(pq).iterdir()) / 1e6
-            _line(f"inspect_dataset of Parquet ({psize:.0f} MB)", pw, pc, pp, f"x{wall / pw:.2f} of CSV wall")
+        pq = str(Path(tmp) / "parquet")
+        cw, cc, cp, _ = in_child("bench.bench_validate:convert", folder, pq)
+        _line("mrfetch convert --to parquet", cw, cc, cp)
+        pw, pc, pp, _ = in_child("bench.bench_validate:read", pq)
+        psize = sum(p.stat().st_size for p in Path(pq).iterdir()) / 1e6
+        _line(f"inspect_dataset of Parquet ({psize:.0f} MB)", pw, pc, pp, f"x{wall / pw:.2f} of CSV wall")
         if not args.no_baseline:
             fw, fc, fp, rows = in_child("bench.bench_validate:csv_floor", folder)
             _line("csv.reader floor", fw, fc, fp, f"{rows} rows; read+validate / floor x{wall / fw:.2f}")

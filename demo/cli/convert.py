@@ -15,9 +15,8 @@ import tempfile
 from pathlib import Path
 
 from fusion.data import schema
-from fusion.data.columnar import available as pyarrow_available
 from fusion.data.dataset import Dataset
-from fusion.data.parquet import INSTALL_HINT, PARQUET_FILES, write_parquet
+from fusion.data.parquet import PARQUET_FILES, write_parquet
 from fusion.data.parquet import SUFFIX as PARQUET_SUFFIX
 from fusion.data.reader import inspect_dataset
 from fusion.data.writer import write_dataset
@@ -29,7 +28,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("folder", metavar="DIR", help="dataset folder to convert (mrfetch-dataset/1)")
     parser.add_argument("out", metavar="OUT", type=Path, help="new dataset folder (must not exist yet)")
     parser.add_argument("--to", choices=FORMATS, required=True,
-                        help="parquet: datapoints and calibration as Parquet (needs pyarrow); csv: every table as CSV")
+                        help="parquet: datapoints and calibration as Parquet ; csv: every table as CSV")
     parser.add_argument("--gzip", action="store_true", help="with --to csv: gzip every CSV file")
 
 
@@ -62,8 +61,6 @@ def write_converted(dataset: Dataset, folder: Path, to: str, gzip: bool = False)
 
 
 def run(args) -> int:
-    if args.to == "parquet" and not pyarrow_available():
-        return _error(INSTALL_HINT.replace("reading", "writing"))
     if args.gzip and args.to != "csv":
         return _error("--gzip is only used with --to csv")
     out: Path = args.out

@@ -1,6 +1,5 @@
 """The reader's fast path: a plainly valid CSV file of ``mrfetch-dataset/1`` parsed a
-whole column at a time by pyarrow's CSV reader (multithreaded C++), where pyarrow is
-installed (``pip install 'mrfetch[parquet]'``).
+whole column at a time by pyarrow's CSV reader (multithreaded C++).
 
 It never reports a problem.  It takes a file only when every check below passes and
 otherwise returns None; the careful line-by-line parser of :mod:`fusion.data.reader`
@@ -34,22 +33,14 @@ from fusion.data import schema
 from fusion.data.parsed import ParsedTable
 from fusion.data.schema import COLUMNS, MISSING_BOOL
 
-try:
-    import pyarrow as pa
-    import pyarrow.csv as pa_csv
-except ImportError:  # optional (mrfetch[parquet]): without it every file takes the careful parser
-    pa = pa_csv = None
+import pyarrow as pa
+import pyarrow.csv as pa_csv
 
 BLOCK_BYTES = 1 << 24  # bytes scanned at a time by the byte checks, and pyarrow's block size
 # Bytes no fast-path file holds: control bytes other than the line feed, and the quote.
 _REFUSED = bytes([*range(0, 10), *range(11, 32), ord('"')])
 _KEPT = bytes(b for b in range(256) if b not in _REFUSED)
 _BOOL_CODES = {"0": 0, "1": 1, "": MISSING_BOOL}
-
-
-def available() -> bool:
-    """Whether pyarrow is installed (the fast path and Parquet need it)."""
-    return pa is not None
 
 
 def missing_column(kind: str, n: int) -> np.ndarray:
@@ -69,8 +60,8 @@ class _Decline(Exception):
 
 def parse_fast(path: Path, name: str) -> ParsedTable | None:
     """The parsed table of a plainly valid CSV file of the schema ``name`` (checks in
-    the module docstring), or None: pyarrow is missing, or a check failed."""
-    if pa is None or not path.is_file():
+    the module docstring), or None: a check failed."""
+    if not path.is_file():
         return None
     try:
         header, spaces = _scan(path)

@@ -1,6 +1,6 @@
 """Parquet tables of ``mrfetch-dataset/1`` (the spec's "Parquet" section):
 ``datapoints`` and ``calibration`` may be stored as ``NAME.parquet`` instead of CSV,
-with the same columns.  Needs pyarrow (``pip install 'mrfetch[parquet]'``).
+with the same columns.
 
 Types: floats as float64 (null or NaN missing), booleans as bool or integer 0/1
 (null where the spec allows an empty flag), strings as UTF-8 strings (null or empty
@@ -16,20 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from fusion.data import schema
-from fusion.data.columnar import available, missing_column
+from fusion.data.columnar import missing_column
 from fusion.data.dataset import Table
 from fusion.data.parsed import ParsedTable, Problems
 from fusion.data.schema import COLUMNS, MISSING_BOOL
 
-try:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-except ImportError:  # optional (mrfetch[parquet]); reading a .parquet file then says how to install it
-    pa = pq = None
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 PARQUET_FILES = ("datapoints", "calibration")
 SUFFIX = ".parquet"
-INSTALL_HINT = "reading Parquet needs pyarrow: pip install 'mrfetch[parquet]'"
 ROW_GROUP_ROWS = 1 << 17
 
 
@@ -42,9 +38,6 @@ def read_parquet(path: Path, name: str, problems: Problems) -> ParsedTable | Non
     """Parse one Parquet table of the schema ``name``; None if it could not be read
     at all (problems say why)."""
     file = path.name
-    if not available():
-        problems.add(file, 0, "-", INSTALL_HINT)
-        return None
     try:
         table = pq.read_table(path)
     except (OSError, pa.ArrowException) as e:
@@ -163,8 +156,6 @@ def write_parquet(table: Table, name: str, path) -> Path:
     """Write ``table`` (the schema ``name``, datapoints or calibration) as a Parquet
     file: the schema's columns in its order, then any extra ones; written beside
     and renamed, so a reader never sees half a file."""
-    if not available():
-        raise ImportError(INSTALL_HINT.replace("reading", "writing"))
     if name not in PARQUET_FILES:
         raise ValueError(f"only {', '.join(PARQUET_FILES)} may be Parquet, not {name!r}")
     path = Path(path)

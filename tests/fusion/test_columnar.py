@@ -11,7 +11,6 @@ from fusion.data.reader import inspect_dataset
 from fusion.data.writer import write_dataset
 from tests.random_dataset import random_dataset
 
-pytest.importorskip("pyarrow")
 
 
 def _careful(monkeypatch, folder):

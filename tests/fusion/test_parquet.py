@@ -3,6 +3,8 @@ trips, and problems named ``FILE:row N: COLUMN: message``."""
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from demo.cli.convert import write_converted
@@ -10,9 +12,6 @@ from demo.cli.main import main
 from fusion.data.reader import inspect_dataset
 from fusion.data.writer import write_dataset
 from tests.random_dataset import random_dataset
-
-pa = pytest.importorskip("pyarrow")
-pq = pytest.importorskip("pyarrow.parquet")
 
 
 @pytest.fixture
