@@ -7,7 +7,7 @@ import argparse
 import sys
 import time
 
-from demo.cli.args import person_model_arg, seed_arg
+from demo.cli.args import jobs_arg, person_model_arg, seed_arg
 from demo.participants.protocol_wizard import record_people_to
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SAMPLING_EVENT, SceneConfig, SimulationConfig, SpeechConfig
@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-calibration", dest="calibration", action="store_false",
                         help="do not write calibration.csv")
     parser.add_argument("--compress", action="store_true", help="write the CSV files gzip-compressed")
+    parser.add_argument("--jobs", type=jobs_arg, default=1, metavar="J",
+                        help="simulate participants in J worker processes (-1: all cores; default 1); "
+                             "the same bytes for any J")
     parser.add_argument("--unknown-synonyms", type=float, default=0.0, metavar="P",
                         help="probability that a person names an attribute with a synonym that is not in the "
                              "robot's default keyword table (SpeechConfig.p_unknown_synonym; default 0)")
@@ -64,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     if args.person_model is not None:
         return _run_person_model(args, cfg, start)
     try:  # all or nothing: killed midway, OUT is left absent, as it was, or complete
-        folder = simulate_to(args.out, cfg, args.seed, compress=args.compress)
+        folder = simulate_to(args.out, cfg, args.seed, compress=args.compress, jobs=args.jobs)
     except ValueError as exc:  # e.g. OUT holds files that are not a dataset
         print(f"mrfetch simulate: error: {exc}", file=sys.stderr)
         return 2

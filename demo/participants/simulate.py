@@ -20,6 +20,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
+from joblib import Parallel, delayed
 
 from demo.participants import sampling as smp
 from demo.participants.behaviour import untie
@@ -90,24 +91,35 @@ def record_participant(person: ReactivePerson, cfg: SimulationConfig) -> tuple[l
     return columns, truths
 
 
-def simulate(config: SimulationConfig | None = None, seed: int = 0) -> tuple[Dataset, dict]:
+def simulate_participant(index: int, seed: int, cfg: SimulationConfig) -> tuple:
+    """Participant ``index``'s part of the study: (their objects' columns, their
+    requests' datapoint columns, their calibration columns or None, their truth)."""
+    person = ReactivePerson(index, int(seed), cfg)
+    objects = {c: np.array([o.get(c, np.nan) for o in person.objects], dtype=object if k == "str" else float)
+               for c, k, _ in OBJECT_COLUMNS}
+    columns, requests = record_participant(person, cfg)
+    calibration = person.calibration_columns() if cfg.calibration else None
+    lags = person.person.to_json()
+    return objects, columns, calibration, {"person": lags, "lags": lags["lags"], "requests": requests}
+
+
+def simulate(config: SimulationConfig | None = None, seed: int = 0, *, jobs: int = 1) -> tuple[Dataset, dict]:
     """Simulate ``config.participants`` participants of ``config.requests``
-    requests each.  Returns the dataset and the ground truth (JSON-ready)."""
+    requests each.  Returns the dataset and the ground truth (JSON-ready).
+    ``jobs`` > 1 (or -1: all cores) simulates participants in that many joblib
+    workers; each participant is seeded on its own, so the result is the same."""
     cfg = config if config is not None else SimulationConfig()
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    objects, datapoints, calibration = [], [], []
-    truth_parts = {}
-    for index in range(cfg.participants):
-        person = ReactivePerson(index, int(seed), cfg)
-        objects.append({c: np.array([o.get(c, np.nan) for o in person.objects],
-                                    dtype=object if k == "str" else float) for c, k, _ in OBJECT_COLUMNS})
-        columns, requests = record_participant(person, cfg)
-        datapoints += columns
-        if cfg.calibration:
-            calibration.append(person.calibration_columns())
-        lags = person.person.to_json()
-        truth_parts[person.participant_id] = {"person": lags, "lags": lags["lags"], "requests": requests}
+    if jobs == 1 or cfg.participants < 2:
+        parts = [simulate_participant(index, seed, cfg) for index in range(cfg.participants)]
+    else:
+        parts = Parallel(n_jobs=jobs, backend="loky")(delayed(simulate_participant)(index, seed, cfg)
+                                                      for index in range(cfg.participants))
+    objects = [p[0] for p in parts]
+    datapoints = [columns for p in parts for columns in p[1]]
+    calibration = [p[2] for p in parts if p[2] is not None]
+    truth_parts = {participant_id(index): p[3] for index, p in enumerate(parts)}
     meta = {
         "schema": SCHEMA,
         "description": f"mrfetch simulator: {cfg.participants} participants x {cfg.requests} requests, seed {seed}"
@@ -139,11 +151,11 @@ def truth_json(truth: dict) -> str:
 
 
 def simulate_to(folder, config: SimulationConfig | None = None, seed: int = 0, *,
-                compress: bool = False) -> Path:
+                compress: bool = False, jobs: int = 1) -> Path:
     """Simulate and write the dataset folder with ``truth.json`` beside the
-    CSV files (readers ignore it), all or nothing (see :func:`write_dataset`).
-    Returns the folder."""
-    dataset, truth = simulate(config, seed)
+    CSV files (readers ignore it), all or nothing (see :func:`write_dataset`);
+    ``jobs`` as :func:`simulate`.  Returns the folder."""
+    dataset, truth = simulate(config, seed, jobs=jobs)
     return write_dataset(dataset, folder, compress=compress, extra={TRUTH_FILE: truth_json(truth)})
 
 

@@ -70,7 +70,7 @@ def _gap(a: dict, b: dict) -> float:
 
 def test_same_seed_same_bytes(tmp_path):
     a = simulate_to(tmp_path / "a", small(participants=2, requests=3), seed=5)
-    b = simulate_to(tmp_path / "b", small(participants=2, requests=3), seed=5)
+    b = simulate_to(tmp_path / "b", small(participants=2, requests=3), seed=5, jobs=2)  # and any number of workers
     c = simulate_to(tmp_path / "c", small(participants=2, requests=3), seed=6)
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir())
