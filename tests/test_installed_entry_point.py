@@ -55,12 +55,19 @@ def test_installed_validate_reads_the_handmade_dataset(tmp_path):
 
 
 @pytest.mark.slow
-def test_installed_demo_runs_one_request(tmp_path):
-    # the default data: generated into (or read from) the same cache as the other tests use
-    res = _run(["demo", "--requests", "1", "--clip", "none", "--no-overview", "--out", str(tmp_path / "out")],
+def test_installed_demo_shows_a_wrong_guess_its_exclusion_and_the_right_one(tmp_path):
+    # the default data: generated into (or read from) the same cache as the other tests use;
+    # the default requests are the showcase (README): one right at once, two after wrong guesses
+    res = _run(["demo", "--clip", "none", "--no-overview", "--no-execute", "--out", str(tmp_path / "out")],
                tmp_path)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert len(summary["requests"]) == 1
+    assert [r["request_id"] for r in summary["requests"]] == [0, 9, 14]
+    answers = [[a["correct"] for a in r["attempts"]] for r in summary["requests"]]
+    assert answers[0] == [True]
+    assert all(a[-1] and not any(a[:-1]) and len(a) > 1 for a in answers[1:]), answers  # wrong, ..., right
+    for r in summary["requests"][1:]:  # each wrong guess was excluded, and the request went on to the right one
+        wrong = [a["object_id"] for a in r["attempts"][:-1]]
+        assert f"excluded {', '.join(wrong)}" in res.stdout and r["attempts"][-1]["object_id"] == r["target_id"]
     pngs = sorted((tmp_path / "out").glob("*_first_person.png"))
     assert pngs and all(p.stat().st_size > 1000 for p in pngs)

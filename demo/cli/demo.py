@@ -31,6 +31,26 @@ from demo.participants.protocol import load_factory
 from fusion.config import MODELS, FilterConfig
 
 DEFAULT_OUT = Path("renders") / "demo"
+# On the built-in data, the requests the demo shows by default (README, docs/demo.md):
+# p01's request 0 is right at the first attempt, 9 has a wrong guess, its exclusion and
+# a right second one, 14 two wrong guesses before the right one; so a newcomer sees the
+# protocol, not only first-attempt successes.  On any other dataset: the first 3.
+SHOWCASE_REQUESTS = (0, 9, 14)
+DEFAULT_REQUESTS = 3
+
+
+def requests_arg(text: str) -> int | tuple[int, ...]:
+    """``--requests``: a count N (the first N requests) or request ids ``ID,ID,...``."""
+    if "," not in text:
+        return positive_arg(text)
+    try:
+        ids = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--requests must be a count N or request ids ID,ID,..., "
+                                         f"got {text!r}") from None
+    if any(i < 0 for i in ids):
+        raise argparse.ArgumentTypeError(f"request ids are >= 0, got {text!r}")
+    return ids
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,8 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="dataset folder (mrfetch-dataset/1); default: the default simulated data "
                              "(30 participants x 20 requests, seed 0), generated on first use")
     parser.add_argument("--participant", metavar="ID", help="participant id (default: the dataset's first)")
-    parser.add_argument("--requests", type=positive_arg, default=3, metavar="N",
-                        help="the participant's first N requests (default 3)")
+    parser.add_argument("--requests", type=requests_arg, default=None, metavar="N|ID,ID,...",
+                        help="the participant's first N requests, or these request ids (default: on the built-in "
+                             f"data p01's requests {','.join(map(str, SHOWCASE_REQUESTS))}, which show a wrong "
+                             f"guess and its exclusion; otherwise the first {DEFAULT_REQUESTS})")
     parser.add_argument("--model", choices=MODELS, default="bf+tp+oa", help="fusion model (default bf+tp+oa)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
                         help=f"session folder (default {DEFAULT_OUT})")
@@ -63,6 +85,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "person is the factory's index of --participant in the dataset, with seed --seed")
 
 
+def _requests_text(requests) -> str:
+    if isinstance(requests, int):
+        return f"{requests} request(s)"
+    return "requests " + ", ".join(map(str, requests))
+
+
 def _error(msg: str) -> int:
     print(f"mrfetch demo: error: {msg}", file=sys.stderr)
     return 2
@@ -77,16 +105,21 @@ def run(args: argparse.Namespace) -> int:
     pid = args.participant or dataset.participants[0]
     if pid not in dataset.participants:
         return _error(f"no participant {pid!r} in {folder}; participants: {', '.join(dataset.participants)}")
+    if args.requests is None:
+        showcase = args.dataset is None and args.participant is None and not args.interactive
+        args.requests = SHOWCASE_REQUESTS if showcase else DEFAULT_REQUESTS
     try:
         select_requests(dataset, pid, args.requests)
     except ValueError as exc:
         return _error(str(exc))
     if args.interactive:
+        if not isinstance(args.requests, int):
+            return _error("--interactive takes a count of live requests (--requests N), not request ids")
         return _interactive(args, dataset, pid, t0)
     if args.person_model:
         return _error("--person-model is used with --interactive")
     print(f"mrfetch demo: {pid} of {folder} ({len(dataset.participants)} participants), model {args.model}, "
-          f"{args.requests} request(s), seed {args.seed}; read in {time.perf_counter() - t0:.1f} s", flush=True)
+          f"{_requests_text(args.requests)}, seed {args.seed}; read in {time.perf_counter() - t0:.1f} s", flush=True)
     config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
     try:
         filt = fit_filter(dataset, pid, args.model, config=config, seed=args.seed, cache=not args.no_cache,

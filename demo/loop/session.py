@@ -41,12 +41,12 @@ from fusion.config import FilterConfig, check_models
 from fusion.data import atomic
 from fusion.data.head_pose import head_pose_from_row
 from fusion.data.schema import row_flag
+from fusion.evaluation.folds import prepare
 from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
-from fusion.filter.prepare import prepare_participant, speech_onsets
+from fusion.filter.prepare import speech_onsets
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
-from fusion.temporal.features import timing_features
 from fusion.temporal.live_scorer import LiveTemporalScorer
 from fusion.temporal.tp_model import TPModel
 from planner import PlanningError, World, execute, panda, plan_home, plan_pick
@@ -294,17 +294,22 @@ def fit_models(dataset, kind: str, *, exclude: str | None = None, config: Filter
     return fitted
 
 
+# Training participants are calibrated on every core: each one's calibration is its
+# own, so the fitted model does not depend on the number of workers.
+PREPARE_JOBS = -1
+
+
 def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say, vocabulary):
     """BFModel (kind "bf") or TPModel ("tp"; "tp-chosen": with BF+TP+OA*'s adaptation
     chosen) fitted on every participant but ``pid`` (None: all)."""
     t0 = time.perf_counter()
-    train = [prepare_participant(dataset, p, calibration_config, vocabulary=vocabulary)
-             for p in dataset.participants if p != pid]
+    prepared = prepare(dataset, config, calibration_config, jobs=PREPARE_JOBS, vocabulary=vocabulary,
+                       participants={p for p in dataset.participants if p != pid})
+    train, feats = prepared.parts, prepared.feats
     say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
     if kind == "bf":
         return BFModel(config).fit(train)
     t1 = time.perf_counter()
-    feats = [timing_features(p, config.tp_window_s, config.tp_after_s) for p in train]
     tp = TPModel(config, random_state=seed).fit(train, feats)
     say(f"fitted the temporal priors in {time.perf_counter() - t1:.1f} s")
     if kind == "tp-chosen":
@@ -318,26 +323,21 @@ def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say, vocabul
 # A fitted model is reused only for the same dataset files, participant, model
 # kind, seed and configuration, and the same fusion source code: any change to
 # one of them is a different file name, so a stale model is never loaded.
-_NOT_FITTING = ("evaluation",)  # fusion subpackages a fitted model does not depend on
 
-
-def source_hash(*packages, skip=()) -> str:
+def source_hash(*packages) -> str:
     """A fingerprint of the Python sources of ``packages`` (imported package
-    modules), leaving out their subpackages named in ``skip``: what a cached
-    result computed by that code is keyed on."""
+    modules): what a cached result computed by that code is keyed on."""
     h = hashlib.sha256()
     for package in packages:
         root = Path(package.__file__).parent
         for f in sorted(root.rglob("*.py")):
-            if f.relative_to(root).parts[0] in skip:
-                continue
             h.update(f"{package.__name__}/{f.relative_to(root)}".encode())
             h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
 
 def _code_hash() -> str:
-    return source_hash(fusion, skip=_NOT_FITTING)
+    return source_hash(fusion)
 
 
 def fitted_key(dataset, **settings) -> str | None:

@@ -65,7 +65,9 @@ def _text_table(header, rows) -> str:
 
 
 def outcome_line(req: RequestResult) -> str:
-    parts = [f"outcome: {req.outcome}", f"{len(req.attempts)} attempt(s), {req.n_wrong} wrong",
+    excluded = [a.object_id for a in req.attempts if not a.correct]
+    wrong = f"{req.n_wrong} wrong" + (f", excluded {', '.join(excluded)}" if excluded else "")
+    parts = [f"outcome: {req.outcome}", f"{len(req.attempts)} attempt(s), {wrong}",
              f"robot time {req.robot_time_s:.2f} s (wrong guesses {req.wrong_robot_time_s:.2f} s, "
              f"{req.wrong_ee_path_length_m:.2f} m)"]
     if req.execution:

@@ -21,6 +21,7 @@ from planner.preview import compare
 
 ROOT = Path(__file__).parents[3]
 REQUIRED = os.environ.get("MRFETCH_TEST_EGL") == "1"
+pytestmark = pytest.mark.slow  # an optional renderer, about a minute: .ci/run's second step runs it
 
 _EGL_SCRIPT = r"""
 import json, sys, tempfile
