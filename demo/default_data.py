@@ -32,6 +32,11 @@ from fusion.data.atomic import remove_temporaries, replacing_folder
 COMPLETE_MARKER = ".complete"
 SIMULATOR_SOURCE = Path(__file__).resolve().parent / "participants"
 KINDS_HELP = "'event' or a sampling rate in Hz such as '60'"
+# Every core generates: the participants are seeded one by one, so the data do not
+# depend on how many workers make them.  (A generator killed with -9 leaves its idle
+# joblib workers behind until their idle timeout, as `mrfetch evaluate --jobs` would;
+# they hold no lock and write nothing.)
+GENERATE_JOBS = -1
 
 
 def cache_dir() -> Path:
@@ -107,6 +112,6 @@ def default_dataset(kind="event", *, seed: int = 0) -> Path:
         if final.exists():  # present but incomplete (e.g. copied by hand): no process uses it
             shutil.rmtree(final)
         with replacing_folder(final) as tmp:
-            simulation.simulate_to(tmp, config, seed)
+            simulation.simulate_to(tmp, config, seed, jobs=GENERATE_JOBS)
             (tmp / COMPLETE_MARKER).write_text("ok\n", encoding="utf-8")
     return final

@@ -42,6 +42,14 @@ def _worker(cache: Path, log: Path, *extra) -> subprocess.Popen:
                             env=_env(cache), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def _reap(victim: subprocess.Popen) -> None:
+    """A killed worker's exit.  Its pipes are not read to their end: the joblib workers
+    it generated with outlive it (idle, holding no lock) and keep them open."""
+    victim.wait(timeout=WAIT_S)
+    victim.stdout.close()
+    victim.stderr.close()
+
+
 def _finish(proc: subprocess.Popen) -> tuple[int, str]:
     out, err = proc.communicate(timeout=WAIT_S)
     assert proc.returncode in (0, -signal.SIGKILL), err
@@ -88,7 +96,7 @@ def test_processes_generating_at_once_one_killed_at_a_random_moment(tmp_path, rn
     others = [_worker(cache, log) for _ in range(3)]
     time.sleep(rng.uniform(0.3, 2.5))  # seeded: MRFETCH_TEST_SEED replays it
     victim.send_signal(signal.SIGKILL)
-    victim.communicate(timeout=WAIT_S)
+    _reap(victim)
     results = [_finish(p) for p in others]
     assert [rc for rc, _ in results] == [0, 0, 0]
     folders = {out for _, out in results}
@@ -112,7 +120,7 @@ def test_generator_killed_while_holding_the_lock_is_cleaned_up(tmp_path, when):
     victim = _worker(cache, log, "--hold" if when == "generated" else "--hold-writing", 60)
     _wait_for(lambda: (when, victim.pid) in _log(log), f"the victim to be {when}")
     victim.send_signal(signal.SIGKILL)
-    victim.communicate(timeout=WAIT_S)
+    _reap(victim)
     left = [p for p in cache.iterdir() if _owner(p) == victim.pid]
     assert left and any(list(p.rglob("*.csv")) for p in left)  # its data, never renamed into place
     assert not any(p.name.startswith("sim-") for p in cache.iterdir())
