@@ -6,7 +6,10 @@ from dataclasses import dataclass
 
 # Every model, in the order tables list them: the paper's three, then BF+TP+OA*
 # (the online adaptation chosen inside the training folds, docs/model.md).
-MODELS = ("bf", "bf+tp", "bf+tp+oa", "bf+tp+oa*")
+# and BF+TP with spatial language (fusion.filter.spatial_language).
+MODELS = ("bf", "bf+tp", "bf+tp+oa", "bf+tp+oa*", "bf+tp+sl")
+# The models that add the spatial-language likelihood to their evidence.
+LANGUAGE_MODELS = ("bf+tp+sl",)
 # The paper's models: the default wherever a list of models is optional.
 PAPER_MODELS = MODELS[:3]
 # The voluntary decision threshold of the paper; every default threshold is this one.
@@ -68,6 +71,17 @@ class FilterConfig:
         Relevance factor r of the MAP adaptation (Reynolds et al. 2000).
     adapt:
         GMM parameters adapted online: any of "means", "weights", "covariances".
+    sl_prior_strength:
+        Spatial language (BF+TP+SL): the prior meaning of a relation counts as
+        this many training requests in which it was said (kappa, 4).
+    sl_prior_position_ratio:
+        The prior meaning's likelihood ratio between the two ends of the relation's
+        axis (the far and the near third of the scene), 4.
+    sl_prior_rank_ratio:
+        The prior meaning's ratio between the most and the least along the axis
+        among the objects the other words allow, 4.
+    sl_weight:
+        Exponent on the spatial-language likelihood ratio (1 = plain Bayes).
     """
 
     stay_prob: float = 0.98
@@ -83,13 +97,18 @@ class FilterConfig:
     tp_weight: float = 1.0
     relevance: float = 16.0
     adapt: tuple[str, ...] = ("means",)
+    sl_prior_strength: float = 4.0
+    sl_prior_position_ratio: float = 4.0
+    sl_prior_rank_ratio: float = 4.0
+    sl_weight: float = 1.0
 
     def __post_init__(self):
-        positive = ("stay_period_s", "evidence_time_s", "min_sigma_m", "tp_window_s", "relevance")
+        positive = ("stay_period_s", "evidence_time_s", "min_sigma_m", "tp_window_s", "relevance",
+                    "sl_prior_strength", "sl_prior_position_ratio", "sl_prior_rank_ratio")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"FilterConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("unigram_smoothing", "speech_weight", "tp_after_s", "tp_weight"):
+        for name in ("unigram_smoothing", "speech_weight", "tp_after_s", "tp_weight", "sl_weight"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"FilterConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         if not 0.0 < self.stay_prob <= 1.0:

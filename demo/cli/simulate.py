@@ -43,6 +43,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--unknown-synonyms", type=float, default=0.0, metavar="P",
                         help="probability that a person names an attribute with a synonym that is not in the "
                              "robot's default keyword table (SpeechConfig.p_unknown_synonym; default 0)")
+    parser.add_argument("--spatial-share", type=float, default=0.0, metavar="S",
+                        help="share of a person's rounds with a spatial phrase that is true of the target "
+                             "('the left one', 'near the robot', 'next to the blue one'; relative or absolute, "
+                             "now and then the wrong side; SpeechConfig.spatial_share; default 0: today's "
+                             "phrases, unrelated to the target)")
     parser.add_argument("--person-model", type=person_model_arg, default=None, metavar="MODULE:FUNCTION",
                         help="record the people of this participant factory make_participant(index, seed) "
                              "(indices 0..N-1, --seed) with a wizard that uses only the participant protocol; "
@@ -54,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
         cfg = SimulationConfig(participants=args.participants, requests=args.requests, sampling=args.sampling,
                                timing_link=args.timing_link, calibration=args.calibration,
                                scene=SceneConfig(n_objects=args.objects),
-                               speech=SpeechConfig(p_unknown_synonym=args.unknown_synonyms))
+                               speech=SpeechConfig(p_unknown_synonym=args.unknown_synonyms,
+                                                   spatial_share=args.spatial_share))
         if args.objects % cfg.scene.copies or not 2 <= args.objects <= 16:
             raise ValueError(f"--objects must be an even number from 2 to 16, got {args.objects}")
     except ValueError as exc:
@@ -77,7 +83,8 @@ def _run_person_model(args: argparse.Namespace, cfg: SimulationConfig, start: fl
     # These options shape the project's simulated people; a factory makes its own.
     own = [opt for opt, given in (("--sampling", args.sampling != SAMPLING_EVENT),
                                   ("--no-timing-link", not args.timing_link),
-                                  ("--objects", args.objects != SceneConfig().n_objects)) if given]
+                                  ("--objects", args.objects != SceneConfig().n_objects),
+                                  ("--spatial-share", args.spatial_share != 0.0)) if given]
     if own:
         print(f"mrfetch simulate: error: {', '.join(own)} configure the project's simulated people; with "
               "--person-model the factory makes the people (drop the option, or drop --person-model)",

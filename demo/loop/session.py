@@ -37,7 +37,7 @@ import numpy as np
 
 import fusion
 from demo.default_data import cache_dir
-from fusion.config import FilterConfig, check_models
+from fusion.config import LANGUAGE_MODELS, FilterConfig, check_models
 from fusion.data import atomic
 from fusion.data.head_pose import head_pose_from_row
 from fusion.data.schema import row_flag
@@ -248,7 +248,7 @@ def fit_filter(dataset, participant_id: str, model: str = "bf+tp+oa", *, config:
 
 # What each model needs fitted (fit_models' kinds): BF's spreads and speech model, the
 # temporal priors, or the temporal priors with BF+TP+OA*'s adaptation chosen as well.
-MODEL_KINDS = {"bf": "bf", "bf+tp": "tp", "bf+tp+oa": "tp", "bf+tp+oa*": "tp-chosen"}
+MODEL_KINDS = {"bf": "bf", "bf+tp": "tp", "bf+tp+oa": "tp", "bf+tp+oa*": "tp-chosen", "bf+tp+sl": "tp"}
 
 
 def model_kind(model: str) -> str:
@@ -270,7 +270,8 @@ def live_filter(objects: list[dict], fitted, calibration: Calibration, model: st
         return BeliefFilter(objects, bf, calibration, config, vocabulary=vocabulary)
     adapt, adaptation = fitted.adaptation_of(model)  # BF+TP+OA*: fit_models kind 'tp-chosen'
     temporal = LiveTemporalScorer(fitted, objects, adapt=adapt, adaptation=adaptation, vocabulary=vocabulary)
-    return BeliefFilter(objects, fitted.bf_, calibration, config, temporal=temporal, vocabulary=vocabulary)
+    return BeliefFilter(objects, fitted.bf_, calibration, config, temporal=temporal, vocabulary=vocabulary,
+                        language=model in LANGUAGE_MODELS)
 
 
 def fit_models(dataset, kind: str, *, exclude: str | None = None, config: FilterConfig = FilterConfig(),

@@ -463,7 +463,8 @@ class ReactivePerson:
             phrases = ([sp.rejection(rng["speech"])] if shown is not None else []) + [sp.give_up(rng["speech"])]
         else:
             plan = sp.describe(rng["speech"], person, scene.rows[target], kind != "request", sc,
-                               reject=kind == "clarification")
+                               reject=kind == "clarification", scene_rows=scene.rows, target_index=target,
+                               previous=req.prev)
             phrases, about, deictic, point = plan["phrases"], plan["about"], plan["deictic"], plan["point"]
         if kind in ENDING:  # always recognised correctly: it ends the request
             hearing = replace(sc, p_delete=0.0, p_substitute=0.0)

@@ -124,9 +124,16 @@ def simulate(config: SimulationConfig | None = None, seed: int = 0) -> tuple[Dat
     )
     config_dump = asdict(cfg)
     config_dump.pop("sampling")  # the truth does not depend on how rows are sampled
+    if cfg.speech.spatial_share == 0:  # true spatial phrases off: their settings do nothing (and today's bytes stay)
+        for name in SPATIAL_SETTINGS:
+            config_dump["speech"].pop(name)
     truth = {"schema": TRUTH_SCHEMA, "seed": int(seed), "timing_link": cfg.timing_link,
              "config": config_dump, "participants": truth_parts}
     return dataset, truth
+
+
+# SpeechConfig's settings of the true spatial phrases (simulate --spatial-share).
+SPATIAL_SETTINGS = ("spatial_share", "p_relative_spatial", "p_wrong_side")
 
 
 def _number(x):

@@ -164,6 +164,9 @@ class SpeechConfig:
     p_substitute: float = 0.07  # a word is shown as a sound-alike (speech.CONFUSIONS) or a function word
     p_delete: float = 0.04  # a word never appears in the hypothesis (no update)
     p_revise: float = 0.6  # a substituted word is corrected at the next hypothesis update
+    spatial_share: float = 0.0  # share of rounds with a spatial phrase true of the target (0: today's unrelated ones)
+    p_relative_spatial: float = 0.5  # such a phrase is relative ("the left one" of those named), else absolute
+    p_wrong_side: float = 0.1  # ... and names the opposite side ("left" for right, "near" for far)
 
 
 @dataclass(frozen=True)
@@ -258,6 +261,9 @@ class SimulationConfig:
             problems.append(f"unknown event triggers {sorted(unknown)}; choose from {EVENT_TRIGGERS}")
         if not 0.0 <= self.speech.p_unknown_synonym <= 1.0:
             problems.append(f"speech.p_unknown_synonym must be in [0, 1], got {self.speech.p_unknown_synonym!r}")
+        for name in ("spatial_share", "p_relative_spatial", "p_wrong_side"):
+            if not 0.0 <= getattr(self.speech, name) <= 1.0:
+                problems.append(f"speech.{name} must be in [0, 1], got {getattr(self.speech, name)!r}")
         if not 0.0 <= self.speech.first_attribute_scale <= 1.0:
             problems.append(f"speech.first_attribute_scale must be in [0, 1], got {self.speech.first_attribute_scale!r}")
         if self.reaction.give_up_wrong < 1:

@@ -84,38 +84,45 @@ def _spell(rng, value: str, cfg: SpeechConfig) -> str:
 
 
 def _noun_phrase(rng, person: Person, target: dict, boost: float, scale: float,
-                 cfg: SpeechConfig) -> tuple[list[str], set[int]]:
+                 cfg: SpeechConfig) -> tuple[list[str], set[int], set[str]]:
     """'the small red cylinder' / 'the round yellow one' / 'the block'; returns
-    words and the indices of words that describe the target."""
+    words, the indices of words that describe the target and the kinds named."""
     def mention(p):
         return rng.random() < 1.0 - (1.0 - scale * p) ** boost
 
-    words, about = ["the"], set()
+    words, about, kinds = ["the"], set(), set()
     if mention(person.p_size):
         about.add(len(words))
+        kinds.add("size")
         words.append(_spell(rng, target["size"], cfg))
     shape_word = ""
     if mention(person.p_shape):
         shape_word = _spell(rng, target["shape"], cfg)
     if mention(person.p_colour):
         about.add(len(words))
+        kinds.add("colour")
         words.append(_spell(rng, target["colour"], cfg))
     if shape_word:
         about.add(len(words))
+        kinds.add("shape")
         words.append(shape_word)
         if shape_word != target["shape"]:  # an adjective synonym ("round") needs a noun
             words.append(NOUNS[int(rng.integers(len(NOUNS)))])
     else:
         words.append(NOUNS[int(rng.integers(len(NOUNS)))])
-    return words, about
+    return words, about, kinds
 
 
 def describe(rng: np.random.Generator, person: Person, target: dict, clarification: bool,
-             cfg: SpeechConfig, reject: bool | None = None) -> dict:
+             cfg: SpeechConfig, reject: bool | None = None, scene_rows: list[dict] | None = None,
+             target_index: int | None = None, previous: int | None = None) -> dict:
     """One round's utterance as phrases of words, with what each part is for.
     A clarification (after a wrong preview, or a repeat while waiting) names
     more attributes; ``reject`` (default: ``clarification``) opens it with a
-    rejection ("no not that one").
+    rejection ("no not that one").  With ``cfg.spatial_share`` > 0 and the scene
+    (``scene_rows``, the target's ``target_index``, the ``previous`` request's
+    target) a share of the rounds carries a spatial phrase that is true of the
+    target (:func:`true_spatial_phrase`) instead of today's unrelated one.
 
     Returns {"phrases": [[word, ...], ...], "about": set of (phrase, index) of
     target attribute words, "deictic": (phrase, index) or None, "point": bool}.
@@ -126,7 +133,7 @@ def describe(rng: np.random.Generator, person: Person, target: dict, clarificati
     if clarification if reject is None else reject:
         phrases.append(REJECTIONS[int(rng.integers(len(REJECTIONS)))].split())
     scale = 1.0 if clarification else cfg.first_attribute_scale
-    np_words, np_about = _noun_phrase(rng, person, target, boost, scale, cfg)
+    np_words, np_about, np_kinds = _noun_phrase(rng, person, target, boost, scale, cfg)
     use_deictic = rng.random() < min(1.0, person.p_deictic * (cfg.clarification_deictic_boost if clarification else 1.0))
     has_attr = bool(np_about)
     first: list[str] = []
@@ -156,13 +163,92 @@ def describe(rng: np.random.Generator, person: Person, target: dict, clarificati
                 base = 0
                 phrases.append(list(deictic_phrase))
             deictic_idx = (len(phrases) - 1, base + _first_deictic(deictic_phrase))
-    if rng.random() < person.p_spatial:
+    # No draw at all with spatial_share 0: the default data are unchanged.
+    if cfg.spatial_share > 0 and scene_rows is not None and rng.random() < cfg.spatial_share:
+        true = true_spatial_phrase(rng, scene_rows, target_index, previous, np_kinds, cfg)
+        if true:
+            phrases.append(true)
+    elif rng.random() < person.p_spatial:
         spatial = SPATIAL_PHRASES[int(rng.integers(len(SPATIAL_PHRASES)))]
         if "{colour}" in spatial:
             spatial = spatial.format(colour=catalog.COLOURS[int(rng.integers(len(catalog.COLOURS)))])
         phrases.append(spatial.split())
     point = deictic_idx is not None and rng.random() < person.p_point
     return {"phrases": phrases, "about": about, "deictic": deictic_idx, "point": point}
+
+
+def true_relations(rows: list[dict], target: int, previous: int | None, kinds: set[str]) -> dict[str, list[str]]:
+    """The relations true of the ``target`` (an index into the scene's ``rows``),
+    from the speaker's viewpoint (standing at -x facing +x, their left +y), by
+    style: "relative" (the most along an axis among the blocks that match the
+    attribute ``kinds`` the person named, when two or more do) and "absolute" (the
+    target's third of the table along an axis; the middle, a corner, the block next
+    to it when it has another colour, the previous request's target)."""
+    xy = np.array([[float(r["x"]), float(r["y"])] for r in rows])
+    left, away = xy[:, 1], xy[:, 0]
+    match = np.array([all(r[k] == rows[target][k] for k in kinds) for r in rows])
+    out: dict[str, list[str]] = {"relative": [], "absolute": []}
+    if match.sum() >= 2:
+        for rel, v, most in (("left", left, True), ("right", left, False), ("near", away, False),
+                             ("far", away, True)):
+            a = v[match]
+            if (v[target] >= a.max()) if most else (v[target] <= a.min()):
+                out["relative"].append(rel)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    u = (xy[target] - lo) / np.where(hi > lo, hi - lo, 1.0)  # (away, left) in [0, 1]
+    for rel, ok in (("left", u[1] > 2 / 3), ("right", u[1] < 1 / 3), ("near", u[0] < 1 / 3), ("far", u[0] > 2 / 3),
+                    ("middle", bool(np.all(np.abs(u - 0.5) < 0.25))), ("corner", bool(np.all(np.abs(u - 0.5) > 0.25)))):
+        if ok:
+            out["absolute"].append(rel)
+    d = np.hypot(*(xy - xy[target]).T)
+    d[target] = np.inf
+    nearest = int(np.argmin(d))
+    if rows[nearest]["colour"] != rows[target]["colour"]:
+        out["absolute"].append("next")
+    if previous is not None and previous == target:
+        out["absolute"].append("same")
+    return out
+
+
+# How people say each relation (relative: among the blocks that match; absolute: on the table).
+RELATIVE_PHRASES: dict[str, tuple[str, ...]] = {
+    "left": ("the left one", "the leftmost one", "the one further left"),
+    "right": ("the right one", "the rightmost one", "the one further right"),
+    "near": ("the one closer to me", "the nearest one"),
+    "far": ("the one further away", "the one closer to the robot"),
+}
+ABSOLUTE_PHRASES: dict[str, tuple[str, ...]] = {
+    "left": ("on the left", "on the left side", "to the left"),
+    "right": ("on the right", "on the right side", "to the right"),
+    "near": ("close to me", "in front of me"), "far": ("near the robot", "at the back"),
+    "middle": ("in the middle",), "corner": ("in the corner",), "next": ("next to the {colour} one",),
+    "same": ("the same as before", "the same one again"),
+}
+OPPOSITE = {"left": "right", "right": "left", "near": "far", "far": "near"}
+
+
+def true_spatial_phrase(rng: np.random.Generator, rows: list[dict], target: int, previous: int | None,
+                        kinds: set[str], cfg: SpeechConfig) -> list[str]:
+    """Words of a spatial phrase true of the target (:func:`true_relations`):
+    relative phrasing with ``cfg.p_relative_spatial`` when one is true, else
+    absolute; with ``cfg.p_wrong_side`` the person says the opposite side (left for
+    right, near for far).  Empty when nothing is true of the target."""
+    options = true_relations(rows, target, previous, kinds)
+    style = "relative" if options["relative"] and (not options["absolute"] or
+                                                   rng.random() < cfg.p_relative_spatial) else "absolute"
+    if not options[style]:
+        return []
+    rel = options[style][int(rng.integers(len(options[style])))]
+    if rel in OPPOSITE and rng.random() < cfg.p_wrong_side:
+        rel = OPPOSITE[rel]
+    table = RELATIVE_PHRASES if style == "relative" else ABSOLUTE_PHRASES
+    phrase = table[rel][int(rng.integers(len(table[rel])))]
+    if "{colour}" in phrase:
+        d = np.hypot(*(np.array([[float(r["x"]) - float(rows[target]["x"]), float(r["y"]) - float(rows[target]["y"])]
+                                 for r in rows])).T)
+        d[target] = np.inf
+        phrase = phrase.format(colour=rows[int(np.argmin(d))]["colour"])
+    return phrase.split()
 
 
 def _first_deictic(words: list[str]) -> int:

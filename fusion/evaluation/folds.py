@@ -14,7 +14,7 @@ from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from fusion.config import PAPER_MODELS, FilterConfig, check_models
+from fusion.config import LANGUAGE_MODELS, PAPER_MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel, BFStatistics
 from fusion.filter.calibration import CalibrationConfig
@@ -116,7 +116,10 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
     for model in models:
         if model != "bf":
             adapt, adaptation = tp.adaptation_of(model)
-            out[model] = base.with_disc(tp.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation))
+            extra = tp.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation)
+            if model in LANGUAGE_MODELS:
+                extra = extra + tp.bf_.language_evidence(part)
+            out[model] = base.with_disc(extra)
     return out
 
 

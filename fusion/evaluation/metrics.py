@@ -20,7 +20,7 @@ METRICS: tuple[str, ...] = ("accuracy", "time")
 # paper's two pairs, then the chosen adaptation (BF+TP+OA*) against BF+TP and
 # against the paper's OA.
 TEST_PAIRS: tuple[tuple[str, str], ...] = (("bf", "bf+tp"), ("bf+tp", "bf+tp+oa"), ("bf+tp", "bf+tp+oa*"),
-                                           ("bf+tp+oa", "bf+tp+oa*"))
+                                           ("bf+tp+oa", "bf+tp+oa*"), ("bf+tp", "bf+tp+sl"))
 ALTERNATIVES: dict[str, str] = {"accuracy": "greater", "time": "less"}
 
 

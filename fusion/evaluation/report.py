@@ -7,7 +7,8 @@ import math
 
 from fusion.evaluation.metrics import PROTOCOLS, Evaluation, ProtocolSummary
 
-MODEL_NAMES: dict[str, str] = {"bf": "BF", "bf+tp": "BF+TP", "bf+tp+oa": "BF+TP+OA", "bf+tp+oa*": "BF+TP+OA*"}
+MODEL_NAMES: dict[str, str] = {"bf": "BF", "bf+tp": "BF+TP", "bf+tp+oa": "BF+TP+OA", "bf+tp+oa*": "BF+TP+OA*",
+                               "bf+tp+sl": "BF+TP+SL"}
 PROTOCOL_TITLES: dict[str, str] = {
     "first": "Table 1: first attempt at disambiguating a request",
     "multiple": "Table 2: multiple attempts at disambiguating a request",

@@ -22,6 +22,7 @@ from fusion.filter import bayes
 from fusion.filter.bf_model import BFModel, spatial_evidence
 from fusion.filter.calibration import Calibration
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
+from fusion.filter.spatial_language import phrase_bins, phrase_table
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 _NUMBERS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "float")
@@ -73,19 +74,24 @@ class BeliefFilter:
     fitted ``calibration``, and the ``config``.  ``temporal`` is an optional
     live temporal-prior scorer with ``observe(t, row, points) -> (N,) log-lik``.
     ``vocabulary`` classifies the words (the one the model's data were prepared with).
+    With ``language`` the hypotheses' spatial phrases are scored too (BF+TP+SL:
+    the model's ``language_``, fusion.filter.spatial_language).
     """
 
     def __init__(self, objects, model: BFModel, calibration: Calibration, config: FilterConfig | None = None,
-                 temporal=None, vocabulary: Vocabulary = DEFAULT_VOCABULARY):
+                 temporal=None, vocabulary: Vocabulary = DEFAULT_VOCABULARY, language: bool = False):
         self.objects = list(objects)
         self.model = model
         self.calibration = calibration
         self.config = config or model.config
         self.temporal = temporal
         self.vocabulary = vocabulary
+        self.language = language
 
-    def reset(self) -> "BeliefFilter":
-        """Start a new request (all objects candidates again)."""
+    def reset(self, previous_target: str | None = None) -> "BeliefFilter":
+        """Start a new request (all objects candidates again); ``previous_target`` is
+        the object handed over in the previous request, if any (what "the same as
+        before" refers to)."""
         objs = self.objects
         if not objs:
             raise ValueError("BeliefFilter needs at least one object")
@@ -103,6 +109,9 @@ class BeliefFilter:
         self._held = np.zeros(n)
         self._scored: Counter = Counter()
         self._text = None
+        self.previous_target_ = previous_target if previous_target in self.object_ids_ else None
+        self._phrases = phrase_table(self.vocabulary.spatial) if self.language else None
+        self._said = np.zeros(n)
         if self.temporal is not None:
             self.temporal.reset()
         return self
@@ -192,6 +201,12 @@ class BeliefFilter:
         disc = self.model.word_loglik(self.tables_, self.attributes_, now - self._scored, self._scored - now,
                                       self.config.speech_weight)
         self._scored = now
+        if self.language:  # the new hypothesis's relations minus the previous one's, as the batched replay
+            prev = None if self.previous_target_ is None else self.object_ids_.index(self.previous_target_)
+            said = phrase_bins(text, self._phrases, self.classifier_.lookup_table(), self.xy_, self.attributes_, prev)
+            score = self.model.language_.evidence(said, len(self.object_ids_))
+            disc = disc + (score - self._said)
+            self._said = score
         return disc
 
     def exclude(self, object_id: str) -> np.ndarray:

@@ -4,6 +4,7 @@ feeds the filter.
 Learned (scikit-learn conventions, attributes end in ``_``):
   precision_  modality -> diagonal precision (2,) of the spatial likelihood
   unigram_    the speech unigram model
+  language_   the spatial-language model (used by BF+TP+SL: :meth:`BFModel.language_evidence`)
 The temporal prior adds its own evidence on top (fusion.temporal.tp_model).
 """
 from __future__ import annotations
@@ -19,6 +20,7 @@ from fusion.filter.keywords import UnigramModel, unigram_counts
 from fusion.filter.prepare import ParticipantRequests, training_rows
 from fusion.filter.replay import ReplayBatch
 from fusion.filter.spatial import MODALITIES, fit_precision, spatial_loglik
+from fusion.filter.spatial_language import RELATIONS, SpatialLanguageModel, relation_counts
 from fusion.filter.vocabulary import ATTRIBUTE_KINDS
 
 
@@ -43,6 +45,16 @@ def spatial_evidence(points: dict[str, np.ndarray], fixation, objects_xy: np.nda
     return ll
 
 
+def said_counts(part: ParticipantRequests) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`relation_counts` of a participant's requests: the relations of each
+    request's last hypothesis, scored at the request's target."""
+    if part.final_request is None:
+        return relation_counts([])
+    return relation_counts(([(RELATIONS[rel], bins)], int(part.target[r]))
+                           for r, rel, bins in zip(part.final_request.tolist(), part.final_relation.tolist(),
+                                                   part.final_bins))
+
+
 @dataclass(frozen=True)
 class BFStatistics:
     """What :meth:`BFModel.fit` reads from each participant, gathered once for a
@@ -64,6 +76,7 @@ class BFStatistics:
     n_requests: list[int]
     total_counts: dict[str, Counter]
     vocabulary_counts: dict[str, Counter]  # per kind: word -> participants that have it
+    relation_counts: list[tuple[np.ndarray, np.ndarray]] = ()  # per participant, spatial_language.relation_counts
 
     @classmethod
     def of(cls, parts: list[ParticipantRequests], config: FilterConfig) -> "BFStatistics":
@@ -87,7 +100,14 @@ class BFStatistics:
         total = {k: sum((c[k] for c in counts), Counter()) for k in ATTRIBUTE_KINDS}
         vocab_counts = {k: Counter(w for v in vocabulary for w in v[k]) for k in ATTRIBUTE_KINDS}
         return cls([p.participant_id for p in parts], residuals, owner, counts, vocabulary, n_requests, total,
-                   vocab_counts)
+                   vocab_counts, [said_counts(p) for p in parts])
+
+    def language_counts(self, held: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`relation_counts` of every participant's requests but ``held``'s."""
+        keep = [c for i, c in enumerate(self.relation_counts) if i != held]
+        if not keep:
+            return relation_counts([])
+        return sum(c[0] for c in keep), sum(c[1] for c in keep)
 
     def residuals_of(self, modality: str, held: int | None = None) -> np.ndarray:
         """The residual rows of every participant but ``held`` (None: all)."""
@@ -124,6 +144,7 @@ class BFModel:
             raise ValueError("BFModel.fit needs at least one training participant")
         self.precision_ = {m: fit_precision(stats.residuals_of(m, held), cfg.min_sigma_m) for m in MODALITIES}
         self.unigram_ = UnigramModel(cfg.unigram_smoothing).fit_counts(*stats.unigram_counts(held))
+        self.language_ = SpatialLanguageModel.of_config(cfg).fit_counts(*stats.language_counts(held))
         self.train_participants_ = [stats.participants[i] for i in keep]
         return self
 
@@ -165,6 +186,16 @@ class BFModel:
         for k in np.unique(part.change_row).tolist():  # the rows where the hypothesis changed
             added, removed = part.changes(k)
             disc[k] = self.word_loglik(tables, part.attributes, added, removed, w)
+        return disc
+
+    def language_evidence(self, part: ParticipantRequests) -> np.ndarray:
+        """disc[k]: the spatial-language log-likelihood of row k's hypothesis minus
+        that of the previous row's (0 where the hypothesis's relations and their
+        candidates' bins did not change): BF+TP+SL's extra discrete evidence."""
+        disc = np.zeros((len(part.t), part.n_objects))
+        if part.phrase_row is not None and len(part.phrase_row):
+            ll = self.language_.log_ratio_[part.phrase_relation[:, None], part.phrase_bins]
+            np.add.at(disc, part.phrase_row, part.phrase_sign[:, None] * ll)
         return disc
 
     def batch(self, parts: list[ParticipantRequests], extra_disc: list[np.ndarray] | None = None) -> ReplayBatch:

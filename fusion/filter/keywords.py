@@ -54,6 +54,10 @@ class KeywordClassifier:
         self._deictic = frozenset(self.vocabulary.deictic)
         return self._table
 
+    def lookup_table(self) -> dict[str, tuple[str, str]]:
+        """{word: (canonical value, kind)}: the scene's attribute words."""
+        return self._lookup()
+
     def classify(self, word: str) -> Keyword:
         table = self._lookup()
         if word in table:

@@ -15,6 +15,7 @@ import numpy as np
 from fusion.data import Dataset
 from fusion.filter.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier, hypothesis_changes
+from fusion.filter.spatial_language import RELATIONS, phrase_bins, phrase_table
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 
@@ -61,6 +62,18 @@ class ParticipantRequests:
     texts: np.ndarray  # (T,) str: the distinct hypotheses
     text_code: np.ndarray  # (n,) int32 index into texts
     calibration_fallback: dict[str, bool]
+    # Spatial language (fusion.filter.spatial_language), sparse as the speech
+    # changes: entry i scores relation RELATIONS[phrase_relation[i]] with the
+    # candidates' bins phrase_bins[i] at row phrase_row[i], added (phrase_sign +1,
+    # the new hypothesis's relations) or retracted (-1, the previous one's).
+    # final_*: the relations of each request's last hypothesis (what training reads).
+    phrase_row: np.ndarray = None  # (m,) int64
+    phrase_relation: np.ndarray = None  # (m,) int64 index into RELATIONS
+    phrase_bins: np.ndarray = None  # (m, N) int64
+    phrase_sign: np.ndarray = None  # (m,) float
+    final_request: np.ndarray = None  # (f,) int64
+    final_relation: np.ndarray = None  # (f,) int64
+    final_bins: np.ndarray = None  # (f, N) int64
 
     @property
     def n_objects(self) -> int:
@@ -146,6 +159,54 @@ def speech_changes(texts: np.ndarray, offsets: np.ndarray, classifier: KeywordCl
     tokens[:] = list(token_id)
     return (tokens, np.asarray(rows, np.int64), np.asarray(toks, np.int64), np.asarray(counts, np.int64),
             deictic_new, final_tokens, distinct, text_code.astype(np.int32))
+
+
+def previous_targets(target: np.ndarray) -> list:
+    """Per request, the slot of the previous request's target (None for the first):
+    what "the same as before" refers to, the request the person confirmed last."""
+    return [None] + [int(s) for s in np.asarray(target)[:-1]]
+
+
+def language_changes(texts: np.ndarray, offsets: np.ndarray, target: np.ndarray, vocabulary: Vocabulary,
+                     lookup: dict, xy: np.ndarray, attributes: dict):
+    """The spatial-language arrays of :class:`ParticipantRequests` (phrase_row,
+    phrase_relation, phrase_bins, phrase_sign, final_request, final_relation,
+    final_bins) from each row's hypothesis: at every row whose hypothesis changes the
+    relations of the new hypothesis (:func:`phrase_bins`) are added and those of the
+    previous one retracted, so that a row's evidence is the difference of the two
+    hypotheses' scores (as the live filter computes it)."""
+    phrases = phrase_table(vocabulary.spatial)
+    n_obj = len(xy)
+    rows, rels, bins, signs = [], [], [], []
+    f_req, f_rel, f_bins = [], [], []
+    previous = previous_targets(target)
+    for r in range(len(offsets) - 1):
+        a, b = int(offsets[r]), int(offsets[r + 1])
+        said, text = [], None
+        for k in range(a, b):
+            if texts[k] == text:
+                continue
+            text = texts[k]
+            now = phrase_bins(text, phrases, lookup, xy, attributes, previous[r])
+            if len(now) == len(said) and all(x == y and (u == v).all() for (x, u), (y, v) in zip(now, said)):
+                continue
+            for sign, entries in ((1.0, now), (-1.0, said)):
+                for rel, bb in entries:
+                    rows.append(k)
+                    rels.append(RELATIONS.index(rel))
+                    bins.append(bb)
+                    signs.append(sign)
+            said = now
+        for rel, bb in said:
+            f_req.append(r)
+            f_rel.append(RELATIONS.index(rel))
+            f_bins.append(bb)
+
+    def stack(x):
+        return np.asarray(x, np.int64).reshape(len(x), n_obj)
+
+    return (np.asarray(rows, np.int64), np.asarray(rels, np.int64), stack(bins), np.asarray(signs, float),
+            np.asarray(f_req, np.int64), np.asarray(f_rel, np.int64), stack(f_bins))
 
 
 def _runs_by_participant(pids: np.ndarray) -> dict[str, np.ndarray]:
@@ -239,6 +300,8 @@ def prepare_participant(
     classifier = KeywordClassifier.for_scene(*(attributes[k] for k in ATTRIBUTE_KINDS), vocabulary=vocabulary)
     tokens, change_row, change_token, change_count, deictic_new, final_tokens, texts, text_code = speech_changes(
         np.asarray(rows["speech_text"], dtype=object), offsets, classifier)
+    language = language_changes(np.asarray(rows["speech_text"], dtype=object), offsets, target, vocabulary,
+                                classifier.lookup_table(), xy, attributes)
     return ParticipantRequests(
         participant_id=pid,
         object_ids=object_ids,
@@ -263,4 +326,6 @@ def prepare_participant(
         texts=texts,
         text_code=text_code,
         calibration_fallback=dict(calib.fallback_),
+        **dict(zip(("phrase_row", "phrase_relation", "phrase_bins", "phrase_sign", "final_request", "final_relation",
+                    "final_bins"), language)),
     )

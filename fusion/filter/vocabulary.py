@@ -20,6 +20,7 @@ FILE``), one group a line::
     colour: red cherry          # joins the default group of "red"
     size: small teeny
     deictic: yonder
+    spatial: left = on my left, port side    # RELATION = phrase, phrase ...
 
 A line's words must be lowercase; a group that shares a word with another group
 of the same kind (default or earlier line) is merged with it; a word may belong
@@ -37,6 +38,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ATTRIBUTE_KINDS = ("colour", "shape", "size")
+# The spatial relations (fusion.filter.spatial_language.RELATION_FAMILY has their families).
+SPATIAL_RELATIONS = ("left", "right", "near", "far", "middle", "corner", "next", "same")
 DEICTIC = "deictic"
 KINDS = ATTRIBUTE_KINDS + (DEICTIC,)
 
@@ -65,6 +68,22 @@ DEFAULT_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("size", ("medium", "mid-sized", "average")),
 )
 DEFAULT_DEICTIC: tuple[str, ...] = ("this", "that", "here", "there")
+# The default spatial phrases per relation (fusion.filter.spatial_language): what
+# a phrase *means* is learned from the data; this table only says which phrases
+# say the same relation.  Matched longest first ("near the robot" before "near").
+DEFAULT_SPATIAL: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("left", ("left", "leftmost", "left-hand", "further left")),
+    ("right", ("right", "rightmost", "right-hand", "further right")),
+    ("near", ("close to me", "closer to me", "closest to me", "near me", "nearer to me", "nearest to me",
+              "nearest", "closest", "in front of me", "front")),
+    ("far", ("near the robot", "close to the robot", "closer to the robot", "by the robot", "further away",
+             "farther away", "far away", "furthest", "farthest", "at the back", "back", "behind")),
+    ("middle", ("middle", "centre", "center", "central")),
+    ("corner", ("corner",)),
+    ("next", ("next to", "beside", "besides", "by the")),
+    ("same", ("same", "again", "previous", "as before")),
+)
+SPATIAL = "spatial"
 
 _WORD = re.compile(r"^[a-z0-9][a-z0-9'-]*$")
 
@@ -75,10 +94,13 @@ class VocabularyError(ValueError):
 
 @dataclass(frozen=True)
 class Vocabulary:
-    """Synonym groups ((kind, words) pairs, words sorted) and deictic words."""
+    """Synonym groups ((kind, words) pairs, words sorted), deictic words and spatial
+    phrases ((relation, phrases) pairs, phrases sorted; a phrase is words joined by
+    single spaces)."""
 
     groups: tuple[tuple[str, tuple[str, ...]], ...]
     deictic: tuple[str, ...]
+    spatial: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
     def __post_init__(self):
         seen: dict[str, str] = {}
@@ -91,6 +113,15 @@ class Vocabulary:
         both = sorted(set(seen) & set(self.deictic))
         if both:
             raise ValueError(f"{', '.join(map(repr, both))}: both deictic and attribute words")
+        said: dict[str, str] = {}
+        for relation, phrases in self.spatial:
+            if relation not in SPATIAL_RELATIONS:
+                raise ValueError(f"spatial phrases {phrases!r}: unknown relation {relation!r}; use one of "
+                                 f"{SPATIAL_RELATIONS}")
+            for p in phrases:
+                if said.setdefault(p, relation) != relation:
+                    raise ValueError(f"spatial phrase {p!r} says {said[p]!r} and {relation!r}; a phrase has one "
+                                     "relation")
 
     @classmethod
     def from_file(cls, path, base: "Vocabulary | None" = None) -> "Vocabulary":
@@ -105,6 +136,7 @@ class Vocabulary:
             raise VocabularyError(f"{path}: cannot read the vocabulary file ({exc})") from None
         groups = [(kind, set(words), "the default table") for kind, words in base.groups]
         deictic = {w: "the default table" for w in base.deictic}
+        spatial = {p: (rel, "the default table") for rel, phrases in base.spatial for p in phrases}
         for n, raw in enumerate(text.splitlines(), start=1):
             where = f"{path}:{n}"
             line = raw.split("#", 1)[0].strip()
@@ -115,8 +147,12 @@ class Vocabulary:
             if not sep:
                 raise VocabularyError(f"{where}: expected 'KIND: WORD WORD ...' (KIND one of {', '.join(KINDS)}), "
                                       f"got {raw.strip()!r}")
+            if kind == SPATIAL:
+                _spatial_line(where, rest, spatial)
+                continue
             if kind not in KINDS:
-                raise VocabularyError(f"{where}: unknown kind {kind!r}; use one of {', '.join(KINDS)}")
+                raise VocabularyError(f"{where}: unknown kind {kind!r}; use one of {', '.join(KINDS)} or "
+                                      f"{SPATIAL}")
             words = rest.split()
             if not words:
                 raise VocabularyError(f"{where}: no words after '{kind}:'")
@@ -144,7 +180,8 @@ class Vocabulary:
                 else:
                     keep.append((k, ws, s))
             groups = keep + [(kind, merged, src)]
-        return cls(tuple((k, tuple(sorted(ws))) for k, ws, _ in groups), tuple(sorted(deictic)))
+        return cls(tuple((k, tuple(sorted(ws))) for k, ws, _ in groups), tuple(sorted(deictic)),
+                   _spatial_groups((p, rel) for p, (rel, _) in spatial.items()))
 
     def lookup(self, values: Mapping[str, Iterable[str]]) -> dict[str, tuple[str, str]]:
         """{word: (canonical value, kind)} for a scene whose objects have the values
@@ -167,8 +204,38 @@ class Vocabulary:
 
     def fingerprint(self) -> str:
         """A short hash of the groups and deictic words (cache keys)."""
-        return hashlib.sha256(repr((self.groups, self.deictic)).encode()).hexdigest()[:16]
+        return hashlib.sha256(repr((self.groups, self.deictic, self.spatial)).encode()).hexdigest()[:16]
+
+
+def _spatial_groups(pairs) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """(relation, sorted phrases) per relation, in SPATIAL_RELATIONS' order, from (phrase, relation) pairs."""
+    by: dict[str, list[str]] = {}
+    for p, rel in pairs:
+        by.setdefault(rel, []).append(p)
+    return tuple((rel, tuple(sorted(by[rel]))) for rel in SPATIAL_RELATIONS if rel in by)
+
+
+def _spatial_line(where: str, rest: str, spatial: dict) -> None:
+    """Add a ``spatial: RELATION = phrase, phrase ...`` line to ``spatial`` ({phrase: (relation, source)})."""
+    relation, eq, phrases = rest.partition("=")
+    relation = relation.strip()
+    if not eq or relation not in SPATIAL_RELATIONS:
+        raise VocabularyError(f"{where}: expected 'spatial: RELATION = phrase, phrase ...' (RELATION one of "
+                              f"{', '.join(SPATIAL_RELATIONS)}), got {rest.strip()!r}")
+    said = [" ".join(p.split()) for p in phrases.split(",")]
+    if not all(said):
+        raise VocabularyError(f"{where}: an empty phrase after 'spatial: {relation} =' (phrases are separated by commas)")
+    for p in said:
+        bad = [w for w in p.split() if not _WORD.match(w)]
+        if bad:
+            raise VocabularyError(f"{where}: {', '.join(map(repr, bad))}: a phrase's words are lowercase letters, "
+                                  "digits, ' or -")
+        old = spatial.get(p)
+        if old is not None and old[0] != relation:
+            raise VocabularyError(f"{where}: {p!r} already says {old[0]!r} ({old[1]}); a phrase has one relation")
+        spatial.setdefault(p, (relation, where))
 
 
 DEFAULT_VOCABULARY = Vocabulary(tuple((k, tuple(sorted(ws))) for k, ws in DEFAULT_GROUPS),
-                                tuple(sorted(DEFAULT_DEICTIC)))
+                                tuple(sorted(DEFAULT_DEICTIC)), _spatial_groups(
+                                    (p, rel) for rel, phrases in DEFAULT_SPATIAL for p in phrases))

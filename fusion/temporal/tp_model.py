@@ -504,7 +504,7 @@ class TPModel:
         """How ``model`` scores with these priors, as ``(adapt, adaptation)`` for
         :meth:`tp_evidence` and the live scorer: BF+TP does not adapt, BF+TP+OA adapts
         the paper's way, BF+TP+OA* as :meth:`select_adaptation` chose (it must have run)."""
-        if model == "bf+tp":
+        if model in ("bf+tp", "bf+tp+sl"):  # BF+TP+SL: BF+TP's priors, plus spatial language
             return False, None
         if model == "bf+tp+oa":
             return True, None
@@ -513,7 +513,7 @@ class TPModel:
             if chosen is None:
                 raise ValueError("BF+TP+OA* needs a TPModel whose adaptation was chosen (select_adaptation)")
             return True, chosen
-        raise ValueError(f"{model!r} is not a temporal-prior model (bf+tp, bf+tp+oa, bf+tp+oa*)")
+        raise ValueError(f"{model!r} is not a temporal-prior model (bf+tp, bf+tp+oa, bf+tp+oa*, bf+tp+sl)")
 
     def select_adaptation(self, parts: list[ParticipantRequests], feats: list[TimingFeatures],
                           candidates=ADAPTATION_CANDIDATES) -> "TPModel":
