@@ -1,0 +1,156 @@
+"""Spatial language (BF+TP+SL): the speaker's viewpoint, a meaning learned from the
+data rather than a fixed rule, and the batched (numba and numpy), live and
+reference paths agreeing on simulated requests with true spatial phrases."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from demo.participants.simulate import simulate
+from demo.participants.simulation_config import SimulationConfig, SpeechConfig
+from demo.participants.utterances import true_relations
+from fusion.config import FilterConfig
+from fusion.evaluation.folds import fold_batches, prepare
+from fusion.filter import replay_kernel
+from fusion.filter.belief_filter import BeliefFilter
+from fusion.filter.calibration import Calibration, CalibrationConfig
+from fusion.filter.reference import reference_replay
+from fusion.filter.replay import replay
+from fusion.filter.spatial_language import RELATIONS, SpatialLanguageModel, phrase_bins, phrase_table
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
+from fusion.temporal.live_scorer import LiveTemporalScorer
+from fusion.temporal.tp_model import TemporalPriorWarning, TPModel
+
+PHRASES = phrase_table(DEFAULT_VOCABULARY.spatial)
+
+
+def _scene(xy, colours=None):
+    n = len(xy)
+    attributes = {"colour": np.array(colours or ["red"] * n, object), "shape": np.array(["cube"] * n, object),
+                  "size": np.array(["small"] * n, object)}
+    lookup = DEFAULT_VOCABULARY.lookup({k: set(v) for k, v in attributes.items()})
+    return np.asarray(xy, float), attributes, lookup
+
+
+def _evidence(model, text, xy, attributes, lookup, previous=None):
+    return model.evidence(phrase_bins(text, PHRASES, lookup, xy, attributes, previous), len(xy))
+
+
+def test_relations_are_the_speakers_who_stands_at_minus_x_with_their_left_at_plus_y():
+    # Nothing learned (the documented prior): "left" is +y, "closer to me" is -x.
+    model = SpatialLanguageModel().fit([])
+    xy, att, lookup = _scene([[0.0, 0.25], [0.0, -0.25], [0.2, 0.0], [-0.2, 0.0]])
+    left = _evidence(model, "the one on the left", xy, att, lookup)
+    right = _evidence(model, "the one on the right", xy, att, lookup)
+    near = _evidence(model, "the one closer to me", xy, att, lookup)
+    far = _evidence(model, "the one near the robot", xy, att, lookup)
+    assert left[0] > left[1] + 1.0 and right[1] > right[0] + 1.0
+    assert near[3] > near[2] + 1.0 and far[2] > far[3] + 1.0
+    # The simulated people speak from the same viewpoint.
+    rows = [{"x": x, "y": y, "colour": "red", "shape": "cube", "size": "small"} for x, y in xy]
+    assert "left" in true_relations(rows, 0, None, {"colour"})["relative"]
+    assert "near" in true_relations(rows, 3, None, {"colour"})["relative"]
+
+
+def _lab(rule, n_requests=300, seed=0):
+    """Training requests of a lab whose people say 'the one on the left' for the
+    target ``rule`` picks in random 16-object scenes."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_requests):
+        xy, att, lookup = _scene(rng.uniform(-0.3, 0.3, (16, 2)))
+        said = phrase_bins("the one on the left", PHRASES, lookup, xy, att, None)
+        out.append((said, rule(rng, xy)))
+    return out
+
+
+def test_the_meaning_is_learned_from_the_training_people_not_a_fixed_rule():
+    xy, att, lookup = _scene([[0.0, 0.25], [0.0, -0.25], [0.1, 0.05], [-0.1, -0.05]])
+    # A lab whose people mean the robot's left (-y): the learned meaning follows them.
+    robot_left = SpatialLanguageModel().fit(_lab(lambda rng, p: int(np.argmin(p[:, 1]))))
+    ev = _evidence(robot_left, "the one on the left", xy, att, lookup)
+    assert ev[1] > ev[0] + 2.0
+    # A lab whose phrase says nothing about the target: it moves nobody.
+    unrelated = SpatialLanguageModel().fit(_lab(lambda rng, p: int(rng.integers(len(p)))))
+    ev = _evidence(unrelated, "the one on the left", xy, att, lookup)
+    assert np.ptp(ev) < 0.5
+    assert unrelated.n_said_[RELATIONS.index("left")] == 300
+
+
+def test_the_rank_among_the_allowed_objects_is_learned_the_leftmost_of_the_red_ones():
+    # People who mean "the leftmost of the ones I named".
+    rng = np.random.default_rng(1)
+    requests = []
+    for _ in range(300):
+        xy = rng.uniform(-0.3, 0.3, (16, 2))
+        colours = ["blue"] * 16
+        reds = rng.choice(16, 2, replace=False)
+        for i in reds:
+            colours[i] = "red"
+        xy_, att, lookup = _scene(xy, colours)
+        said = phrase_bins("the red one on the left", PHRASES, lookup, xy_, att, None)
+        requests.append((said, int(reds[np.argmax(xy[reds, 1])])))
+    model = SpatialLanguageModel().fit(requests)
+    xy, att, lookup = _scene([[0.0, -0.05], [0.0, -0.25], [0.0, 0.25], [0.1, 0.2]], ["red", "red", "blue", "blue"])
+    ev = _evidence(model, "the red one on the left", xy, att, lookup)
+    assert ev[0] > ev[1] + 1.0  # the left one of the two reds, though right of centre
+
+
+def test_the_blue_of_next_to_the_blue_one_names_the_neighbour_not_the_target():
+    xy, att, lookup = _scene([[0.0, 0.2], [0.0, -0.2], [0.0, 0.05], [0.3, -0.2]], ["red", "red", "blue", "green"])
+    said = dict(phrase_bins("the red one next to the blue one", PHRASES, lookup, xy, att, None))
+    assert set(said) == {"next"}
+    assert said["next"][0] % 3 == 2 and said["next"][1] % 3 == 0  # nearest to the blue one among the reds
+
+
+def test_vocabulary_file_adds_spatial_phrases(tmp_path):
+    f = tmp_path / "words.txt"
+    f.write_text("spatial: left = port side, on my left\n")
+    voc = Vocabulary.from_file(f)
+    assert phrase_table(voc.spatial)[("port", "side")] == "left"
+    assert voc.fingerprint() != DEFAULT_VOCABULARY.fingerprint()
+    f.write_text("spatial: right = left\n")
+    with pytest.raises(VocabularyError, match="words.txt:1: 'left' already says 'left'"):
+        Vocabulary.from_file(f)
+    f.write_text("spatial: up = on top\n")
+    with pytest.raises(VocabularyError, match="words.txt:1: expected 'spatial: RELATION"):
+        Vocabulary.from_file(f)
+
+
+@pytest.fixture(scope="module")
+def spatial_study():
+    cfg = SimulationConfig(participants=5, requests=8, speech=SpeechConfig(spatial_share=0.8))
+    ds, truth = simulate(cfg, seed=3)
+    return ds, prepare(ds, FilterConfig())
+
+
+def test_batched_numba_numpy_live_and_reference_paths_agree(spatial_study, monkeypatch):
+    ds, prep = spatial_study
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        batches = fold_batches(prep, 0, ("bf+tp", "bf+tp+sl"), FilterConfig())
+    sl, tp_only = batches["bf+tp+sl"], batches["bf+tp"]
+    assert np.abs(sl.disc - tp_only.disc).max() > 0.5, "the spatial phrases must move the belief here"
+    res, beliefs = replay(sl, threshold=2.0, record_beliefs=True)
+    monkeypatch.setattr(replay_kernel, "available", lambda: False)
+    _, numpy_beliefs = replay(sl, threshold=2.0, record_beliefs=True)
+    np.testing.assert_allclose(numpy_beliefs, beliefs, atol=1e-12)
+    ref, _ = reference_replay(sl, 2.0)
+    np.testing.assert_allclose(ref, beliefs, atol=1e-9)
+    # the live filter, row by row, told the previous request's target
+    part = prep.parts[0]
+    pid = part.participant_id
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        tp = TPModel(FilterConfig()).fit_statistics(prep.bf_statistics(FilterConfig()), prep.timing_statistics(), 0)
+    objs = [ds.objects_of(pid).row(i) for i in range(part.n_objects)]
+    live = BeliefFilter(objs, tp.bf_, Calibration(CalibrationConfig()).fit(ds.calibration_of(pid), pid),
+                        temporal=LiveTemporalScorer(tp, objs), language=True)
+    for r, k in enumerate(ds.requests.of_participant(pid)):
+        live.reset(previous_target=None if r == 0 else part.object_ids[part.target[r - 1]])
+        tab = ds.request_rows(k)
+        a = part.offsets[r]
+        for j in range(len(tab)):
+            np.testing.assert_allclose(live.step(tab.row(j)), beliefs[a + j], atol=1e-9)
