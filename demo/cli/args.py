@@ -13,7 +13,8 @@ from fusion.data.reader import inspect_dataset
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
 
 VOCABULARY_HELP = ("a vocabulary file extending the default synonym table: one 'KIND: WORD WORD ...' group a "
-                   "line, KIND colour, shape, size or deictic (docs/model.md, 'Words')")
+                   "line, KIND colour, shape, size or deictic, and 'spatial: RELATION = phrase, phrase ...' lines "
+                   "(docs/model.md, 'Words' and 'Spatial language')")
 
 
 def threshold_arg(text: str) -> float:

@@ -33,7 +33,7 @@ from demo.loop.interactive_robot import RenderingRobotFactory
 from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_interactive, run_people
 from demo.loop.interactive_sweep import compare_policies, plot_sweep, sweep_table
 from demo.participants.protocol import load_factory
-from fusion.config import DEFAULT_THRESHOLD, PAPER_MODELS, FilterConfig
+from fusion.config import DEFAULT_THRESHOLD, MODELS, PAPER_MODELS, FilterConfig
 from fusion.data import atomic
 from fusion.evaluation.sweep import sweep_thresholds
 
@@ -54,8 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seed of the people (the factory's), of the temporal priors' fit and of the planner "
                              "(default 0)")
     parser.add_argument("--models", type=models_arg, default=PAPER_MODELS, metavar="LIST",
-                        help=f"comma-separated models (default {','.join(PAPER_MODELS)}; also bf+tp+oa*, "
-                             "docs/model.md)")
+                        help=f"comma-separated models among {', '.join(MODELS)} (default "
+                             f"{','.join(PAPER_MODELS)}; docs/model.md)")
     add_vocabulary_argument(parser)
     parser.add_argument("--policy", choices=POLICIES, default="threshold",
                         help="when to commit: the top belief reaches --threshold (default), or cost: a wrong guess's "

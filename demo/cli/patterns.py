@@ -8,9 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from demo.cli.args import add_vocabulary_argument, read_dataset_arg
+from demo.cli.args import add_vocabulary_argument, models_arg, read_dataset_arg
+from fusion.config import FilterConfig
 from fusion.data import atomic
-from fusion.evaluation.folds import prepare
+from fusion.evaluation.folds import fold_batches, prepare
+from fusion.evaluation.report import MODEL_NAMES
+from fusion.filter.replay import replay
 from fusion.temporal.features import recognition_delay
 from fusion.temporal.patterns import describe_patterns, person_report, plot_timeline, population_priors
 
@@ -22,6 +25,9 @@ def add_arguments(p):
     p.add_argument("--out", default="renders", help="folder for the timeline PNG (default: renders/)")
     p.add_argument("--persons", action="store_true", help="also report each person's adapted lags (Q3)")
     p.add_argument("--json", dest="json_out", help="write patterns (and persons) as JSON here")
+    p.add_argument("--beliefs", type=models_arg, default=None, metavar="LIST",
+                   help="also plot the belief in the target under these models (comma-separated, e.g. "
+                        "bf+tp,bf+tp+sl), fitted without the participant as in the evaluation's fold")
     add_vocabulary_argument(p)
 
 
@@ -60,7 +66,15 @@ def run(args) -> int:
         r = int(hits[0])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    png = plot_timeline(part, feat, r, tp, delay, out / f"timeline_{pid}_r{int(part.request_ids[r])}.png", pats)
+    beliefs = None
+    if args.beliefs:
+        beliefs = {}
+        for model, batch in fold_batches(prep, i, args.beliefs, FilterConfig()).items():
+            _, b = replay(batch, threshold=2.0, record_beliefs=True)  # no decision: the belief as it evolves
+            a, e = batch.offsets[r], batch.offsets[r + 1]
+            beliefs[MODEL_NAMES.get(model, model)] = b[a:e, batch.target[r]]
+    png = plot_timeline(part, feat, r, tp, delay, out / f"timeline_{pid}_r{int(part.request_ids[r])}.png", pats,
+                        vocabulary=args.vocabulary, beliefs=beliefs)
     print(f"Timeline of participant {pid}, request {int(part.request_ids[r])}: {png}")
     doc = {"dataset": str(args.dataset), "recognition_delay_s": delay,
            "components": {n: int(g.n_components_) for n, g in tp.gmms_.items()},

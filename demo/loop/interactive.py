@@ -233,13 +233,15 @@ def _reaction_of(person) -> tuple[str, str]:
 
 
 def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
-                config: InteractConfig = InteractConfig()) -> RequestOutcome:
+                config: InteractConfig = InteractConfig(), previous_target: str | None = None) -> RequestOutcome:
     """One live request (see the module docstring).  ``filt`` is a BeliefFilter on
     the person's table, ``robot`` costs commits (``cost(oid)``), may render them
-    (``on_commit``) and hands over (``handover``), ``policy`` decides voluntary commits."""
+    (``on_commit``) and hands over (``handover``), ``policy`` decides voluntary commits;
+    ``previous_target`` is the block handed over in the person's previous request
+    (what "the same as before" means to the filter)."""
     pid = person.participant_id
     person.start(request_id, target_id)
-    filt.reset()
+    filt.reset(previous_target=previous_target)
     ids = filt.object_ids_
     if target_id not in ids:
         raise ValueError(f"{where(person, request_id)}: target {target_id!r} is not on the table")

@@ -98,8 +98,10 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
             robot = robot_for(picks, model) if robot_for is not None else CostedRobot(picks)
             filt = live_filter(objects, fitted[model], calibration, model, filter_config, vocabulary=vocabulary)
             try:
-                out = [run_request(person, filt, robot, policies[model], request_id=r, target_id=target,
-                                   config=config) for r, target in enumerate(targets)]
+                out = []
+                for r, target in enumerate(targets):
+                    out.append(run_request(person, filt, robot, policies[model], request_id=r, target_id=target,
+                                           config=config, previous_target=out[-1].handed_over_id if out else None))
             finally:
                 if hasattr(robot, "close"):
                     robot.close()

@@ -488,8 +488,10 @@ def top_beliefs(ids, b, n: int = 5) -> dict:
 
 
 def run_request(filt, robot: SessionRobot, rows: list[dict], *, participant_id: str, request_id: int,
-                threshold: float, config: SessionConfig, clip: bool) -> RequestResult:
-    """One request through the closed loop (see the module docstring)."""
+                threshold: float, config: SessionConfig, clip: bool, previous_target: str | None = None
+                ) -> RequestResult:
+    """One request through the closed loop (see the module docstring); ``previous_target``
+    is the target of the person's previous request (what "the same as before" means)."""
     t_wall = time.perf_counter()
     if not rows:
         raise ValueError(f"request {request_id} of {participant_id} has no rows")
@@ -497,7 +499,7 @@ def run_request(filt, robot: SessionRobot, rows: list[dict], *, participant_id: 
     if any(str(r["target_id"]) != target for r in rows):
         raise ValueError(f"request {request_id} of {participant_id}: target_id changes within the request")
     onset = _onset(rows)
-    filt.reset()
+    filt.reset(previous_target=previous_target)
     if target not in filt.object_ids_:
         raise ValueError(f"request {request_id} of {participant_id}: target {target!r} is not in the scene")
     attempts: list[Attempt] = []
@@ -598,13 +600,16 @@ def run_session(dataset, participant_id: str, belief_filter, out, *, requests=3,
     t0 = time.perf_counter()
     with World(_objects(dataset, participant_id)) as world, pv.PreviewStage(world, config.renderer) as stage:
         robot = SessionRobot(world, stage, out, config, threshold)
+        order = [int(j) for j in dataset.requests.of_participant(participant_id)]  # as performed
         for k in ks:
             tab = dataset.request_rows(k)
             rows = [tab.row(i) for i in range(len(tab))]
             clip = config.clip == "all" or (config.clip == "first" and not any(r.clip for r in results))
+            before = order.index(int(k)) - 1
+            previous = str(dataset.request_rows(order[before]).row(0)["target_id"]) if before >= 0 else None
             res = run_request(belief_filter, robot, rows, participant_id=participant_id,
                               request_id=int(dataset.requests.request_id[k]), threshold=threshold,
-                              config=config, clip=clip)
+                              config=config, clip=clip, previous_target=previous)
             results.append(res)
             if on_request is not None:
                 on_request(res)

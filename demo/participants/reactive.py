@@ -59,7 +59,7 @@ from demo.participants.person import sample_person
 from demo.participants.sampling import live_times, row_value
 from demo.participants.scene import make_scene
 from demo.participants.sensors import calibration_columns, datapoint_columns
-from demo.participants.simulation_config import SimulationConfig
+from demo.participants.simulation_config import SimulationConfig, SpeechConfig
 from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS
 
 SPOKEN = ("request", "repeat", "clarification")  # utterances that ask for the block
@@ -118,6 +118,18 @@ def make_participant(index: int, seed: int) -> ReactivePerson:
     """Participant ``index`` (0-based) of ``mrfetch simulate --seed SEED`` with the
     default simulator parameters (the protocol's factory)."""
     return ReactivePerson(index, seed)
+
+
+# The share of rounds with a spatial phrase true of the target that
+# make_spatial_participant's people use (``simulate --spatial-share 0.5``'s).
+SPATIAL_SHARE = 0.5
+
+
+def make_spatial_participant(index: int, seed: int) -> ReactivePerson:
+    """Participant ``index`` of ``mrfetch simulate --seed SEED --spatial-share 0.5``:
+    people who say a true spatial phrase in half of their rounds (``interact
+    --person-model demo.participants.reactive:make_spatial_participant``)."""
+    return ReactivePerson(index, seed, SimulationConfig(speech=SpeechConfig(spatial_share=SPATIAL_SHARE)))
 
 
 def targets(index: int, seed: int, n: int, config: SimulationConfig | None = None) -> list[str]:

@@ -68,24 +68,33 @@ def phrase_table(spatial_groups) -> dict[tuple[str, ...], str]:
     return {tuple(p.split()): rel for rel, phrases in spatial_groups for p in phrases}
 
 
-def find_relations(words: list[str], phrases: dict[tuple[str, ...], str]) -> tuple[dict[str, int], set[int]]:
-    """The relations said in a hypothesis (``words``): {relation: index of the word
-    after its first phrase}, and the word indices the phrases cover.  Phrases match
-    longest first, left to right, without overlap; a relation said twice counts once."""
+def phrase_spans(words: list[str], phrases: dict[tuple[str, ...], str]) -> list[tuple[str, int, int]]:
+    """[(relation, first word, word after the phrase)] of every spatial phrase in
+    ``words``: phrases match longest first, left to right, without overlap."""
     longest = max((len(p) for p in phrases), default=0)
-    found: dict[str, int] = {}
-    covered: set[int] = set()
+    spans = []
     i = 0
     while i < len(words):
         for n in range(min(longest, len(words) - i), 0, -1):
             rel = phrases.get(tuple(words[i : i + n]))
             if rel is not None:
-                found.setdefault(rel, i + n)
-                covered.update(range(i, i + n))
+                spans.append((rel, i, i + n))
                 i += n
                 break
         else:
             i += 1
+    return spans
+
+
+def find_relations(words: list[str], phrases: dict[tuple[str, ...], str]) -> tuple[dict[str, int], set[int]]:
+    """The relations said in a hypothesis (``words``): {relation: index of the word
+    after its first phrase} (:func:`phrase_spans`), and the word indices the phrases
+    cover.  A relation said twice counts once."""
+    found: dict[str, int] = {}
+    covered: set[int] = set()
+    for rel, i, j in phrase_spans(words, phrases):
+        found.setdefault(rel, j)
+        covered.update(range(i, j))
     return found, covered
 
 
