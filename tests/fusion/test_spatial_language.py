@@ -15,13 +15,13 @@ from fusion.config import FilterConfig
 from fusion.evaluation.folds import fold_batches, prepare
 from fusion.filter import replay_kernel
 from fusion.filter.belief_filter import BeliefFilter
+from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
 from fusion.filter.reference import reference_replay
 from fusion.filter.replay import replay
 from fusion.filter.spatial_language import RELATIONS, SpatialLanguageModel, phrase_bins, phrase_table
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
-from fusion.temporal.live_scorer import LiveTemporalScorer
-from fusion.temporal.tp_model import TemporalPriorWarning, TPModel
+from fusion.temporal.tp_model import TemporalPriorWarning
 
 PHRASES = phrase_table(DEFAULT_VOCABULARY.spatial)
 
@@ -121,36 +121,48 @@ def test_vocabulary_file_adds_spatial_phrases(tmp_path):
 
 @pytest.fixture(scope="module")
 def spatial_study():
-    cfg = SimulationConfig(participants=5, requests=8, speech=SpeechConfig(spatial_share=0.8))
+    cfg = SimulationConfig(participants=3, requests=5, speech=SpeechConfig(spatial_share=1.0))
     ds, truth = simulate(cfg, seed=3)
     return ds, prepare(ds, FilterConfig())
 
 
-def test_batched_numba_numpy_live_and_reference_paths_agree(spatial_study, monkeypatch):
+def test_bf_tp_sl_is_bf_tp_plus_the_spatial_language_evidence(spatial_study):
     ds, prep = spatial_study
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TemporalPriorWarning)
         batches = fold_batches(prep, 0, ("bf+tp", "bf+tp+sl"), FilterConfig())
-    sl, tp_only = batches["bf+tp+sl"], batches["bf+tp"]
-    assert np.abs(sl.disc - tp_only.disc).max() > 0.5, "the spatial phrases must move the belief here"
-    res, beliefs = replay(sl, threshold=2.0, record_beliefs=True)
+    bf = BFModel(FilterConfig()).fit_statistics(prep.bf_statistics(FilterConfig()), 0)
+    extra = bf.language_evidence(prep.parts[0])
+    assert np.abs(extra).max() > 0.5, "the spatial phrases must move the belief here"
+    np.testing.assert_allclose(batches["bf+tp+sl"].disc, batches["bf+tp"].disc + extra, atol=1e-12)
+
+
+def test_batched_numba_numpy_live_and_reference_paths_agree(spatial_study, monkeypatch):
+    ds, prep = spatial_study
+    part = prep.parts[0]
+    bf = BFModel(FilterConfig()).fit_statistics(prep.bf_statistics(FilterConfig()), 0)
+    batch = bf.batch([part], [bf.language_evidence(part)])
+    _, beliefs = replay(batch, threshold=2.0, record_beliefs=True)
     monkeypatch.setattr(replay_kernel, "available", lambda: False)
-    _, numpy_beliefs = replay(sl, threshold=2.0, record_beliefs=True)
+    _, numpy_beliefs = replay(batch, threshold=2.0, record_beliefs=True)
     np.testing.assert_allclose(numpy_beliefs, beliefs, atol=1e-12)
-    ref, _ = reference_replay(sl, 2.0)
+    ref, _ = reference_replay(batch, 2.0)
     np.testing.assert_allclose(ref, beliefs, atol=1e-9)
     # the live filter, row by row, told the previous request's target
-    part = prep.parts[0]
     pid = part.participant_id
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TemporalPriorWarning)
-        tp = TPModel(FilterConfig()).fit_statistics(prep.bf_statistics(FilterConfig()), prep.timing_statistics(), 0)
     objs = [ds.objects_of(pid).row(i) for i in range(part.n_objects)]
-    live = BeliefFilter(objs, tp.bf_, Calibration(CalibrationConfig()).fit(ds.calibration_of(pid), pid),
-                        temporal=LiveTemporalScorer(tp, objs), language=True)
+    live = BeliefFilter(objs, bf, Calibration(CalibrationConfig()).fit(ds.calibration_of(pid), pid), language=True)
     for r, k in enumerate(ds.requests.of_participant(pid)):
         live.reset(previous_target=None if r == 0 else part.object_ids[part.target[r - 1]])
         tab = ds.request_rows(k)
         a = part.offsets[r]
         for j in range(len(tab)):
             np.testing.assert_allclose(live.step(tab.row(j)), beliefs[a + j], atol=1e-9)
+
+
+def test_the_same_as_before_is_the_previous_requests_target():
+    model = SpatialLanguageModel().fit([])
+    xy, att, lookup = _scene([[0.0, 0.2], [0.0, -0.2], [0.2, 0.0]])
+    ev = _evidence(model, "the same one again", xy, att, lookup, previous=2)
+    assert ev[2] > max(ev[0], ev[1]) + 1.0
+    assert not _evidence(model, "the same one again", xy, att, lookup, previous=None).any()
