@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 # Every model, in the order tables list them: the paper's three, then BF+TP+OA*
 # (the online adaptation chosen inside the training folds, docs/model.md).
@@ -10,6 +10,8 @@ from dataclasses import dataclass
 MODELS = ("bf", "bf+tp", "bf+tp+oa", "bf+tp+oa*", "bf+tp+sl")
 # The models that add the spatial-language likelihood to their evidence.
 LANGUAGE_MODELS = ("bf+tp+sl",)
+# FilterConfig's parameters that only the language models read.
+LANGUAGE_PARAMETERS = ("sl_prior_strength", "sl_prior_position_ratio", "sl_prior_rank_ratio", "sl_weight")
 # The paper's models: the default wherever a list of models is optional.
 PAPER_MODELS = MODELS[:3]
 # The voluntary decision threshold of the paper; every default threshold is this one.
@@ -121,6 +123,14 @@ class FilterConfig:
                 f"FilterConfig.adapt must include 'means' and only 'means', 'weights', 'covariances'; got {self.adapt!r}"
             )
 
+
+    def record(self, models) -> dict:
+        """The parameters the results of ``models`` depend on, as JSON values
+        (tuples as lists): every field, less LANGUAGE_PARAMETERS unless one of
+        ``models`` is a language model (so the paper's models' records are as before)."""
+        language = any(m in LANGUAGE_MODELS for m in check_models(models))
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()
+                if language or k not in LANGUAGE_PARAMETERS}
 
 
 @dataclass(frozen=True)

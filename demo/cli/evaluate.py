@@ -8,7 +8,6 @@ import argparse
 import sys
 import time
 import warnings
-from dataclasses import asdict
 from pathlib import Path
 
 from demo.cli.args import add_vocabulary_argument, jobs_arg, models_arg, read_dataset_arg, seed_arg, threshold_arg
@@ -113,7 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     t2 = time.perf_counter()
 
     extra = {"n_participants": len(prepared.parts), "seed": args.seed,
-             "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}}
+             "config": config.record(args.models)}
     sweep_doc = None
     if args.sweep:
         sweep_doc = sweep_table(results, thresholds, str(folder))

@@ -499,7 +499,7 @@ def test_the_chosen_adaptation_is_tested_against_bf_tp_and_the_papers_oa(rng):
         row["bf+tp+oa*"] = ReplayResult(star.attempts, star.first_correct | (np.arange(len(star.first_correct)) == 0),
                                         star.first_time, star.first_voluntary, star.multi_correct, star.multi_time,
                                         star.n_attempts, star.final_belief)
-    ev = evaluate_results(per, "", 0.85, ALL_MODELS)
+    ev = evaluate_results(per, "", 0.85, ("bf", "bf+tp", "bf+tp+oa", "bf+tp+oa*"))
     pairs = list(dict.fromkeys((t.a, t.b) for t in ev.tests))
     assert pairs == [("bf", "bf+tp"), ("bf+tp", "bf+tp+oa"), ("bf+tp", "bf+tp+oa*"), ("bf+tp+oa", "bf+tp+oa*")]
     first = {(t.a, t.b): t for t in ev.tests if t.protocol == "first" and t.metric == "accuracy"}
