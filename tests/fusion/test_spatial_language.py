@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
+from demo.loop.session import live_filter
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig, SpeechConfig
 from demo.participants.utterances import true_relations
@@ -21,7 +22,7 @@ from fusion.filter.reference import reference_replay
 from fusion.filter.replay import replay
 from fusion.filter.spatial_language import RELATIONS, SpatialLanguageModel, phrase_bins, phrase_table
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
-from fusion.temporal.tp_model import TemporalPriorWarning
+from fusion.temporal.tp_model import TemporalPriorWarning, TPModel
 
 PHRASES = phrase_table(DEFAULT_VOCABULARY.spatial)
 
@@ -166,3 +167,15 @@ def test_the_same_as_before_is_the_previous_requests_target():
     ev = _evidence(model, "the same one again", xy, att, lookup, previous=2)
     assert ev[2] > max(ev[0], ev[1]) + 1.0
     assert not _evidence(model, "the same one again", xy, att, lookup, previous=None).any()
+
+
+def test_the_live_filter_builder_scores_spatial_language_for_bf_tp_sl_only(spatial_study):
+    ds, prep = spatial_study
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TemporalPriorWarning)
+        tp = TPModel(FilterConfig()).fit_statistics(prep.bf_statistics(FilterConfig()), prep.timing_statistics(), 0)
+    pid = prep.parts[0].participant_id
+    objs = [ds.objects_of(pid).row(i) for i in range(prep.parts[0].n_objects)]
+    cal = Calibration(CalibrationConfig()).fit(ds.calibration_of(pid), pid)
+    assert live_filter(objs, tp, cal, "bf+tp+sl").language
+    assert not live_filter(objs, tp, cal, "bf+tp").language
