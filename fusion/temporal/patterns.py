@@ -184,7 +184,7 @@ def fixation_segments(t: np.ndarray, flag: np.ndarray, points: np.ndarray, t_end
     return out
 
 
-def _word_levels(extents: list[tuple[float, float]], gap: float) -> list[int]:
+def word_levels(extents: list[tuple[float, float]], gap: float) -> list[int]:
     """The lowest text row on which each word (x0, x1), in time order, clears the
     words already placed there by ``gap`` (greedy interval packing)."""
     ends: list[float] = []
@@ -293,7 +293,7 @@ def plot_timeline(part, feat, r: int, tp: TPModel, delay: float, path, patterns=
         x1 = to_data.transform((ext.x1, ext.y0))[0]
         texts.append(txt)
         extents.append((x0, x1))
-    levels = _word_levels(extents, gap=0.004 * t_end)
+    levels = word_levels(extents, gap=0.004 * t_end)
     n_levels = max(levels, default=0) + 1
     base = 2.75
     for txt, lvl in zip(texts, levels):

@@ -10,7 +10,7 @@ import pytest
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
 from fusion.evaluation.folds import prepare
-from fusion.temporal.patterns import describe_patterns, population_priors
+from fusion.temporal.patterns import describe_patterns, fixation_segments, population_priors, word_levels
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +59,8 @@ def test_patterns_command_prints_patterns_and_draws_a_timeline(tmp_path, capsys)
     ds, _ = simulate(SimulationConfig(participants=6, requests=8), seed=2)
     folder = write_dataset(ds, tmp_path / "ds")
     out = tmp_path / "renders"
-    rc = main(["patterns", str(folder), "--out", str(out), "--persons", "--json", str(tmp_path / "p.json")])
+    rc = main(["patterns", str(folder), "--out", str(out), "--persons", "--json", str(tmp_path / "p.json"),
+               "--beliefs", "bf+tp,bf+tp+sl"])
     assert rc == 0
     text = capsys.readouterr().out
     assert "head fixation" in text and "speech onset" in text and "Person dependence" in text
@@ -67,3 +68,21 @@ def test_patterns_command_prints_patterns_and_draws_a_timeline(tmp_path, capsys)
     assert doc["patterns"] and len(doc["persons"]) >= 6
     png = list(out.glob("timeline_*.png"))
     assert len(png) == 1 and png[0].stat().st_size > 5000
+
+
+def test_a_fixation_box_is_drawn_only_for_a_real_fixation():
+    t = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 2.05, 2.1, 3.0])
+    flag = np.array([1, 1, 1, 1, 0, 1, 0, 0], bool)
+    points = np.array([[0.0, 0.0], [0.01, 0.0], [0.2, 0.0], [0.21, 0.01], [0.5, 0.5], [0.5, 0.5], [0.3, 0.3],
+                       [0.3, 0.3]])
+    # the head moved 20 cm without the flag dropping: two fixations; the 0.05 s flag is spurious
+    assert fixation_segments(t, flag, points, 3.0) == [(0, 0.0, 1.0), (2, 1.0, 2.0)]
+
+
+def test_words_are_placed_on_text_rows_without_overlap():
+    extents = [(0.0, 1.0), (0.5, 1.5), (1.2, 2.0), (1.4, 2.2), (2.5, 3.0)]
+    levels = word_levels(extents, gap=0.1)
+    assert levels == [0, 1, 0, 2, 0]
+    for lvl in set(levels):
+        row = sorted(e for e, l in zip(extents, levels) if l == lvl)
+        assert all(b[0] >= a[1] + 0.1 for a, b in zip(row, row[1:]))
