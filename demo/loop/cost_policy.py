@@ -280,8 +280,7 @@ def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = F
             batch = fitted.bf_.batch([part])
             if model != "bf":
                 feat = timing_features(part, config.tp_window_s, config.tp_after_s)
-                adapt, adaptation = fitted.adaptation_of(model)
-                batch = batch.with_disc(fitted.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation))
+                batch = batch.with_disc(fitted.evidence_of(model, part, feat))
         else:
             batch = fitted.batch([part])
         _, beliefs = replay(batch, NO_DECISION, record_beliefs=True)

@@ -14,7 +14,7 @@ from joblib import Parallel, delayed
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-from fusion.config import LANGUAGE_MODELS, PAPER_MODELS, FilterConfig, check_models
+from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.data import Dataset
 from fusion.filter.bf_model import BFModel, BFStatistics
 from fusion.filter.calibration import CalibrationConfig
@@ -115,11 +115,7 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
         tp.select_adaptation(train, [prepared.feats[i] for i in train_idx])
     for model in models:
         if model != "bf":
-            adapt, adaptation = tp.adaptation_of(model)
-            extra = tp.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation)
-            if model in LANGUAGE_MODELS:
-                extra = extra + tp.bf_.language_evidence(part)
-            out[model] = base.with_disc(extra)
+            out[model] = base.with_disc(tp.evidence_of(model, part, feat))
     return out
 
 

@@ -20,6 +20,7 @@ STYLES: dict[str, dict] = {
     "bf": {"linestyle": "-", "marker": "o", "markersize": 3},
     "bf+tp": {"linestyle": "--", "marker": "s", "markersize": 4, "mfc": "none"},
     "bf+tp+oa": {"linestyle": ":", "marker": "^", "markersize": 3},
+    "bf+tp+sl": {"linestyle": "-.", "marker": "d", "markersize": 3},
 }
 
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from fusion.config import ADAPTATION_CANDIDATES, Adaptation, FilterConfig
+from fusion.config import ADAPTATION_CANDIDATES, LANGUAGE_MODELS, Adaptation, FilterConfig
 from fusion.filter.bf_model import BFModel, BFStatistics, build_batch
 from fusion.filter.prepare import ParticipantRequests, training_rows
 from fusion.filter.replay import replay
@@ -514,6 +514,16 @@ class TPModel:
                 raise ValueError("BF+TP+OA* needs a TPModel whose adaptation was chosen (select_adaptation)")
             return True, chosen
         raise ValueError(f"{model!r} is not a temporal-prior model (bf+tp, bf+tp+oa, bf+tp+oa*, bf+tp+sl)")
+
+    def evidence_of(self, model: str, part: ParticipantRequests, feat: TimingFeatures) -> np.ndarray:
+        """(n, N) the discrete evidence ``model`` adds to BF's for ``part``: its
+        temporal-prior evidence, adapted as :meth:`adaptation_of` says, and for a
+        language model (BF+TP+SL) BF's spatial-language evidence too."""
+        adapt, adaptation = self.adaptation_of(model)
+        extra = self.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation)
+        if model in LANGUAGE_MODELS:
+            extra = extra + self.bf_.language_evidence(part)
+        return extra
 
     def select_adaptation(self, parts: list[ParticipantRequests], feats: list[TimingFeatures],
                           candidates=ADAPTATION_CANDIDATES) -> "TPModel":
