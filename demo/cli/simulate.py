@@ -55,6 +55,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not 0.0 <= args.spatial_share <= 1.0:
+        print(f"mrfetch simulate: error: --spatial-share must be a share from 0 to 1, got {args.spatial_share:g}",
+              file=sys.stderr)
+        return 2
     try:
         cfg = SimulationConfig(participants=args.participants, requests=args.requests, sampling=args.sampling,
                                timing_link=args.timing_link, calibration=args.calibration,
