@@ -116,8 +116,7 @@ def fold_batches(prepared: Prepared, held: int, models, config: FilterConfig, se
         tp.select_adaptation(train, [prepared.feats[i] for i in train_idx])
     for model in models:
         if model != "bf":
-            adapt, adaptation = tp.adaptation_of(model)
-            out[model] = base.with_disc(tp.tp_evidence(part, feat, adapt=adapt, adaptation=adaptation))
+            out[model] = base.with_disc(tp.evidence_of(model, part, feat))
     return out
 
 
