@@ -21,6 +21,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("demo.cli.render", "render the mixed-reality preview of one request's first decision"),
     "demo": ("demo.cli.demo", "closed-loop demo: replay, commit, plan, preview, feedback"),
     "interact": ("demo.cli.interact", "the robot in the conversation: live people react to its previews"),
+    "live": ("demo.cli.live", "the robot for a real person: LSL streams in, the robot's guesses out"),
+    "stream": ("demo.cli.stream", "headset stand-in: publish a participant as LSL streams in real time"),
+    "import-xdf": ("demo.cli.import_xdf", "convert an XDF recording of mrfetch-live/1 streams to a dataset"),
 }
 
 

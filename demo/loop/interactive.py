@@ -223,6 +223,28 @@ class AnswerListener:
 
 # ----------------------------------------------------------------------------- one request
 
+class RequestObserver:
+    """What :func:`run_request` tells an observer (``observer=``), e.g. the live robot's
+    event stream and a viewer: every fused row with the belief after it, every preview
+    shown, every answer heard, every exclusion.  Methods do nothing here; override the
+    ones needed.  They run on the loop's thread: keep them short."""
+
+    def row(self, request_id: int, t: float, row: dict, belief) -> None:
+        pass
+
+    def guess(self, request_id: int, attempt: int, preview: Preview) -> None:
+        pass
+
+    def answer(self, request_id: int, preview: Preview, right: bool) -> None:
+        pass
+
+    def exclude(self, request_id: int, object_id: str) -> None:
+        pass
+
+
+NO_OBSERVER = RequestObserver()
+
+
 def _reaction_of(person) -> tuple[str, str]:
     """What the participant itself says it said and did after the last preview, if it
     keeps an account (the simulated people do: ``last_reaction``); ("", "") otherwise."""
@@ -233,10 +255,12 @@ def _reaction_of(person) -> tuple[str, str]:
 
 
 def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
-                config: InteractConfig = InteractConfig()) -> RequestOutcome:
+                config: InteractConfig = InteractConfig(), observer: RequestObserver | None = None) -> RequestOutcome:
     """One live request (see the module docstring).  ``filt`` is a BeliefFilter on
     the person's table, ``robot`` costs commits (``cost(oid)``), may render them
-    (``on_commit``) and hands over (``handover``), ``policy`` decides voluntary commits."""
+    (``on_commit``) and hands over (``handover``), ``policy`` decides voluntary commits;
+    ``observer`` (a :class:`RequestObserver`) is told of rows, previews, answers and exclusions."""
+    obs = observer or NO_OBSERVER
     pid = person.participant_id
     person.start(request_id, target_id)
     filt.reset()
@@ -265,6 +289,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
                         f" (after a preview was refused: {refused})" if refused else "")
         t = row["t"]
         b = filt.step(row)
+        obs.row(request_id, t, row, b)
         if math.isnan(onset) and row["speaking"] != 0:  # as fusion.filter.prepare.speech_onsets
             onset = t
         clock.observe(t, row)
@@ -273,10 +298,12 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
             if not listener.observe(t, row):
                 continue
             pending.answer_t = t
+            obs.answer(request_id, pending, pending.correct)
             if pending.correct:
                 confirmed, pending = pending, None
             else:
                 filt.exclude(pending.object_id)
+                obs.exclude(request_id, pending.object_id)
                 b = filt.belief
                 pending = None
         if confirmed is not None or t < free_at or (config.after_onset and math.isnan(onset)):
@@ -306,6 +333,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
             free_at = math.inf
             continue
         previews.append(p)
+        obs.guess(request_id, len(previews), p)
         pending = p
         listener = AnswerListener(start, text, speaking)
         free_at = end

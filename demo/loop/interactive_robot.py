@@ -108,6 +108,11 @@ class ScenePicks:
             c = replace(c, planning_time_s=float(self.planning_time_s))
         return c
 
+    def plan(self, oid: str):
+        """The planned pick of ``oid`` (a PickPlan: its joint waypoints for a headset to
+        draw), planned in this process on first use; None when it cannot be planned."""
+        return self._plan(oid)[0]
+
     def execution_s(self, oid: str) -> float:
         """The simulated time of the handover of ``oid`` (NaN when it cannot be picked)."""
         c = self.cost(oid)

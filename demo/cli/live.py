@@ -1,0 +1,140 @@
+"""``mrfetch live [DATASET] --participant P``: the robot for a real person with a
+headset (``mrfetch-live/1`` over LSL, docs/live.md).  It finds P's streams (exit 2
+naming those missing after ``--wait``), reads the scene and calibration from the
+session stream, fits (or loads) the model on DATASET without P's recordings, then
+runs every request through ``interact``'s request loop, publishing the robot's
+events, until ``session_end``; prints a line per event and writes a JSON summary."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from demo.cli.args import (
+    add_vocabulary_argument,
+    positive_float_arg,
+    read_dataset_arg,
+    seed_arg,
+    threshold_arg,
+)
+from demo.loop.commit_policy import FORCED_AFTER_S, ThresholdPolicy
+from demo.loop.cost_policy import fit_cost_policies
+from demo.loop.interactive import InteractConfig, person_calibration
+from demo.loop.session import fit_models, live_filter, model_kind
+from demo.participants.protocol_checks import ParticipantError, person_objects
+from fusion.config import DEFAULT_THRESHOLD, MODELS, FilterConfig
+from fusion.data import atomic
+
+POLICIES = ("threshold", "cost")
+DEFAULT_MODEL = "bf+tp+oa"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", metavar="DATASET", nargs="?",
+                        help="dataset the model is fitted on, without P's recordings (default: the default data)")
+    parser.add_argument("--participant", required=True, metavar="P",
+                        help="the person's participant_id (desc/participant of their streams)")
+    parser.add_argument("--model", choices=MODELS, default=DEFAULT_MODEL, help=f"model (default {DEFAULT_MODEL})")
+    add_vocabulary_argument(parser)
+    parser.add_argument("--policy", choices=POLICIES, default="threshold",
+                        help="when to commit: threshold (default) or cost (docs/interactive.md)")
+    parser.add_argument("--threshold", type=threshold_arg, default=DEFAULT_THRESHOLD,
+                        help=f"voluntary decision threshold (default {DEFAULT_THRESHOLD:g})")
+    parser.add_argument("--forced-after", type=positive_float_arg, default=FORCED_AFTER_S, metavar="S",
+                        help=f"forced decision after S s of silence (default {FORCED_AFTER_S:g})")
+    parser.add_argument("--seed", type=seed_arg, default=0, help="seed of the fit and the planner (default 0)")
+    parser.add_argument("--planning-time", type=float, default=None, metavar="S",
+                        help="robot time counted for planning a pick (default: as measured when first planned)")
+    parser.add_argument("--record", metavar="DIR", type=Path,
+                        help="record the session as a mrfetch-dataset/1 folder (rewritten after every request)")
+    parser.add_argument("--renders", metavar="DIR", type=Path, help="render every preview into DIR (off the loop)")
+    parser.add_argument("--json", metavar="OUT", type=Path, help="write the session's JSON summary to OUT")
+    parser.add_argument("--wait", type=positive_float_arg, default=10.0, metavar="S",
+                        help="seconds to wait for the person's streams (default 10)")
+    parser.add_argument("--hold", type=positive_float_arg, default=10.0, metavar="MS",
+                        help="longest a row waits for the other sensor streams, ms (default 10)")
+    parser.add_argument("--no-cache", action="store_true", help="refit the model and replan the picks")
+    parser.add_argument("--quiet", action="store_true", help="no event lines")
+
+
+def _error(msg: str) -> int:
+    print(f"mrfetch live: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def run(args: argparse.Namespace) -> int:
+    try:  # pylsl is the optional extra `live`
+        from demo.live import lsl
+        from demo.live.robot import PickWorker, RobotEvents
+        from demo.live.session import MissingStreams, connect, run_session
+    except ImportError as exc:
+        return _error(f"{exc}; install the extra: pip install 'mrfetch[live]'")
+    try:
+        lsl.check_participant_id(args.participant)
+    except ValueError as exc:
+        return _error(f"--participant: {exc}")
+    if args.planning_time is not None and not args.planning_time >= 0:
+        return _error(f"--planning-time must be >= 0, got {args.planning_time}")
+    dataset = read_dataset_arg(args.dataset, "live")
+    if dataset is None:
+        return 2
+    say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    pid = args.participant
+    exclude = pid if pid in dataset.participants else None
+    fconfig = FilterConfig(threshold=args.threshold)
+    say(f"fitting {args.model} on {dataset.source or 'the default data'}"
+        + (f" without {pid}'s recordings" if exclude else ""))
+    fitted = fit_models(dataset, model_kind(args.model), exclude=exclude, config=fconfig, seed=args.seed,
+                        cache=not args.no_cache, progress=say, vocabulary=args.vocabulary)
+    if args.policy == "cost":
+        train = dataset.subset([p for p in dataset.participants if p != pid])
+        policy = fit_cost_policies(train, {args.model: fitted}, fconfig, cache=not args.no_cache,
+                                   vocabulary=args.vocabulary)[args.model]
+    else:
+        policy = ThresholdPolicy(args.threshold)
+    say(f"waiting up to {args.wait:g} s for {pid}'s streams ...")
+    errors: list[str] = []
+    try:
+        person = connect(pid, args.wait, args.hold / 1000.0, on_error=lambda m: errors.append(m))
+    except MissingStreams as exc:
+        return _error(f"{exc}: missing {', '.join(exc.missing)}")
+    except ValueError as exc:
+        return _error(str(exc))
+    try:
+        objects = person_objects(person)
+        calibration = person_calibration(person)
+    except ParticipantError as exc:
+        person.close()
+        return _error(f"the session stream's desc: {exc}")
+    person.objects = objects
+    config = InteractConfig(forced_after_s=args.forced_after, seed=args.seed, planning_time_s=args.planning_time)
+    filt = live_filter(objects, fitted, calibration, args.model, fconfig, vocabulary=args.vocabulary)
+    events = RobotEvents(pid, say=say)
+    for m in errors:  # errors before the robot stream existed
+        events.error(m)
+    person.on_error = events.error
+    say(f"connected to {pid}: {len(objects)} objects, {len(person.calibration)} calibration rows; robot stream up")
+    worker = PickWorker(objects, args.seed, args.planning_time, cache=not args.no_cache, renders=args.renders,
+                        threshold=args.threshold)
+    try:
+        result = run_session(person, filt, policy, events, worker, model=args.model, config=config,
+                             record=args.record, say=say)
+    except ParticipantError as exc:
+        return _error(str(exc))
+    finally:
+        worker.close()
+        person.close()
+    doc = result.summary()
+    doc.update(dataset=str(dataset.source), policy=policy.describe(), forced_after_s=args.forced_after)
+    text = json.dumps(doc, indent=2, allow_nan=False, default=str) + "\n"
+    if args.json is not None:
+        atomic.write_text(args.json, text)
+        say(f"wrote {args.json}")
+    else:
+        sys.stdout.write(text)
+    if args.record is not None:
+        say(f"recording: {result.recording or '(nothing recorded)'} ({result.recorded_requests} requests)")
+    if result.ended == "interrupt":
+        return 130
+    return 0

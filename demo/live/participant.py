@@ -1,0 +1,267 @@
+"""A live person as a :class:`~demo.participants.protocol.Participant`: the rows come
+from the person's LSL streams (``mrfetch-live/1``), merged as the spec says.
+
+One reader thread per inlet pulls samples (with the clock correction of the
+stream's host added: streams from one machine share one correction, so samples
+that one headset stamped together stay together) into one queue; ``next_row``
+orders them by timestamp and makes a row per distinct timestamp
+(:class:`~fusion.data.live_streams.RowMerger`).  A row is made once every sensor
+stream that is still there has reached its timestamp, or ``hold_s`` after its
+first sample arrived (a tracker that samples at its own rate never holds the
+filter longer than that); a speech sample stamped with the trackers' is waited for
+SPEECH_GRACE_S at most (they come over separate connections).
+
+The session stream drives the requests: :meth:`LiveParticipant.wait_request`
+returns the next ``request_start``; ``next_row`` returns None at its
+``request_end`` (or when the session stream is lost: ``interrupted``).  A
+``feedback`` sample is the answer to the preview shown last (:meth:`answer`).
+A malformed session sample is reported (``on_error``), counted and skipped; a
+sensor stream that vanishes becomes a tracking loss of its modality from then on.
+"""
+from __future__ import annotations
+
+import heapq
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+
+from demo.live import lsl
+from fusion.data.live_streams import (
+    SENSOR_STREAMS,
+    SESSION,
+    SPEECH,
+    T_DECIMALS,
+    RowMerger,
+    SessionSampleError,
+    parse_session_sample,
+)
+
+HOLD_S = 0.010  # default: longest a row waits for the other sensor streams
+SPEECH_GRACE_S = 0.001  # a speech sample stamped with the trackers' may arrive this much after them
+_LOST = "lost"
+_PRIO = {"request_start": 0, "feedback": 1, "request_end": 2, "session_end": 2}
+
+
+class _Reader(threading.Thread):
+    """Pulls one inlet's samples into the shared queue as (timestamp, stream, values, arrival)."""
+
+    def __init__(self, stream: str, inlet, correction: float, out: queue.Queue):
+        super().__init__(name=f"lsl-{stream}", daemon=True)
+        self.stream, self.inlet, self.correction, self.out = stream, inlet, correction, out
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            try:
+                chunk, stamps = self.inlet.pull_chunk(timeout=0.05)
+            except lsl.LostError:
+                self.out.put((math.inf, self.stream, _LOST, time.perf_counter()))
+                return
+            if chunk:
+                arrival = time.perf_counter()
+                for values, ts in zip(chunk, stamps):
+                    self.out.put((ts + self.correction, self.stream, values, arrival))
+
+
+class LiveParticipant:
+    """The person behind ``inlets`` ({stream type: pylsl inlet}, all five of the
+    person's streams), with their table and calibration from ``desc``.
+
+    Protocol: ``participant_id``, ``objects``, ``calibration``, ``start``,
+    ``next_row``, ``show``, and the optional ``answer``.  Beside it:
+    :meth:`wait_request`, ``interrupted`` (the session stream was lost),
+    ``malformed`` (session samples skipped), ``session_over``, ``last_arrival``
+    (perf_counter time the newest sample of the last row arrived), ``request_ts``
+    (the LSL time of the current request's start)."""
+
+    def __init__(self, participant_id: str, objects: list[dict], calibration: list[dict], inlets: dict, *,
+                 corrections: dict | None = None, hold_s: float = HOLD_S,
+                 on_error: Callable[[str], None] | None = None):
+        self.participant_id = participant_id
+        self.objects = objects
+        self.calibration = calibration
+        self.hold_s = float(hold_s)
+        self.on_error = on_error or (lambda msg: None)
+        self._queue: queue.Queue = queue.Queue()
+        self._heap: list = []
+        self._seq = 0
+        self._merger = RowMerger(participant_id)
+        self._last_ts = dict.fromkeys(SENSOR_STREAMS + (SPEECH,), -math.inf)
+        self.alive = set(inlets)
+        self.interrupted = False
+        self.session_over = False
+        self.malformed = 0
+        self.request_id: int | None = None
+        self.target_id = ""
+        self.request_ts = math.nan
+        self._in_request = False
+        self._last_t = 0.0
+        self._answer: str | None = None
+        self.shown: tuple | None = None
+        self.last_arrival = math.nan
+        corrections = corrections or {}
+        self._readers = [_Reader(s, inlet, corrections.get(s, 0.0), self._queue) for s, inlet in inlets.items()]
+        for r in self._readers:
+            r.start()
+
+    # -------------------------------------------------------------- the queue, in timestamp order
+    def _push(self, ts: float, stream: str, values, arrival: float) -> None:
+        if values == _LOST:
+            self._lost(stream)
+            return
+        prio = 1
+        if stream == SESSION:
+            try:
+                doc = parse_session_sample(values[0])
+            except SessionSampleError as exc:
+                self.malformed += 1
+                self.on_error(f"malformed session sample #{self.malformed} skipped: {exc}")
+                return
+            prio = _PRIO[doc["event"]]
+            values = doc
+        else:
+            self._last_ts[stream] = max(self._last_ts[stream], ts)
+        self._seq += 1
+        heapq.heappush(self._heap, (ts, prio, self._seq, stream, values, arrival))
+
+    def _lost(self, stream: str) -> None:
+        self.alive.discard(stream)
+        if stream == SESSION:
+            self.interrupted = self.session_over = True
+            self.on_error(f"lost the session stream of {self.participant_id}: the request is interrupted")
+        else:
+            self._merger.forget(stream)
+            what = "speech" if stream == SPEECH else stream
+            self.on_error(f"lost stream {what} of {self.participant_id}: a tracking loss from now on")
+
+    def _drain(self, timeout: float) -> None:
+        try:
+            item = self._queue.get(timeout=max(0.0, timeout)) if timeout > 0 else self._queue.get_nowait()
+        except queue.Empty:
+            return
+        self._push(*item)
+        while True:
+            try:
+                self._push(*self._queue.get_nowait())
+            except queue.Empty:
+                return
+
+    def _ready_in(self, ts: float, arrival: float) -> float:
+        """0 when the group at ``ts`` may be used now, else how long to wait at most."""
+        now = time.perf_counter()
+        if all(self._last_ts[s] >= ts for s in SENSOR_STREAMS if s in self.alive):
+            if SPEECH not in self.alive or self._last_ts[SPEECH] >= ts:
+                return 0.0
+            return max(0.0, arrival + SPEECH_GRACE_S - now)
+        return max(0.0, arrival + self.hold_s - now)
+
+    def _next_group(self, idle_s: float):
+        """The earliest complete group of samples: a list of heap items, or None after ``idle_s`` without one."""
+        deadline = time.perf_counter() + idle_s
+        while True:
+            if self._heap:
+                ts, _, _, _, _, arrival = self._heap[0]
+                wait = self._ready_in(ts, arrival)
+                if wait == 0.0:
+                    group = [heapq.heappop(self._heap)]
+                    while self._heap and self._heap[0][0] == ts and self._heap[0][1] == group[0][1]:
+                        group.append(heapq.heappop(self._heap))
+                    return group
+            else:
+                wait = 0.05
+            if self.session_over and SESSION not in self.alive and not self._heap:
+                return None
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                return None
+            self._drain(min(wait, left))
+
+    # -------------------------------------------------------------- requests
+    def wait_request(self, timeout: float | None = None) -> dict | None:
+        """The next ``request_start`` (its JSON), the samples before it taken as the
+        person's state; None at ``session_end``, when the session stream is lost, or
+        after ``timeout`` s (None: wait for ever)."""
+        end = math.inf if timeout is None else time.perf_counter() + timeout
+        while not self.session_over:
+            group = self._next_group(min(0.5, max(0.0, end - time.perf_counter())))
+            if group is None:
+                if time.perf_counter() >= end:
+                    return None
+                continue
+            for ts, _, _, stream, values, _ in group:
+                if stream != SESSION:
+                    self._merger.update(stream, values)
+                    continue
+                if values["event"] == "session_end":
+                    self.session_over = True
+                    return None
+                if values["event"] == "request_start":
+                    self.request_id = int(values["request_id"])
+                    self.target_id = values.get("target_id") or ""
+                    self.request_ts = ts
+                    self._merger.begin(self.request_id, self.target_id)
+                    self._in_request = True
+                    self.interrupted = SESSION not in self.alive
+                    self._last_t = 0.0
+                    self._answer, self.shown = None, None
+                    return values
+        return None
+
+    def start(self, request_id: int, target_id: str) -> None:
+        if not self._in_request or request_id != self.request_id:
+            raise ValueError(f"{self.participant_id}: request {request_id} was not started by the session stream "
+                             f"(current: {self.request_id})")
+
+    def next_row(self) -> dict | None:
+        while self._in_request:
+            if self.interrupted:
+                self._in_request = False
+                return None
+            group = self._next_group(0.5)
+            if group is None:
+                continue
+            row_due = False
+            for ts, _, _, stream, values, arrival in group:
+                if stream == SESSION:
+                    event = values["event"]
+                    if event == "feedback":
+                        self._answer = values["answer"]
+                    elif event in ("request_end", "session_end"):
+                        self._in_request = False
+                        self.session_over = event == "session_end"
+                        return None
+                    elif event == "request_start":  # a new request before this one ended
+                        self.on_error(f"request_start of request {values['request_id']} before request "
+                                      f"{self.request_id} ended: request {self.request_id} is interrupted")
+                        self.interrupted = True
+                        heapq.heappush(self._heap, (ts, 0, 0, stream, values, arrival))
+                        self._in_request = False
+                        return None
+                    continue
+                self._merger.update(stream, values)
+                if ts >= self.request_ts:
+                    row_due = True
+                    self.last_arrival = arrival
+            if row_due:
+                t = max(self._last_t, round(group[0][0] - self.request_ts, T_DECIMALS))
+                self._last_t = t
+                return self._merger.row(t)
+        return None
+
+    def show(self, object_id: str, start: float, end: float) -> None:
+        """The robot previews ``object_id``: a later ``feedback`` answers this preview.
+        (The ``guess`` event itself is published by the robot, with its waypoints.)"""
+        self.shown = (object_id, float(start), float(end))
+        self._answer = None
+
+    def answer(self) -> str | None:
+        """The explicit answer (``feedback``) to the preview shown last; None while there is none."""
+        return self._answer
+
+    def close(self) -> None:
+        for r in self._readers:
+            r.stop.set()
+        for r in self._readers:
+            r.join(timeout=1.0)
