@@ -11,7 +11,7 @@ from pathlib import Path
 from tests.test_architecture import PACKAGES, ROOT, collect_modules
 
 CHECKED = ("fusion", "planner", "demo", "robot_assets")
-DEFERRABLE = {"matplotlib", "dask", "distributed", "numba", "PIL"}
+DEFERRABLE = {"matplotlib", "dask", "distributed", "numba", "PIL", "pyxdf"}
 REASON = "deferred on purpose"
 
 

@@ -18,6 +18,9 @@ from demo.cli.args import (
     seed_arg,
     threshold_arg,
 )
+from demo.live import lsl
+from demo.live.robot import PickWorker, RobotEvents
+from demo.live.session import MissingStreams, connect, run_session
 from demo.loop.commit_policy import FORCED_AFTER_S, ThresholdPolicy
 from demo.loop.cost_policy import fit_cost_policies
 from demo.loop.interactive import InteractConfig, person_calibration
@@ -64,23 +67,26 @@ def _error(msg: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:  # pylsl is the optional extra `live`
-        from demo.live import lsl
-        from demo.live.robot import PickWorker, RobotEvents
-        from demo.live.session import MissingStreams, connect, run_session
-    except ImportError as exc:
-        return _error(f"{exc}; install the extra: pip install 'mrfetch[live]'")
     try:
         lsl.check_participant_id(args.participant)
     except ValueError as exc:
         return _error(f"--participant: {exc}")
     if args.planning_time is not None and not args.planning_time >= 0:
         return _error(f"--planning-time must be >= 0, got {args.planning_time}")
-    dataset = read_dataset_arg(args.dataset, "live")
-    if dataset is None:
-        return 2
     say = (lambda s: None) if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     pid = args.participant
+    say(f"waiting up to {args.wait:g} s for {pid}'s streams ...")
+    errors: list[str] = []
+    try:
+        person = connect(pid, args.wait, args.hold / 1000.0, on_error=lambda m: errors.append(m))
+    except MissingStreams as exc:
+        return _error(f"{exc}: missing {', '.join(exc.missing)}")
+    except ValueError as exc:
+        return _error(str(exc))
+    dataset = read_dataset_arg(args.dataset, "live")
+    if dataset is None:
+        person.close()
+        return 2
     exclude = pid if pid in dataset.participants else None
     fconfig = FilterConfig(threshold=args.threshold)
     say(f"fitting {args.model} on {dataset.source or 'the default data'}"
@@ -93,14 +99,6 @@ def run(args: argparse.Namespace) -> int:
                                    vocabulary=args.vocabulary)[args.model]
     else:
         policy = ThresholdPolicy(args.threshold)
-    say(f"waiting up to {args.wait:g} s for {pid}'s streams ...")
-    errors: list[str] = []
-    try:
-        person = connect(pid, args.wait, args.hold / 1000.0, on_error=lambda m: errors.append(m))
-    except MissingStreams as exc:
-        return _error(f"{exc}: missing {', '.join(exc.missing)}")
-    except ValueError as exc:
-        return _error(str(exc))
     try:
         objects = person_objects(person)
         calibration = person_calibration(person)

@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "stream": ("demo.cli.stream", "headset stand-in: publish a participant as LSL streams in real time"),
     "import-xdf": ("demo.cli.import_xdf", "convert an XDF recording of mrfetch-live/1 streams to a dataset"),
 }
+# an optional library -> the extra that installs it (a command that needs one says so)
+EXTRAS = {"pylsl": "live", "pyxdf": "live"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -46,7 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     name = argv[0]
     if name not in COMMANDS:
         parser.error(f"unknown command {name!r}; choose from {', '.join(COMMANDS)}")
-    module = importlib.import_module(COMMANDS[name][0])
+    try:
+        module = importlib.import_module(COMMANDS[name][0])
+    except ModuleNotFoundError as exc:
+        if exc.name not in EXTRAS:
+            raise
+        print(f"mrfetch {name}: error: needs {exc.name}: pip install 'mrfetch[{EXTRAS[exc.name]}]'", file=sys.stderr)
+        return 2
     sub = argparse.ArgumentParser(prog=f"mrfetch {name}", description=COMMANDS[name][1])
     module.add_arguments(sub)
     args = sub.parse_args(argv[1:])

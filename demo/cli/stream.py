@@ -9,6 +9,7 @@ import argparse
 import sys
 
 from demo.cli.args import person_model_arg, positive_arg, positive_float_arg, read_dataset_arg, seed_arg
+from demo.live.headset import Headset
 from demo.loop.interactive import person_targets
 from demo.loop.interactive_session import DEFAULT_PERSON_MODEL
 from demo.participants.protocol import load_factory
@@ -43,10 +44,6 @@ def _error(msg: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:  # pylsl is the optional extra `live`
-        from demo.live.headset import Headset
-    except ImportError as exc:
-        return _error(f"{exc}; install the extra: pip install 'mrfetch[live]'")
     if args.replay is not None:
         folder = args.replay or args.dataset
         if not folder:

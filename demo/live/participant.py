@@ -31,6 +31,7 @@ from demo.live import lsl
 from fusion.data.live_streams import (
     SENSOR_STREAMS,
     SESSION,
+    SAME_TIME_S,
     SPEECH,
     T_DECIMALS,
     RowMerger,
@@ -121,6 +122,9 @@ class LiveParticipant:
                 return
             prio = _PRIO[doc["event"]]
             values = doc
+            # a start comes before, an end after, the samples stamped with it (within SAME_TIME_S)
+            doc["_ts"] = ts
+            ts += SAME_TIME_S * (prio - 1)
         else:
             self._last_ts[stream] = max(self._last_ts[stream], ts)
         self._seq += 1
@@ -151,6 +155,7 @@ class LiveParticipant:
     def _ready_in(self, ts: float, arrival: float) -> float:
         """0 when the group at ``ts`` may be used now, else how long to wait at most."""
         now = time.perf_counter()
+        ts = ts - SAME_TIME_S
         if all(self._last_ts[s] >= ts for s in SENSOR_STREAMS if s in self.alive):
             if SPEECH not in self.alive or self._last_ts[SPEECH] >= ts:
                 return 0.0
@@ -166,7 +171,7 @@ class LiveParticipant:
                 wait = self._ready_in(ts, arrival)
                 if wait == 0.0:
                     group = [heapq.heappop(self._heap)]
-                    while self._heap and self._heap[0][0] == ts and self._heap[0][1] == group[0][1]:
+                    while self._heap and self._heap[0][0] - ts <= SAME_TIME_S and self._heap[0][1] == group[0][1]:
                         group.append(heapq.heappop(self._heap))
                     return group
             else:
@@ -200,7 +205,7 @@ class LiveParticipant:
                 if values["event"] == "request_start":
                     self.request_id = int(values["request_id"])
                     self.target_id = values.get("target_id") or ""
-                    self.request_ts = ts
+                    self.request_ts = values["_ts"]
                     self._merger.begin(self.request_id, self.target_id)
                     self._in_request = True
                     self.interrupted = SESSION not in self.alive

@@ -10,8 +10,9 @@ value of every stream and makes a request's rows.  Both the live robot
 it, so a recording and its XDF give the same rows.
 
 The merge rule (the spec's "Time"): a request's rows are the union of its
-streams' samples in timestamp order; samples with the same timestamp make one row
-(a headset that samples its trackers together sends them so); each row holds the
+streams' samples in timestamp order; samples with the same timestamp (within
+SAME_TIME_S, a clock correction's rounding) make one row (a headset that samples
+its trackers together sends them so); each row holds the
 latest value of every stream, and a stream not yet heard from is a tracking loss.
 """
 from __future__ import annotations
@@ -58,6 +59,7 @@ ROBOT_EVENTS = ("belief", "guess", "exclude", "handover", "error")
 BELIEF_TOP = 5  # objects in a belief event
 BELIEF_MAX_HZ = 10.0  # belief events a second, at most
 T_DECIMALS = 6  # request time to the microsecond: (start + t) - start gives t back within rounding
+SAME_TIME_S = 1e-6  # samples this close are one row (a clock correction's rounding, not a new reading)
 
 
 def _number(value) -> float:
@@ -181,10 +183,11 @@ def merge_samples(samples, merger: RowMerger, t0: float) -> list[dict]:
     rows: list[dict] = []
     pending_ts = None
     for ts, stream, values in samples:
-        if pending_ts is not None and ts != pending_ts:
+        if pending_ts is not None and ts - pending_ts > SAME_TIME_S:
             rows.append(merger.row(round(pending_ts - t0, T_DECIMALS)))
         merger.update(stream, values)
-        pending_ts = ts
+        if pending_ts is None or ts - pending_ts > SAME_TIME_S:
+            pending_ts = ts
     if pending_ts is not None:
         rows.append(merger.row(round(pending_ts - t0, T_DECIMALS)))
     return rows
