@@ -19,6 +19,7 @@ from demo.cli.args import (
     threshold_arg,
 )
 from demo.live import lsl
+from demo.live.participant import HOLD_S
 from demo.live.robot import PickWorker, RobotEvents
 from demo.live.session import MissingStreams, connect, run_session
 from demo.loop.commit_policy import FORCED_AFTER_S, ThresholdPolicy
@@ -55,8 +56,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT", type=Path, help="write the session's JSON summary to OUT")
     parser.add_argument("--wait", type=positive_float_arg, default=10.0, metavar="S",
                         help="seconds to wait for the person's streams (default 10)")
-    parser.add_argument("--hold", type=positive_float_arg, default=10.0, metavar="MS",
-                        help="longest a row waits for the other sensor streams, ms (default 10)")
+    parser.add_argument("--hold", type=positive_float_arg, default=HOLD_S * 1000, metavar="MS",
+                        help="longest a row waits for a stream stamped with the previous row's time, ms "
+                             f"(default {HOLD_S * 1000:g})")
     parser.add_argument("--no-cache", action="store_true", help="refit the model and replan the picks")
     parser.add_argument("--quiet", action="store_true", help="no event lines")
 
@@ -83,8 +85,19 @@ def run(args: argparse.Namespace) -> int:
         return _error(f"{exc}: missing {', '.join(exc.missing)}")
     except ValueError as exc:
         return _error(str(exc))
+    try:
+        objects = person_objects(person)
+        calibration = person_calibration(person)
+    except ParticipantError as exc:
+        person.close()
+        return _error(f"the session stream's desc: {exc}")
+    person.objects = objects
+    # the scene's picks are planned while the model is fitted (the planner's thread)
+    worker = PickWorker(objects, args.seed, args.planning_time, cache=not args.no_cache, renders=args.renders,
+                        threshold=args.threshold)
     dataset = read_dataset_arg(args.dataset, "live")
     if dataset is None:
+        worker.close()
         person.close()
         return 2
     exclude = pid if pid in dataset.participants else None
@@ -99,22 +112,16 @@ def run(args: argparse.Namespace) -> int:
                                    vocabulary=args.vocabulary)[args.model]
     else:
         policy = ThresholdPolicy(args.threshold)
-    try:
-        objects = person_objects(person)
-        calibration = person_calibration(person)
-    except ParticipantError as exc:
-        person.close()
-        return _error(f"the session stream's desc: {exc}")
-    person.objects = objects
     config = InteractConfig(forced_after_s=args.forced_after, seed=args.seed, planning_time_s=args.planning_time)
     filt = live_filter(objects, fitted, calibration, args.model, fconfig, vocabulary=args.vocabulary)
+    if not worker.wait_warm(0):
+        say("planning the scene's picks ...")
+        worker.wait_warm()  # a commit then finds its plan ready
     events = RobotEvents(pid, say=say)
     for m in errors:  # errors before the robot stream existed
         events.error(m)
     person.on_error = events.error
     say(f"connected to {pid}: {len(objects)} objects, {len(person.calibration)} calibration rows; robot stream up")
-    worker = PickWorker(objects, args.seed, args.planning_time, cache=not args.no_cache, renders=args.renders,
-                        threshold=args.threshold)
     try:
         result = run_session(person, filt, policy, events, worker, model=args.model, config=config,
                              record=args.record, say=say)

@@ -3,8 +3,10 @@ person's ``mrfetch-live/1`` streams, in real time, reacting to the robot.
 
 Each row of ``person.next_row()`` is pushed, at its request time, as one sample of
 the head and both hand streams (all three with the same timestamp, request start
-+ t: a headset that samples its trackers together) and, when ``speaking`` or the
-text changed, a speech sample before them.  The robot's ``guess`` events are
++ t: a headset that samples its trackers together) and a speech sample before
+them (with every row, not only at a change as the spec requires at least: the
+robot then waits for it as for the trackers, and never makes a row of the
+trackers without the words said at the same time).  The robot's ``guess`` events are
 shown to the person (``show``) as they arrive; a person that can say when its
 next row is due (``next_time()``, as the simulated people can) is asked for the
 row only then, so a preview that comes first is shown before it, as ``interact``
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -76,6 +79,7 @@ class Headset:
         self.say = say or print
         self.robot = None
         self.events: list[dict] = []
+        self.stopped = threading.Event()  # stop(): the person leaves, mid-request if need be
 
     def wait_for_robot(self, wait_s: float = 30.0, settle_s: float = SETTLE_S) -> bool:
         """Waits for the robot's stream of this participant and connects to it; True when found."""
@@ -87,7 +91,8 @@ class Headset:
         return True
 
     def _session(self, doc: dict, ts: float = 0.0) -> None:
-        lsl.push_json(self.outlets[SESSION], doc, ts)
+        if SESSION in self.outlets:  # (a test may take a stream away)
+            lsl.push_json(self.outlets[SESSION], doc, ts)
 
     def _robot_events(self, until: float, seen: SeenRequest, last_t: float, t0: float) -> None:
         """Handles the robot's events until LSL time ``until`` (now, at least once)."""
@@ -131,9 +136,8 @@ class Headset:
         t0 = lsl.local_clock()
         self._session({"event": "request_start", "request_id": int(request_id), "target_id": target_id}, t0)
         next_time = getattr(person, "next_time", None)
-        speech = None
         last_t = 0.0
-        while True:
+        while not self.stopped.is_set():
             if callable(next_time):
                 due = next_time()
                 if due is not None:
@@ -142,14 +146,14 @@ class Headset:
             if row is None:
                 break
             t = float(row["t"])
-            self._robot_events(t0 + t, seen, last_t, t0)
+            self._robot_events(t0 + t, seen, t, t0)  # a preview now may not start before this row
             samples = row_samples(row)
             ts = t0 + t
-            if samples[SPEECH] != speech:
-                speech = samples[SPEECH]
-                self.outlets[SPEECH].push_sample(speech, ts)
+            if SPEECH in self.outlets:  # with every row (not only at changes): the robot can wait for it
+                self.outlets[SPEECH].push_sample(samples[SPEECH], ts)
             for s in (LEFT, RIGHT, HEAD):
-                self.outlets[s].push_sample(samples[s], ts)
+                if s in self.outlets:
+                    self.outlets[s].push_sample(samples[s], ts)
             last_t = t
         outcome = getattr(person, "outcome", None)
         if outcome not in ("confirmed", "gave_up"):
@@ -163,12 +167,17 @@ class Headset:
     def run(self, targets, *, first_request: int = 0) -> list[SeenRequest]:
         out = []
         for k, target in enumerate(targets):
+            if self.stopped.is_set():
+                break
             seen = self.request(first_request + k, target)
             self.say(seen.line())
             out.append(seen)
         self._session({"event": "session_end"})
         time.sleep(0.5)  # let the last samples leave before the outlets go
         return out
+
+    def stop(self) -> None:
+        self.stopped.set()
 
     def close(self) -> None:
         self.outlets.clear()

@@ -5,11 +5,12 @@ One reader thread per inlet pulls samples (with the clock correction of the
 stream's host added: streams from one machine share one correction, so samples
 that one headset stamped together stay together) into one queue; ``next_row``
 orders them by timestamp and makes a row per distinct timestamp
-(:class:`~fusion.data.live_streams.RowMerger`).  A row is made once every sensor
-stream that is still there has reached its timestamp, or ``hold_s`` after its
-first sample arrived (a tracker that samples at its own rate never holds the
-filter longer than that); a speech sample stamped with the trackers' is waited for
-SPEECH_GRACE_S at most (they come over separate connections).
+(:class:`~fusion.data.live_streams.RowMerger`).  A row is made once every stream
+stamped with the previous row's time (and still there) has reached its timestamp,
+or ``hold_s`` after its first sample arrived: streams sampled together (a headset's
+trackers, the stand-in's speech) are waited for, since they come over separate
+connections, while a stream on its own rate (a 30 Hz hand tracker beside a 90 Hz
+head) or one that sends only at changes never holds the filter longer than that.
 
 The session stream drives the requests: :meth:`LiveParticipant.wait_request`
 returns the next ``request_start``; ``next_row`` returns None at its
@@ -39,8 +40,7 @@ from fusion.data.live_streams import (
     parse_session_sample,
 )
 
-HOLD_S = 0.010  # default: longest a row waits for the other sensor streams
-SPEECH_GRACE_S = 0.001  # a speech sample stamped with the trackers' may arrive this much after them
+HOLD_S = 0.050  # default: longest a row waits for a stream that came with the previous row
 _LOST = "lost"
 _PRIO = {"request_start": 0, "feedback": 1, "request_end": 2, "session_end": 2}
 
@@ -90,6 +90,8 @@ class LiveParticipant:
         self._seq = 0
         self._merger = RowMerger(participant_id)
         self._last_ts = dict.fromkeys(SENSOR_STREAMS + (SPEECH,), -math.inf)
+        self._lockstep = set(SENSOR_STREAMS + (SPEECH,))  # the streams stamped with the last row's time
+        self._prev_ts = math.nan
         self.alive = set(inlets)
         self.interrupted = False
         self.session_over = False
@@ -127,6 +129,8 @@ class LiveParticipant:
             ts += SAME_TIME_S * (prio - 1)
         else:
             self._last_ts[stream] = max(self._last_ts[stream], ts)
+            if abs(ts - self._prev_ts) <= SAME_TIME_S:  # late, but stamped with the last row: in lockstep
+                self._lockstep.add(stream)
         self._seq += 1
         heapq.heappush(self._heap, (ts, prio, self._seq, stream, values, arrival))
 
@@ -156,10 +160,8 @@ class LiveParticipant:
         """0 when the group at ``ts`` may be used now, else how long to wait at most."""
         now = time.perf_counter()
         ts = ts - SAME_TIME_S
-        if all(self._last_ts[s] >= ts for s in SENSOR_STREAMS if s in self.alive):
-            if SPEECH not in self.alive or self._last_ts[SPEECH] >= ts:
-                return 0.0
-            return max(0.0, arrival + SPEECH_GRACE_S - now)
+        if all(self._last_ts[s] >= ts for s in self._lockstep if s in self.alive):
+            return 0.0
         return max(0.0, arrival + self.hold_s - now)
 
     def _next_group(self, idle_s: float):
@@ -250,6 +252,8 @@ class LiveParticipant:
                     row_due = True
                     self.last_arrival = arrival
             if row_due:
+                self._lockstep = {item[3] for item in group}
+                self._prev_ts = group[0][0]
                 t = max(self._last_t, round(group[0][0] - self.request_ts, T_DECIMALS))
                 self._last_t = t
                 return self._merger.row(t)

@@ -100,10 +100,10 @@ class PickWorker:
     """The planner's thread for one scene (see the module docstring): ``cost``,
     ``execution_s`` (wait for the worker), ``publish_guess`` and ``render``
     (queued; the caller goes on).  ``renders``: a folder for the previews (None: no
-    renders).  Close it (or use it as a context manager) to write the pick costs back."""
+    renders); ``warm``: plan every block at once (True), none (False) or those listed.  Close it (or use it as a context manager) to write the pick costs back."""
 
     def __init__(self, objects, seed: int = 0, planning_time_s: float | None = None, cache: bool = True,
-                 renders=None, threshold: float = 0.85, warm: bool = True):
+                 renders=None, threshold: float = 0.85, warm=True):
         self.objects = list(objects)
         self.seed, self.planning_time_s, self.cache = seed, planning_time_s, cache
         self.renders = Path(renders) if renders is not None else None
@@ -113,9 +113,11 @@ class PickWorker:
         self.failures: list[str] = []
         self._thread = threading.Thread(target=self._run, name="mrfetch-planner", daemon=True)
         self._thread.start()
-        if warm:
-            for o in self.objects:
-                self._jobs.put(("warm", o["object_id"], None))
+        ids = [o["object_id"] for o in self.objects] if warm is True else list(warm or [])
+        self._warmed = threading.Event()
+        for oid in ids:
+            self._jobs.put(("warm", oid, None))
+        self._jobs.put(("warmed", "", None))
 
     def _run(self) -> None:
         picks = ScenePicks(self.objects, self.seed, self.planning_time_s, cache=self.cache)
@@ -125,6 +127,9 @@ class PickWorker:
                 kind, oid, arg = self._jobs.get()
                 if kind == "stop":
                     return
+                if kind == "warmed":
+                    self._warmed.set()
+                    continue
                 try:
                     if kind in ("warm", "cost"):
                         self._costs[oid] = picks.cost(oid)
@@ -170,6 +175,10 @@ class PickWorker:
     def ready(self) -> bool:
         """Every block of the scene is costed."""
         return all(o["object_id"] in self._costs for o in self.objects)
+
+    def wait_warm(self, timeout: float | None = None) -> bool:
+        """Waits until the blocks to warm (``warm``) are planned; True when they are."""
+        return self._warmed.wait(timeout)
 
     def execution_s(self, oid: str) -> float:
         slot = [threading.Event(), math.nan]
