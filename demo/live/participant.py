@@ -6,7 +6,7 @@ stream's host added: streams from one machine share one correction, so samples
 that one headset stamped together stay together) into one queue; ``next_row``
 orders them by timestamp and makes a row per distinct timestamp
 (:class:`~fusion.data.live_streams.RowMerger`).  A row is made once every stream
-stamped with the previous row's time (and still there) has reached its timestamp,
+stamped with the previous two rows' times (and still there) has reached its timestamp,
 or ``hold_s`` after its first sample arrived: streams sampled together (a headset's
 trackers, the stand-in's speech) are waited for, since they come over separate
 connections, while a stream on its own rate (a 30 Hz hand tracker beside a 90 Hz
@@ -91,6 +91,7 @@ class LiveParticipant:
         self._merger = RowMerger(participant_id)
         self._last_ts = dict.fromkeys(SENSOR_STREAMS + (SPEECH,), -math.inf)
         self._lockstep = set(SENSOR_STREAMS + (SPEECH,))  # the streams stamped with the last row's time
+        self._lockstep_before = set(self._lockstep)  # ... and with the row before it
         self._prev_ts = math.nan
         self.alive = set(inlets)
         self.interrupted = False
@@ -132,7 +133,8 @@ class LiveParticipant:
             if abs(ts - self._prev_ts) <= SAME_TIME_S:  # late, but stamped with the last row: in lockstep
                 self._lockstep.add(stream)
         self._seq += 1
-        heapq.heappush(self._heap, (ts, prio, self._seq, stream, values, arrival))
+        # the hold counts from now, when the loop sees the sample (it may be behind the readers)
+        heapq.heappush(self._heap, (ts, prio, self._seq, stream, values, arrival, time.perf_counter()))
 
     def _lost(self, stream: str) -> None:
         self.alive.discard(stream)
@@ -156,21 +158,23 @@ class LiveParticipant:
             except queue.Empty:
                 return
 
-    def _ready_in(self, ts: float, arrival: float) -> float:
+    def _ready_in(self, ts: float, seen: float) -> float:
         """0 when the group at ``ts`` may be used now, else how long to wait at most."""
         now = time.perf_counter()
         ts = ts - SAME_TIME_S
-        if all(self._last_ts[s] >= ts for s in self._lockstep if s in self.alive):
+        awaited = self._lockstep & self._lockstep_before
+        if all(self._last_ts[s] >= ts for s in awaited if s in self.alive):
             return 0.0
-        return max(0.0, arrival + self.hold_s - now)
+        return max(0.0, seen + self.hold_s - now)
 
     def _next_group(self, idle_s: float):
         """The earliest complete group of samples: a list of heap items, or None after ``idle_s`` without one."""
         deadline = time.perf_counter() + idle_s
         while True:
+            self._drain(0.0)  # what the readers have: a late sample of this row may be waiting there
             if self._heap:
-                ts, _, _, _, _, arrival = self._heap[0]
-                wait = self._ready_in(ts, arrival)
+                ts, seen = self._heap[0][0], self._heap[0][6]
+                wait = self._ready_in(ts, seen)
                 if wait == 0.0:
                     group = [heapq.heappop(self._heap)]
                     while self._heap and self._heap[0][0] - ts <= SAME_TIME_S and self._heap[0][1] == group[0][1]:
@@ -197,7 +201,7 @@ class LiveParticipant:
                 if time.perf_counter() >= end:
                     return None
                 continue
-            for ts, _, _, stream, values, _ in group:
+            for ts, _, _, stream, values, _, _ in group:
                 if stream != SESSION:
                     self._merger.update(stream, values)
                     continue
@@ -230,7 +234,7 @@ class LiveParticipant:
             if group is None:
                 continue
             row_due = False
-            for ts, _, _, stream, values, arrival in group:
+            for ts, _, _, stream, values, arrival, seen in group:
                 if stream == SESSION:
                     event = values["event"]
                     if event == "feedback":
@@ -243,15 +247,16 @@ class LiveParticipant:
                         self.on_error(f"request_start of request {values['request_id']} before request "
                                       f"{self.request_id} ended: request {self.request_id} is interrupted")
                         self.interrupted = True
-                        heapq.heappush(self._heap, (ts, 0, 0, stream, values, arrival))
+                        heapq.heappush(self._heap, (ts, 0, 0, stream, values, arrival, seen))
                         self._in_request = False
                         return None
                     continue
                 self._merger.update(stream, values)
                 if ts >= self.request_ts:
+                    self.last_arrival = arrival if not row_due else max(arrival, self.last_arrival)
                     row_due = True
-                    self.last_arrival = arrival
             if row_due:
+                self._lockstep_before = self._lockstep
                 self._lockstep = {item[3] for item in group}
                 self._prev_ts = group[0][0]
                 t = max(self._last_t, round(group[0][0] - self.request_ts, T_DECIMALS))

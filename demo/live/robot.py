@@ -55,6 +55,7 @@ class RobotEvents:
         self._lock = threading.Lock()  # the worker publishes guesses, the loop the rest
         self.sent: dict[str, int] = {}
         self.errors: list[str] = []
+        self.on_error: Callable[[str], None] | None = None  # e.g. the session's viewers
 
     def _send(self, doc: dict) -> None:
         with self._lock:
@@ -94,6 +95,8 @@ class RobotEvents:
         self.errors.append(message)
         self._send({"event": "error", "message": message})
         self.say(f"  ERROR {message}")
+        if self.on_error is not None:
+            self.on_error(message)
 
 
 class PickWorker:

@@ -246,6 +246,7 @@ def run_session(person: LiveParticipant, filt, policy, events: RobotEvents, work
     result = LiveResult(person.participant_id, model)
     dispatch = _Dispatcher(observers)
     dispatch("session", person.participant_id, person.objects)
+    events.on_error = lambda message: dispatch("error", message)
     filt.reset()
     loop_obs = _LoopObserver(events, worker, list(filt.object_ids_), dispatch)
     loop_obs.on_row = probe
