@@ -2,7 +2,8 @@
 
     LSLAPICFG=lsl_api.cfg PYTHONPATH=. python bench/bench_live.py [--seconds 20] [--png docs/images/live_latency.png]
 
-1. Sample arrival -> updated belief.  A person's side (the headset stand-in) sends
+1. Sample arrival -> updated belief.  A person's side (the headset stand-in, in a
+   process of its own) sends
    head at 90 Hz, both hands stamped with the head, and speech (a sample with every
    row, as the stand-in does); the live robot fuses every row through interact's
    request loop with a policy that never commits.  Per row: from the moment the
@@ -11,10 +12,11 @@
    LSL's transport included).  Baseline, in the same process: ``filt.step`` alone
    on the same rows; the ratio is arrival p99 / baseline p99.
 2. Commit -> published guess.  The same person points at a block, the robot
-   commits and the guess goes out from the planner's thread: from the committing
-   row's arrival to the guess's publication, (a) with the scene planned ahead (what
-   ``mrfetch live`` does) and (b) cold, the pick planned at the commit; for (b) the
-   figure is the delay minus the pick's planning time.
+   commits (forced 0.5 s after the last word, if not voluntary) and the guess goes
+   out: from the committing row's arrival to the guess's publication, (a) with the
+   scene planned ahead (what ``mrfetch live`` does) and (b) cold, the pick planned
+   at the commit (the planner's world already built); for (b) the figure is the
+   delay minus the pick's planning time.
 
 Prints the figures and the load average before and after; writes a histogram.
 """
@@ -23,7 +25,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import threading
+import multiprocessing as mp
 import time
 
 import numpy as np
@@ -112,16 +114,23 @@ class TimedEvents(RobotEvents):
         self.guess_at.append(time.perf_counter())
 
 
+def _headset(objects, pid, seconds, point, target):
+    """The person's side, in a process of its own (as a headset's PC would be)."""
+    headset = Headset(NinetyHzPerson(objects, pid, seconds, point), rate=HZ, say=lambda s: None)
+    if headset.wait_for_robot(30, 0.5):
+        headset.run([target])
+
+
 def _session(fitted, objects, pid, seconds, point, target, policy, warm, config):
-    person = NinetyHzPerson(objects, pid, seconds, point)
-    headset = Headset(person, rate=HZ, say=lambda s: None)
-    th = threading.Thread(target=lambda: headset.wait_for_robot(20, 0.5) and headset.run([target]), daemon=True)
-    th.start()
+    side = mp.get_context("spawn").Process(target=_headset, args=(objects, pid, seconds, point, target), daemon=True)
+    side.start()
     lp = connect(pid, 20)
     lp.objects = person_objects(lp)
     filt = live_filter(lp.objects, fitted, person_calibration(lp), "bf")
     rows, arrival, push = [], [], []
-    worker = PickWorker(lp.objects, 0, None, cache=False, warm=[target] if warm else False)
+    # cold: another block planned (the planner's world is built), the target's pick planned at the commit
+    other = next(o["object_id"] for o in lp.objects if o["object_id"] != target)
+    worker = PickWorker(lp.objects, 0, None, cache=False, warm=[target] if warm else [other])
     worker.wait_warm(120)
     events = TimedEvents(pid, say=lambda s: None)
     commit_rows = []
@@ -139,8 +148,7 @@ def _session(fitted, objects, pid, seconds, point, target, policy, warm, config)
         worker.close()
     finally:
         lp.close()
-        headset.stop()
-    th.join(10)
+    side.join(15)
     return result, rows, np.array(arrival), np.array(push), events, commit_rows, filt, worker
 
 
@@ -180,11 +188,11 @@ def main() -> int:
     out = {}
     for name, warm in (("warm", True), ("cold", False)):
         res, rows2, _, _, events, arrivals, _, worker = _session(
-            fitted, objects, f"bench2{name}", 6.0, True, target, ThresholdPolicy(0.85), warm,
-            InteractConfig(forced_after_s=None))
+            fitted, objects, f"bench2{name}", 8.0, True, target, ThresholdPolicy(0.85), warm,
+            InteractConfig(forced_after_s=0.5))  # forced, if not voluntary, after the last word
         p = res.outcomes[0].previews[0] if res.outcomes and res.outcomes[0].previews else None
         if p is None or not events.guess_at:
-            print(f"commit -> guess ({name}): no commit")
+            print(f"commit -> guess ({name}): no commit; {[o.record() for o in res.outcomes]} {res.errors}")
             continue
         delay = events.guess_at[0] - arrivals[p.row]
         out[name] = (delay, p.planning_time_s)

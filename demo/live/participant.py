@@ -56,7 +56,13 @@ class _Reader(threading.Thread):
     def run(self) -> None:
         while not self.stop.is_set():
             try:
-                chunk, stamps = self.inlet.pull_chunk(timeout=0.05)
+                # pull_sample returns at the first sample (pull_chunk with a timeout would wait to
+                # fill its buffer); then what else has come, without waiting
+                first, ts0 = self.inlet.pull_sample(timeout=0.05)
+                if first is None:
+                    continue
+                chunk, stamps = self.inlet.pull_chunk(timeout=0.0)
+                chunk, stamps = [first] + list(chunk), [ts0] + list(stamps)
             except lsl.LostError:
                 self.out.put((math.inf, self.stream, _LOST, time.perf_counter()))
                 return
@@ -256,9 +262,12 @@ class LiveParticipant:
                     self.last_arrival = arrival if not row_due else max(arrival, self.last_arrival)
                     row_due = True
             if row_due:
-                self._lockstep_before = self._lockstep
-                self._lockstep = {item[3] for item in group}
-                self._prev_ts = group[0][0]
+                streams = {item[3] for item in group}
+                if abs(group[0][0] - self._prev_ts) <= SAME_TIME_S:  # the rest of the last row's samples
+                    self._lockstep |= streams
+                else:
+                    self._lockstep_before, self._lockstep = self._lockstep, streams
+                    self._prev_ts = group[0][0]
                 t = max(self._last_t, round(group[0][0] - self.request_ts, T_DECIMALS))
                 self._last_t = t
                 return self._merger.row(t)

@@ -113,6 +113,7 @@ class PickWorker:
         self.threshold = threshold
         self._jobs: queue.Queue = queue.Queue()
         self._costs: dict[str, PickCost] = {}
+        self._waypoints: dict[str, list] = {}
         self.failures: list[str] = []
         self._thread = threading.Thread(target=self._run, name="mrfetch-planner", daemon=True)
         self._thread.start()
@@ -137,6 +138,7 @@ class PickWorker:
                     if kind in ("warm", "cost"):
                         self._costs[oid] = picks.cost(oid)
                         plan = picks.plan(oid)  # the waypoints, ready for the guess
+                        self._waypoints[oid] = plan.waypoints.round(5).tolist() if plan is not None else []
                         if arg is not None:
                             arg.set()
                     elif kind == "guess":
@@ -190,8 +192,13 @@ class PickWorker:
         return slot[1]
 
     def publish_guess(self, oid: str, send: Callable[[list], None]) -> None:
-        """``send(waypoints)`` from the worker once the plan of ``oid`` is there."""
-        self._jobs.put(("guess", oid, send))
+        """``send(waypoints)``: at once where the plan of ``oid`` is ready (the scene was
+        planned ahead), else from the worker once it is."""
+        wp = self._waypoints.get(oid)
+        if wp is not None:
+            send(wp)
+        else:
+            self._jobs.put(("guess", oid, send))
 
     def render(self, preview, row, ids, belief, target_id: str, stem: str) -> None:
         if self.renders is None:
