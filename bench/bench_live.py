@@ -179,7 +179,8 @@ def main() -> int:
     split = int((np.diff(ts) == 0).sum())
     print(f"rows fused: {len(rows)} in {args.seconds:g} s ({len(rows) / args.seconds:.1f} Hz); rows split from the "
           f"row before (a sample later than the hold): {split}")
-    print(f"arrival -> belief: p50 {ms(arrival, 50):.3f} ms, p99 {ms(arrival, 99):.3f} ms, max {arrival.max() * 1000:.3f} ms")
+    print(f"arrival -> belief: p50 {ms(arrival, 50):.3f} ms, p99 {ms(arrival, 99):.3f} ms, "
+          f"max {arrival.max() * 1000:.3f} ms")
     print(f"push (LSL clock) -> belief: p50 {ms(push, 50):.3f} ms, p99 {ms(push, 99):.3f} ms")
     print(f"baseline filt.step alone: p50 {ms(base, 50):.3f} ms, p99 {ms(base, 99):.3f} ms")
     print(f"ratio arrival p99 / step p99: {np.percentile(arrival, 99) / np.percentile(base, 99):.2f}")
@@ -196,7 +197,8 @@ def main() -> int:
             continue
         delay = events.guess_at[0] - arrivals[p.row]
         out[name] = (delay, p.planning_time_s)
-        print(f"commit -> guess ({name}): {delay * 1000:.1f} ms; planning time of the pick {p.planning_time_s * 1000:.1f}"
+        print(f"commit -> guess ({name}): {delay * 1000:.1f} ms; planning time of the pick "
+              f"{p.planning_time_s * 1000:.1f}"
               f" ms; delay - planning {max(0.0, delay - (0 if warm else p.planning_time_s)) * 1000:.1f} ms")
     print(f"load average after: {os.getloadavg()}")
 

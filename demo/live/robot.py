@@ -103,7 +103,8 @@ class PickWorker:
     """The planner's thread for one scene (see the module docstring): ``cost``,
     ``execution_s`` (wait for the worker), ``publish_guess`` and ``render``
     (queued; the caller goes on).  ``renders``: a folder for the previews (None: no
-    renders); ``warm``: plan every block at once (True), none (False) or those listed.  Close it (or use it as a context manager) to write the pick costs back."""
+    renders); ``warm``: plan every block at once (True), none (False) or those listed.
+    Close it (or use it as a context manager) to write the pick costs back."""
 
     def __init__(self, objects, seed: int = 0, planning_time_s: float | None = None, cache: bool = True,
                  renders=None, threshold: float = 0.85, warm=True):

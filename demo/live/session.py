@@ -62,8 +62,8 @@ def connect(participant_id: str, wait_s: float = 10.0, hold_s: float = HOLD_S,
     objects = parse_desc_rows(lsl.desc_text(full, "scene"), "desc/scene of the session stream")
     if not objects:
         raise ValueError(f"the session stream of {participant_id} has no desc/scene (the table's objects)")
-    calibration = [{"participant_id": participant_id, **r}
-                   for r in parse_desc_rows(lsl.desc_text(full, "calibration"), "desc/calibration of the session stream")]
+    rows = parse_desc_rows(lsl.desc_text(full, "calibration"), "desc/calibration of the session stream")
+    calibration = [{"participant_id": participant_id, **r} for r in rows]
     host_correction: dict[str, float] = {}
     corrections = {}
     for s, inlet in inlets.items():

@@ -7,6 +7,7 @@ Ctrl-C) are handled as it says.  Short scripted people: a few seconds a request.
 from __future__ import annotations
 
 import _thread
+import contextlib
 import traceback
 import json
 import math
@@ -100,6 +101,22 @@ class QuickPerson(ScriptedPerson):
         return row
 
 
+@contextlib.contextmanager
+def _headsets(made: list):
+    """Keeps each Headset made meanwhile in ``made`` (a fault takes one of its streams away)."""
+    orig = Headset.__init__
+
+    def init(self, *a, **kw):
+        orig(self, *a, **kw)
+        made.append(self)
+
+    Headset.__init__ = init
+    try:
+        yield made
+    finally:
+        Headset.__init__ = orig
+
+
 def _run(fitted, person, targets, *, record=None, robot_pid=None, extra_people=()):
     """The headset stand-in publishing ``person`` (thread) and the live robot (here)."""
     headset = Headset(person, say=lambda s: None)
@@ -152,8 +169,8 @@ def test_a_live_session_gets_interact_s_outcomes_events_and_recording(small, fit
         assert live.outcome == want.outcome
         assert [(p.object_id, p.t) for p in live.previews] == [(p.object_id, p.t) for p in want.previews]
         assert live.time_to_handover_s == pytest.approx(want.time_to_handover_s, abs=0.3), \
-            [(o.end_t, o.execution_s, o.handover_end_t, o.onset_s, [(p.t, p.start, p.end, p.answer_t) for p in o.previews])
-             for o in (live, want)]
+            [(o.end_t, o.execution_s, o.handover_end_t, o.onset_s,
+              [(p.t, p.start, p.end, p.answer_t) for p in o.previews]) for o in (live, want)]
     records = result.summary()["per_request"]
     assert [(r["request_id"], r["outcome"], r["handed_over_id"]) for r in records] == \
         [(0, "handed_over", targets[0]), (1, "handed_over", targets[1])]
@@ -188,18 +205,9 @@ def test_a_stream_that_vanishes_is_a_tracking_loss_with_an_error_and_the_session
 
     table = _table(small)
     person = QuickPerson(table, "lv2", fault=fault, left=True)
-    orig = Headset.__init__
-
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        headset_of.append(self)
-
-    Headset.__init__ = init
-    try:
+    with _headsets(headset_of):
         result, _, _, _ = _run(fitted, person, [table[3]["object_id"], table[5]["object_id"]],
                                record=tmp_path / "rec")
-    finally:
-        Headset.__init__ = orig
     assert [o.outcome for o in result.outcomes] == ["handed_over", "handed_over"]
     assert any("lost stream mrfetch.left" in e for e in result.errors)
     assert result.events.get("error", 0) >= 1
@@ -219,18 +227,9 @@ def test_a_lost_session_stream_interrupts_the_request_and_keeps_the_recording(sm
 
     table = _table(small)
     person = QuickPerson(table, "lv4", fault=fault)
-    orig = Headset.__init__
-
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        headset_of.append(self)
-
-    Headset.__init__ = init
-    try:
+    with _headsets(headset_of):
         result, _, _, _ = _run(fitted, person, [table[3]["object_id"], table[5]["object_id"]],
                                record=tmp_path / "rec")
-    finally:
-        Headset.__init__ = orig
     assert result.ended == "lost"
     assert [o.outcome for o in result.outcomes] == ["interrupted"]
     assert any("lost the session stream" in e for e in result.errors)
@@ -252,17 +251,8 @@ def test_a_malformed_session_sample_is_an_error_event_counted_and_skipped(small,
 
     table = _table(small)
     person = QuickPerson(table, "lv5", fault=fault)
-    orig = Headset.__init__
-
-    def init(self, *a, **kw):
-        orig(self, *a, **kw)
-        headset_of.append(self)
-
-    Headset.__init__ = init
-    try:
+    with _headsets(headset_of):
         result, _, _, _ = _run(fitted, person, [table[3]["object_id"]])
-    finally:
-        Headset.__init__ = orig
     assert result.malformed == 2
     assert sum("malformed session sample" in e for e in result.errors) == 2
     assert [o.outcome for o in result.outcomes] == ["handed_over"]
