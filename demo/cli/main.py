@@ -21,7 +21,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("demo.cli.render", "render the mixed-reality preview of one request's first decision"),
     "demo": ("demo.cli.demo", "closed-loop demo: replay, commit, plan, preview, feedback"),
     "interact": ("demo.cli.interact", "the robot in the conversation: live people react to its previews"),
+    "live": ("demo.cli.live", "the robot for a real person: LSL streams in, the robot's guesses out"),
+    "stream": ("demo.cli.stream", "headset stand-in: publish a participant as LSL streams in real time"),
+    "import-xdf": ("demo.cli.import_xdf", "convert an XDF recording of mrfetch-live/1 streams to a dataset"),
 }
+# an optional library -> the extra that installs it (a command that needs one says so)
+EXTRAS = {"pylsl": "live", "pyxdf": "live"}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,7 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     name = argv[0]
     if name not in COMMANDS:
         parser.error(f"unknown command {name!r}; choose from {', '.join(COMMANDS)}")
-    module = importlib.import_module(COMMANDS[name][0])
+    try:
+        module = importlib.import_module(COMMANDS[name][0])
+    except ModuleNotFoundError as exc:
+        if exc.name not in EXTRAS:
+            raise
+        print(f"mrfetch {name}: error: needs {exc.name}: pip install 'mrfetch[{EXTRAS[exc.name]}]'", file=sys.stderr)
+        return 2
     sub = argparse.ArgumentParser(prog=f"mrfetch {name}", description=COMMANDS[name][1])
     module.add_arguments(sub)
     args = sub.parse_args(argv[1:])
