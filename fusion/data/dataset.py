@@ -34,6 +34,10 @@ class Table:
     def row(self, i: int) -> dict:
         return {k: v[i].item() if hasattr(v[i], "item") else v[i] for k, v in self.columns.items()}
 
+    def rows(self) -> list[dict]:
+        """Every row as :meth:`row` gives it, in order."""
+        return [self.row(i) for i in range(len(self))]
+
     def equals(self, other: "Table") -> bool:
         """Exact equality, NaN equal to NaN."""
         if set(self.columns) != set(other.columns):
