@@ -42,6 +42,14 @@ def seed_arg(text: str) -> int:
     return _int_at_least(text, 0, "a non-negative integer", "the seed must be >= 0")
 
 
+def port_arg(text: str) -> int:
+    """A TCP port, 1..65535."""
+    port = _int_at_least(text, 1, "a port number", "a port must be in 1..65535")
+    if port > 65535:
+        raise argparse.ArgumentTypeError(f"a port must be in 1..65535, got {text!r}")
+    return port
+
+
 def positive_arg(text: str) -> int:
     """An integer >= 1 (a count)."""
     return _int_at_least(text, 1, "a positive integer", "expected a positive integer")

@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("demo.cli.render", "render the mixed-reality preview of one request's first decision"),
     "demo": ("demo.cli.demo", "closed-loop demo: replay, commit, plan, preview, feedback"),
     "interact": ("demo.cli.interact", "the robot in the conversation: live people react to its previews"),
+    "view": ("demo.cli.view", "a session in the browser: robot, rays and belief over time (the 'view' extra)"),
 }
 
 

@@ -148,8 +148,7 @@ class ViewerPage:
         g = self.server.gui
         tl = self.timeline
         g.configure_theme(control_width="large")
-        g.add_markdown(f"**{title}**" + (f"  \ntarget {tl.target_id} ({tl.describe(tl.target_id)})"
-                                          if tl.target_id in tl.object_ids else ""))
+        self.title_md = g.add_markdown(self._title_text(title))
         self.slider = g.add_slider("request time (s)", min=tl.start_t, max=max(tl.end_t, tl.start_t + 0.1),
                                    step=0.01, initial_value=tl.start_t, marks=tl.slider_marks() or None)
         self.play_button = g.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
@@ -168,6 +167,21 @@ class ViewerPage:
             self.toggle_play()
 
         self._driving = False
+
+    def _title_text(self, title: str) -> str:
+        tl = self.timeline
+        target = f"  \ntarget {tl.target_id} ({tl.describe(tl.target_id)})" if tl.target_id in tl.object_ids else ""
+        return f"**{title}**{target}"
+
+    def set_timeline(self, timeline: RequestTimeline, title: str | None = None) -> None:
+        """Shows another request of the same scene (live: the next request)."""
+        if timeline.object_ids != self.timeline.object_ids:
+            raise ValueError("ViewerPage.set_timeline: the new timeline's scene has other objects")
+        with self._lock:
+            self.timeline = timeline
+            self.title_md.content = self._title_text(title or timeline.title)
+            self.refresh(follow=False)
+            self.show(timeline.start_t)
 
     def _plot_data(self):
         """(data, series) of the uplot: the objects ever in the top TOP_N, over the rows' t."""
