@@ -149,24 +149,34 @@ class ViewerPage:
         tl = self.timeline
         g.configure_theme(control_width="large")
         self.title_md = g.add_markdown(self._title_text(title))
-        self.slider = g.add_slider("request time (s)", min=tl.start_t, max=max(tl.end_t, tl.start_t + 0.1),
-                                   step=0.01, initial_value=tl.start_t, marks=tl.slider_marks() or None)
+        self._driving = False
+        self._marks: tuple = ()
+        self._make_slider(order=None)
         self.play_button = g.add_button("Play", icon=viser.Icon.PLAYER_PLAY)
         self.status = g.add_markdown("")
         self.speech = g.add_markdown("")
         self.belief_md = g.add_markdown("")
         self.plot = g.add_uplot(*self._plot_data(), title="belief over request time", aspect=1.6)
 
-        @self.slider.on_update
-        def _(event) -> None:
-            if not self._driving:
-                self.show(float(self.slider.value))
-
         @self.play_button.on_click
         def _(event) -> None:
             self.toggle_play()
 
-        self._driving = False
+    def _make_slider(self, order: float | None) -> None:
+        """The time slider, with the timeline's events as marks.  viser has no public way to
+        change a slider's marks, so a live page replaces the slider (in the same place) when
+        the marks change."""
+        tl = self.timeline
+        self._marks = tl.slider_marks()
+        self.slider = self.server.gui.add_slider(
+            "request time (s)", min=tl.start_t, max=max(tl.end_t, tl.start_t + 0.1), step=0.01,
+            initial_value=min(max(self.t, tl.start_t), max(tl.end_t, tl.start_t + 0.1)),
+            marks=self._marks or None, order=order)
+
+        @self.slider.on_update
+        def _(event) -> None:
+            if not self._driving:
+                self.show(float(event.target.value))
 
     def _title_text(self, title: str) -> str:
         tl = self.timeline
@@ -260,8 +270,12 @@ class ViewerPage:
             tl = self.timeline
             self._driving = True
             try:
+                if tl.slider_marks() != self._marks:
+                    order = self.slider.order
+                    self.slider.remove()
+                    self._make_slider(order)
+                self.slider.min = tl.start_t
                 self.slider.max = max(tl.end_t, tl.start_t + 0.1)
-                self.slider.marks = tl.slider_marks() or None
             finally:
                 self._driving = False
             data, series = self._plot_data()

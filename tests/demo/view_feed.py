@@ -27,9 +27,11 @@ for _o in OBJECTS:
 IDS = [o["object_id"] for o in OBJECTS]
 TARGET, WRONG = "o02", "o01"
 DT = 0.25
-N_ROWS = 48  # 12 s
-WORDS = "i want the green round one".split()
 WRONG_T, RIGHT_T = 4.0, 7.5  # commits
+# Rows every DT up to the right guess, then none until 10.5 s (event sampling: the person
+# waits, nothing changes), so that while the right pick plays only the arm moves.
+TIMES = [k * DT for k in range(int(RIGHT_T / DT) + 1)] + [10.5 + k * DT for k in range(6)]
+WORDS = "i want the green round one".split()
 
 
 def _aim(head, point):
@@ -42,8 +44,7 @@ def rows_and_beliefs() -> tuple[list[dict], list[np.ndarray]]:
     pos = {o["object_id"]: np.array([o["x"], o["y"], o["z"]]) for o in OBJECTS}
     rows, beliefs = [], []
     score = np.zeros(len(IDS))
-    for k in range(N_ROWS):
-        t = k * DT
+    for k, t in enumerate(TIMES):
         looked = WRONG if t < 3.0 else TARGET  # first the blue cube, then the green cylinder
         pitch, yaw = _aim(head, pos[looked])
         pointing = 3.0 <= t < 9.0
