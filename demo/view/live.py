@@ -12,20 +12,24 @@ and calls its methods from the loop's own thread as things happen::
     view.answer("o02", False, t_answer)
     view.close()
 
-Every method only copies its arguments and puts them on a queue (``queue.SimpleQueue``:
-no lock held across calls, never blocks, a few microseconds), so the filter's hot path
-does not wait for the browser.  The view's own thread takes what is queued, applies
-it to the request's :class:`~demo.view.timeline.RequestTimeline` and redraws at most
-``max_fps`` times a second, showing the newest moment.  An update the timeline
-refuses (an unknown object, a row out of time order) is dropped with a warning from
-the view's thread and counted in ``rejected``; it never raises in the caller.
+Every method only copies its arguments and puts them on a ``multiprocessing`` queue
+(it never blocks; the queue's feeder thread pickles them), so the filter's hot path
+does not wait for the browser.  The page lives in a child process (the viser server,
+the :class:`~demo.view.timeline.RequestTimeline` of the request, the drawing): a
+drawing thread in the caller's process would hold the GIL while it draws, and on a
+loaded machine the operating system deschedules it while it holds it, which is what
+the filter's latency would feel (bench/bench_view_live.py measured both).  The child
+applies what is queued and redraws at most ``max_fps`` times a second, showing the
+newest moment.  An update the timeline refuses (an unknown object, a row out of time
+order) is dropped there with a warning on stderr and counted in ``rejected``; it never
+raises in the caller.
 """
 from __future__ import annotations
 
+import multiprocessing as mp
 import queue
-import threading
+import sys
 import time
-import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -39,24 +43,21 @@ class LiveView:
     """A page that follows a live session (see the module docstring).
 
     ``objects``: the scene's objects.csv rows; ``host``/``port`` where to serve
-    (127.0.0.1 by default: pass another host knowingly), or ``server`` an existing
-    ``viser.ViserServer``.  ``max_fps`` bounds the redraws.
+    (127.0.0.1 by default: pass another host knowingly; port 0: any free one, see
+    :attr:`port` after :meth:`start`).  ``max_fps`` bounds the redraws.
     """
 
     def __init__(self, objects: Sequence[Mapping], *, participant_id: str = "", host: str = "127.0.0.1",
-                 port: int = 8080, server: viser.ViserServer | None = None, max_fps: float = 10.0,
-                 title: str = "live"):
+                 port: int = 8080, max_fps: float = 10.0, title: str = "live", start_timeout_s: float = 60.0):
         self.objects = [dict(o) for o in objects]
+        RequestTimeline(self.objects)  # validates the scene now, in the caller
         self.participant_id, self.host, self.port, self.max_fps, self.title = (participant_id, host, port,
                                                                                max_fps, title)
-        RequestTimeline(self.objects)  # validates the scene now, in the caller
-        self._server = server
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self._idle = threading.Event()
-        self.page: ViewerPage | None = None
-        self.timeline: RequestTimeline | None = None
+        self.start_timeout_s = start_timeout_s
+        self._ctx = mp.get_context("spawn")  # a fresh interpreter: no fork of the caller's threads or clients
+        self._queue = self._ctx.Queue()
+        self._replies = self._ctx.Queue()
+        self._process = None
         self.applied = 0
         self.rejected = 0
 
@@ -81,52 +82,108 @@ class LiveView:
     def exclude(self, object_id: str, t: float) -> None:
         self._queue.put(("exclude", (str(object_id), float(t))))
 
-    # -- the view's side ---------------------------------------------------------------
-    @property
-    def server(self) -> viser.ViserServer:
-        if self._server is None:
-            raise RuntimeError("LiveView: not started")
-        return self._server
-
+    # -- the child's lifetime ------------------------------------------------------------
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.server.get_port()}"
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}"
 
     def start(self) -> "LiveView":
-        """Serves the page and starts the view's thread; returns self."""
-        if self._server is None:
-            self._server = viser.ViserServer(host=self.host, port=self.port, verbose=False)
-        self.timeline = RequestTimeline(self.objects, participant_id=self.participant_id, title=self.title)
-        self.page = ViewerPage(self._server, self.timeline, title=self.title)
-        self._thread = threading.Thread(target=self._run, name="mrfetch-live-view", daemon=True)
-        self._thread.start()
+        """Starts the child process and waits until its page is served; returns self.
+        RuntimeError with the child's reason when it cannot serve (a port in use, ...)."""
+        self._process = self._ctx.Process(
+            target=serve_live, name="mrfetch-live-view", daemon=True,
+            args=(self.objects, self.participant_id, self.host, self.port, self.title, self.max_fps,
+                  self._queue, self._replies))
+        self._process.start()
+        end = time.monotonic() + self.start_timeout_s
+        while True:
+            try:
+                kind, value = self._replies.get(timeout=0.5)
+                break
+            except queue.Empty:
+                if not self._process.is_alive():
+                    raise RuntimeError(f"LiveView: the view's process ended (exit code "
+                                       f"{self._process.exitcode}) before serving; see its stderr") from None
+                if time.monotonic() > end:
+                    self._process.terminate()
+                    raise RuntimeError(f"LiveView: the view did not start within {self.start_timeout_s:.0f} s"
+                                       ) from None
+        if kind != "port":
+            self._process.join(5)
+            raise RuntimeError(f"LiveView: {value}")
+        self.port = int(value)
         return self
 
-    def wait_idle(self, timeout: float = 10.0) -> bool:
-        """Blocks until everything queued so far is drawn (tests, the end of a session)."""
-        self._idle.clear()
+    def wait_idle(self, timeout: float = 30.0) -> dict | None:
+        """Blocks until everything queued so far is drawn; returns the view's state then
+        (``t``, ``end_t``, ``top``: the most believed object, ``applied``, ``rejected``),
+        or None on a timeout."""
         self._queue.put(("idle", None))
-        return self._idle.wait(timeout)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            try:
+                kind, value = self._replies.get(timeout=max(0.0, end - time.monotonic()))
+            except queue.Empty:
+                return None
+            if kind == "idle":
+                self.applied, self.rejected = value["applied"], value["rejected"]
+                return value
+        return None
 
     def close(self) -> None:
-        """Stops the view's thread and the server it started."""
-        self._stop.set()
+        """Stops the child (its server with it)."""
+        if self._process is None:
+            return
         self._queue.put(("stop", None))
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-        if self.page is not None:
-            self.page.close()
-        if self._server is not None:
-            self._server.stop()
+        self._process.join(10)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(5)
+        self._process = None
 
-    def _apply(self, kind: str, payload) -> None:
+
+def serve_live(objects, participant_id, host, port, title, max_fps, updates, replies) -> None:
+    """The child process of :class:`LiveView`: serves the page and applies the updates."""
+    try:
+        server = viser.ViserServer(host=host, port=port, verbose=False)
+    except OSError as exc:
+        replies.put(("error", f"cannot serve on {host}:{port}: {exc}"))
+        return
+    if port and server.get_port() != port:  # viser would move on to the next free port; we do not
+        server.stop()
+        replies.put(("error", f"port {port} on {host} is in use"))
+        return
+    timeline = RequestTimeline(objects, participant_id=participant_id, title=title)
+    page = ViewerPage(server, timeline, title=title)
+    replies.put(("port", server.get_port()))
+    drawer = LiveDrawer(page, objects, participant_id, title)
+    try:
+        drawer.run(updates, replies, 1.0 / max_fps)
+    finally:
+        page.close()
+        server.stop()
+
+
+class LiveDrawer:
+    """Applies LiveView's updates to a page's timeline and redraws (in the child)."""
+
+    def __init__(self, page: ViewerPage, objects, participant_id: str, title: str):
+        self.page, self.objects, self.participant_id, self.title = page, objects, participant_id, title
+        self.applied = 0
+        self.rejected = 0
+
+    @property
+    def timeline(self) -> RequestTimeline:
+        return self.page.timeline
+
+    def apply(self, kind: str, payload) -> None:
         tl = self.timeline
         if kind == "request":
             rid, target = payload
             title = f"{self.title}: {self.participant_id} request {rid}".strip()
-            self.timeline = RequestTimeline(self.objects, participant_id=self.participant_id, request_id=rid,
-                                            target_id=target, title=title)
-            self.page.set_timeline(self.timeline, title)
+            self.page.set_timeline(RequestTimeline(self.objects, participant_id=self.participant_id,
+                                                   request_id=rid, target_id=target, title=title), title)
         elif kind == "row":
             tl.add_row(*payload)
         elif kind == "guess":
@@ -136,18 +193,22 @@ class LiveView:
         elif kind == "exclude":
             tl.exclude(*payload)
 
-    def _run(self) -> None:
-        period = 1.0 / self.max_fps
-        last_draw = 0.0
-        dirty = False
-        while not self._stop.is_set():
+    def state(self) -> dict:
+        tl = self.timeline
+        top = tl.top(tl.beliefs[-1], 1)[0][0] if tl.beliefs else ""
+        return {"t": self.page.t, "end_t": tl.end_t, "top": top, "applied": self.applied,
+                "rejected": self.rejected}
+
+    def run(self, updates, replies, period: float) -> None:
+        last_draw, dirty = 0.0, False
+        while True:
             try:
-                items = [self._queue.get(timeout=period)]
+                items = [updates.get(timeout=period)]
             except queue.Empty:
                 items = []
             while True:  # drain what is queued: one redraw for many rows
                 try:
-                    items.append(self._queue.get_nowait())
+                    items.append(updates.get_nowait())
                 except queue.Empty:
                     break
             idle = False
@@ -158,15 +219,15 @@ class LiveView:
                     idle = True
                     continue
                 try:
-                    self._apply(kind, payload)
+                    self.apply(kind, payload)
                     self.applied += 1
                     dirty = True
                 except ValueError as exc:
                     self.rejected += 1
-                    warnings.warn(f"LiveView: {kind} update dropped: {exc}", stacklevel=1)
+                    print(f"mrfetch live view: {kind} update dropped: {exc}", file=sys.stderr, flush=True)
             now = time.perf_counter()
             if dirty and (idle or now - last_draw >= period):
                 self.page.refresh(follow=True)
                 last_draw, dirty = now, False
             if idle:
-                self._idle.set()
+                replies.put(("idle", self.state()))

@@ -82,7 +82,7 @@ def screenshot(driver, path: Path) -> np.ndarray:
     return cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
 
 
-def settled(driver, path: Path, timeout: float = 60.0) -> np.ndarray:
+def settled(driver, path: Path, timeout: float = 20.0) -> np.ndarray:
     """A screenshot once two taken half a second apart agree (the scene has finished drawing)."""
     end = time.monotonic() + timeout
     last = screenshot(driver, path)
@@ -177,21 +177,23 @@ def test_the_page_shows_the_scene_the_belief_and_the_robot_moves_with_the_slider
 
 
 def test_the_live_view_shows_the_newest_belief(browser, plan_of, shots):
-    objects = view_feed.OBJECTS
-    view = LiveView(objects, participant_id="p00", port=0, title="live (synthetic feed)").start()
+    view = LiveView(view_feed.OBJECTS, participant_id="p00", port=0, title="live (synthetic feed)").start()
     try:
         upto = view_feed.RIGHT_T + 0.5
         feeder = threading.Thread(target=view_feed.feed, args=(view, plan_of, upto))
         feeder.start()  # another thread, as the live loop's
         feeder.join()
-        assert view.wait_idle(30)
-        assert view.rejected == 0
-        browser.get(f"http://127.0.0.1:{view.server.get_port()}")
-        expected = view.timeline.top(view.timeline.beliefs[-1], 1)[0][0]
+        state = view.wait_idle(60)
+        assert state is not None and state["rejected"] == 0
+        rows, beliefs = view_feed.rows_and_beliefs()
+        fed = [b for r, b in zip(rows, beliefs) if r["t"] <= upto]
+        expected = view_feed.IDS[int(np.argmax(fed[-1]))]
+        assert state["top"] == expected and state["t"] == state["end_t"]  # it follows the newest moment
+        browser.get(view.url)
         rows = wait_for(browser, lambda: [r for r in belief_rows(browser) if r.startswith("1 ")],
                         what="the live belief panel")
         assert rows[0].split()[1] == expected
-        assert abs(view.page.t - view.timeline.end_t) < 1e-9  # it follows the newest moment
+        assert f"t = {state['end_t']:.2f} s" in browser.find_element("tag name", "body").text
         assert_scene_drawn(settled(browser, shots / "view_live.png"))
     finally:
         view.close()
