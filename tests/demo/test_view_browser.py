@@ -173,7 +173,7 @@ def test_the_page_shows_the_scene_the_belief_and_the_robot_moves_with_the_slider
     assert tl.row_index(page.t) == tl.row_index(t0) and page.t < right.answer_t, page.t  # the same row
     after = settled(browser, shots / "view_replay_moved.png")
     changed = np.count_nonzero(np.abs(after[CANVAS].astype(int) - before[CANVAS].astype(int)).max(axis=-1) > 40)
-    assert changed > 800, f"moving the slider changed only {changed} pixels of the 3D view: the robot did not move"
+    assert changed > 2000, f"moving the slider changed only {changed} pixels of the 3D view: the robot did not move"
 
 
 def test_the_live_view_shows_the_newest_belief(browser, plan_of, shots):
