@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from demo.cli.args import port_arg, seed_arg, threshold_arg
+from demo.cli.args import add_vocabulary_argument, port_arg, seed_arg, threshold_arg
 from fusion.config import MODELS
 
 try:  # the 'view' extra (viser, yourdfpy): without it the command says what to install
@@ -53,6 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed_arg, default=0, help="dataset: seed of the planner and the fit (0)")
     parser.add_argument("--threshold", type=threshold_arg, default=None,
                         help="dataset: voluntary decision threshold (default: the filter's, 0.85)")
+    add_vocabulary_argument(parser)
     parser.add_argument("--port", type=port_arg, default=DEFAULT_PORT, help=f"port (default {DEFAULT_PORT})")
     parser.add_argument("--host", default=DEFAULT_HOST,
                         help=f"address to bind (default {DEFAULT_HOST}, this machine only; another address "
@@ -109,6 +110,14 @@ def _not_a_session(folder: Path) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except KeyboardInterrupt:  # Ctrl-C while the timeline is built: no traceback
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     folder = args.session
     if not folder.exists():
@@ -135,11 +144,11 @@ def run(args: argparse.Namespace) -> int:
     print(f"{PROG}: {folder} ({'mrfetch demo folder' if kind == 'demo' else 'dataset'})", flush=True)
     try:
         if kind == "demo":
-            timeline = demo_timeline(folder, args.request, progress=say)
+            timeline = demo_timeline(folder, args.request, progress=say, vocabulary=args.vocabulary)
         else:
             timeline = dataset_timeline(folder, args.participant, args.request, model=args.model, seed=args.seed,
-                                        threshold=args.threshold, progress=say)
-    except SourceError as exc:
+                                        threshold=args.threshold, progress=say, vocabulary=args.vocabulary)
+    except (SourceError, ValueError) as exc:  # SourceError: the session; ValueError: the fit (too few people, ...)
         return _error(str(exc))
     at = args.at if args.at is not None else (timeline.guesses[0].t if timeline.guesses else timeline.start_t)
     print(f"  {timeline.title}: {len(timeline.rows)} rows, {len(timeline.guesses)} guess(es), "

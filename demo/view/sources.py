@@ -31,6 +31,7 @@ from demo.loop.session_report import SUMMARY_JSON
 from demo.view.timeline import Guess, RequestTimeline
 from fusion.config import FilterConfig
 from fusion.data.reader import inspect_dataset
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from planner import PlanningError, World, plan_pick
 
 BELIEF_TOLERANCE = 1e-6  # recomputed vs recorded belief at a commit
@@ -132,8 +133,10 @@ def _read_dataset(folder: Path):
     return dataset
 
 
-def demo_timeline(folder, request_id: int | None = None, *, progress=None) -> RequestTimeline:
-    """The timeline of one request of a ``mrfetch demo`` folder (default: its first)."""
+def demo_timeline(folder, request_id: int | None = None, *, progress=None,
+                  vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> RequestTimeline:
+    """The timeline of one request of a ``mrfetch demo`` folder (default: its first);
+    ``vocabulary``: the one the session was run with (the summary does not record it)."""
     summary = read_summary(folder)
     ids = summary.request_ids
     if not ids:
@@ -149,7 +152,8 @@ def demo_timeline(folder, request_id: int | None = None, *, progress=None) -> Re
     if pid not in dataset.participants:
         raise SourceError(f"{summary.dataset}: no participant {pid!r}")
     config = FilterConfig() if math.isnan(summary.threshold) else FilterConfig(threshold=summary.threshold)
-    filt = fit_filter(dataset, pid, summary.model, config=config, seed=summary.seed, cache=True, progress=progress)
+    filt = fit_filter(dataset, pid, summary.model, config=config, seed=summary.seed, cache=True, progress=progress,
+                      vocabulary=vocabulary)
     ks = select_requests(dataset, pid, ids)
     for k, req in zip(ks, summary.requests):
         rows = dataset.request_rows(k).rows()
@@ -201,7 +205,8 @@ class PlanningRobot:
 
 
 def dataset_timeline(folder, participant_id: str | None, request_id: int | None, *, model: str = "bf+tp+oa",
-                     seed: int = 0, threshold: float | None = None, progress=None) -> RequestTimeline:
+                     seed: int = 0, threshold: float | None = None, progress=None,
+                     vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> RequestTimeline:
     """The timeline of request ``request_id`` of ``participant_id`` in a dataset folder
     (defaults: the first participant, their first request)."""
     folder = Path(folder)
@@ -215,7 +220,8 @@ def dataset_timeline(folder, participant_id: str | None, request_id: int | None,
         raise SourceError(f"{folder}: {exc}") from None
     config = FilterConfig() if threshold is None else FilterConfig(threshold=threshold)
     try:
-        filt = fit_filter(dataset, pid, model, config=config, seed=seed, cache=True, progress=progress)
+        filt = fit_filter(dataset, pid, model, config=config, seed=seed, cache=True, progress=progress,
+                          vocabulary=vocabulary)
     except ValueError as exc:
         raise SourceError(f"{folder}: {exc}") from None
     objects = dataset.objects_of(pid).rows()

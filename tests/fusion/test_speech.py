@@ -133,7 +133,7 @@ def test_an_unreadable_vocabulary_file_is_an_error(tmp_path):
         Vocabulary.from_file(tmp_path / "missing.txt")
 
 
-@pytest.mark.parametrize("command", ["evaluate", "demo", "render", "patterns"])
+@pytest.mark.parametrize("command", ["evaluate", "demo", "render", "patterns", "view"])
 def test_every_command_that_fits_a_model_takes_a_vocabulary(tmp_path, command, capsys):
     import argparse
     import importlib
@@ -143,7 +143,7 @@ def test_every_command_that_fits_a_model_takes_a_vocabulary(tmp_path, command, c
     parser = argparse.ArgumentParser(prog=f"mrfetch {command}")
     importlib.import_module(COMMANDS[command][0]).add_arguments(parser)
     base = {"evaluate": [], "demo": [], "render": ["d", "--participant", "p", "--request", "0"],
-            "patterns": ["d"]}[command]
+            "patterns": ["d"], "view": ["d"]}[command]
     good = _write(tmp_path, "colour: red cherry\n")
     assert parser.parse_args(base + ["--vocabulary", str(good)]).vocabulary.lookup({"colour": ["red"]})["cherry"] \
         == ("red", "colour")
