@@ -273,8 +273,7 @@ class RequestTimeline:
                 q, phase, shown = g.pose_along(t - g.motion_start_t), f"preview of {g.object_id}", g
             elif g.correct:
                 q, phase, shown = g.pose_along(t - g.answer_t), f"executing the pick of {g.object_id}", g
-            else:
-                q, phase, shown = panda.HOME.copy(), "home", None
+            # after a "no" nothing is set: the arm is home (guesses come in time order)
         return q, phase, shown
 
     def top(self, belief: np.ndarray, n: int = 5) -> list[tuple[str, float]]:
