@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "live": ("demo.cli.live", "the robot for a real person: LSL streams in, the robot's guesses out"),
     "stream": ("demo.cli.stream", "headset stand-in: publish a participant as LSL streams in real time"),
     "import-xdf": ("demo.cli.import_xdf", "convert an XDF recording of mrfetch-live/1 streams to a dataset"),
+    "view": ("demo.cli.view", "a session in the browser: robot, rays and belief over time (the 'view' extra)"),
 }
 # an optional library -> the extra that installs it (a command that needs one says so)
 EXTRAS = {"pylsl": "live", "pyxdf": "live"}
