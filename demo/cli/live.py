@@ -13,6 +13,7 @@ from pathlib import Path
 
 from demo.cli.args import (
     add_vocabulary_argument,
+    port_arg,
     positive_float_arg,
     read_dataset_arg,
     seed_arg,
@@ -27,6 +28,7 @@ from demo.loop.cost_policy import fit_cost_policies
 from demo.loop.interactive import InteractConfig, person_calibration
 from demo.loop.session import fit_models, live_filter, model_kind
 from demo.participants.protocol_checks import ParticipantError, person_objects
+from demo.view.live import SessionView
 from fusion.config import DEFAULT_THRESHOLD, MODELS, FilterConfig
 from fusion.data import atomic
 
@@ -61,6 +63,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"(default {HOLD_S * 1000:g})")
     parser.add_argument("--no-cache", action="store_true", help="refit the model and replan the picks")
     parser.add_argument("--quiet", action="store_true", help="no event lines")
+    parser.add_argument("--view", action="store_true",
+                        help="follow the session in the browser (mrfetch view's page, the 'view' extra), served "
+                             "off the filter's path at --view-host:--view-port (docs/view.md)")
+    parser.add_argument("--view-host", default="127.0.0.1", help="where --view serves (default 127.0.0.1)")
+    parser.add_argument("--view-port", type=port_arg, default=8080, help="--view's port (default 8080)")
 
 
 def _error(msg: str) -> int:
@@ -117,6 +124,12 @@ def run(args: argparse.Namespace) -> int:
     if not worker.wait_warm(0):
         say("planning the scene's picks ...")
         worker.wait_warm()  # a commit then finds its plan ready
+    view = None
+    if args.view:
+        if args.view_host not in ("127.0.0.1", "localhost", "::1"):
+            print(f"mrfetch live: warning: --view-host {args.view_host}: the page is served beyond this machine",
+                  file=sys.stderr)
+        view = SessionView(host=args.view_host, port=args.view_port, waypoints=worker.publish_guess, say=say)
     events = RobotEvents(pid, say=say)
     for m in errors:  # errors before the robot stream existed
         events.error(m)
@@ -124,12 +137,14 @@ def run(args: argparse.Namespace) -> int:
     say(f"connected to {pid}: {len(objects)} objects, {len(person.calibration)} calibration rows; robot stream up")
     try:
         result = run_session(person, filt, policy, events, worker, model=args.model, config=config,
-                             record=args.record, say=say)
+                             record=args.record, say=say, observers=[view] if view is not None else ())
     except ParticipantError as exc:
         return _error(str(exc))
     finally:
         worker.close()
         person.close()
+        if view is not None:
+            view.close()
     doc = result.summary()
     doc.update(dataset=str(dataset.source), policy=policy.describe(), forced_after_s=args.forced_after)
     text = json.dumps(doc, indent=2, allow_nan=False, default=str) + "\n"

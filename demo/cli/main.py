@@ -27,7 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "view": ("demo.cli.view", "a session in the browser: robot, rays and belief over time (the 'view' extra)"),
 }
 # an optional library -> the extra that installs it (a command that needs one says so)
-EXTRAS = {"pylsl": "live", "pyxdf": "live"}
+EXTRAS = {"pylsl": "live", "pyxdf": "live", "viser": "view", "yourdfpy": "view"}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -35,6 +35,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import viser
 
+from demo.live.session import LiveObserver
 from demo.view.scene import ViewerPage
 from demo.view.timeline import Guess, RequestTimeline
 
@@ -231,3 +232,51 @@ class LiveDrawer:
                 last_draw, dirty = now, False
             if idle:
                 replies.put(("idle", self.state()))
+
+
+class SessionView(LiveObserver):
+    """``mrfetch live --view``: a :class:`~demo.live.session.LiveObserver` that feeds a
+    :class:`LiveView`, started when the session's scene is known.  The live session calls
+    it from its observers' thread, never from the filter's.  ``waypoints(oid, send)``
+    gives a guess its planned joint waypoints (``PickWorker.publish_guess``); they are
+    drawn evenly over the preview's [start, end] (the published guess carries no times)."""
+
+    def __init__(self, *, host: str = "127.0.0.1", port: int = 8080, waypoints=None, say=print):
+        self.host, self.port, self.waypoints, self.say = host, port, waypoints, say
+        self.view: LiveView | None = None
+        self._request = None
+        self._answered = ("", 0.0)
+
+    def session(self, participant_id: str, objects: list[dict]) -> None:
+        self.view = LiveView(objects, participant_id=participant_id, host=self.host, port=self.port).start()
+        self.say(f"view: {self.view.url}")
+
+    def row(self, request_id: int, t: float, row: dict, ids: list, belief) -> None:
+        if request_id != self._request:
+            self._request = request_id
+            self.view.new_request(request_id)
+        self.view.row(row, belief)
+
+    def guess(self, request_id: int, attempt: int, preview) -> None:
+        def send(waypoints):
+            n = len(waypoints)
+            times = np.linspace(0.0, max(preview.end - preview.start, 0.0), n) if n else ()
+            self.view.guess(preview.object_id, preview.t, belief=preview.belief, voluntary=preview.voluntary,
+                            motion_start_t=preview.start, waypoints=waypoints if n else np.zeros((0, 7)),
+                            times=times)
+        if self.waypoints is None:
+            send([])
+        else:
+            self.waypoints(preview.object_id, send)
+
+    def answer(self, request_id: int, preview, right: bool) -> None:
+        self._answered = (preview.object_id, float(preview.answer_t))
+        self.view.answer(preview.object_id, right, preview.answer_t)
+
+    def exclude(self, request_id: int, object_id: str) -> None:
+        oid, t = self._answered  # a guess is excluded at the row where its "no" was heard
+        self.view.exclude(object_id, t if oid == object_id else self._answered[1])
+
+    def close(self) -> None:
+        if self.view is not None:
+            self.view.close()

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import threading
+import urllib.request
 
 import pytest
 
@@ -30,6 +31,7 @@ from demo.loop.interactive_robot import CostedRobot, ScenePicks  # noqa: E402
 from demo.loop.interactive_session import fit_interactive  # noqa: E402
 from demo.loop.session import live_filter  # noqa: E402
 from demo.participants.protocol_checks import person_objects  # noqa: E402
+from demo.view.live import SessionView  # noqa: E402  (viser: the live extra has it, for --view)
 from demo.participants.simulate import simulate  # noqa: E402
 from demo.participants.simulation_config import SimulationConfig  # noqa: E402
 from fusion.data.live_streams import LEFT, SESSION  # noqa: E402
@@ -117,7 +119,7 @@ def _headsets(made: list):
         Headset.__init__ = orig
 
 
-def _run(fitted, person, targets, *, record=None, robot_pid=None, extra_people=()):
+def _run(fitted, person, targets, *, record=None, robot_pid=None, extra_people=(), observers=()):
     """The headset stand-in publishing ``person`` (thread) and the live robot (here)."""
     headset = Headset(person, say=lambda s: None)
     seen = []
@@ -143,8 +145,11 @@ def _run(fitted, person, targets, *, record=None, robot_pid=None, extra_people=(
         # the blocks asked for planned first, as a session plans its scene while it starts
         with PickWorker(lp.objects, 0, PLANNING, cache=False, warm=targets) as worker:
             worker.wait_warm(60)
+            for o in observers:
+                if hasattr(o, "waypoints"):  # a SessionView takes the worker's planned waypoints
+                    o.waypoints = worker.publish_guess
             result = run_session(lp, filt, ThresholdPolicy(0.85), events, worker, model="bf", config=CONFIG,
-                                 record=record, say=lines.append)
+                                 record=record, say=lines.append, observers=observers)
     finally:
         lp.close()
         headset.stop()
@@ -194,6 +199,24 @@ def test_a_live_session_gets_interact_s_outcomes_events_and_recording(small, fit
         assert (got["request_id"], got["t"], got["speech_text"]) == (row["request_id"], row["t"], row["speech_text"])
         assert got["right_pointing"] == row["right_pointing"]
         assert got["right_tip_x"] == pytest.approx(row["right_tip_x"], nan_ok=True)
+
+
+def test_live_view_follows_the_session_off_the_loop(small, fitted):
+    """``mrfetch live --view``: the session's rows, guesses and answers reach the page."""
+    table = _table(small)
+    targets = [table[3]["object_id"]]
+    view = SessionView(port=0, say=lambda s: None)
+    try:
+        result, seen, headset, lp = _run(fitted, QuickPerson(table, "lv7"), targets, observers=[view])
+        assert [o.outcome for o in result.outcomes] == ["handed_over"]
+        state = view.view.wait_idle(60)
+        assert state is not None and state["rejected"] == 0
+        assert state["applied"] >= result.outcomes[0].n_rows + 2  # every row, the guess and its answer
+        assert state["top"] == targets[0]  # the page's belief panel names the handed-over block
+        with urllib.request.urlopen(view.view.url, timeout=30) as page:
+            assert page.status == 200 and b"<html" in page.read(4096).lower()
+    finally:
+        view.close()
 
 
 def test_a_stream_that_vanishes_is_a_tracking_loss_with_an_error_and_the_session_goes_on(small, fitted, tmp_path):
