@@ -41,6 +41,7 @@ from demo.loop.session import live_filter
 from demo.participants.protocol_checks import person_objects
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
+from demo.view.live import SessionView
 from fusion.data.schema import DATAPOINT_COLUMNS
 
 HZ = 90.0
@@ -121,7 +122,7 @@ def _headset(objects, pid, seconds, point, target):
         headset.run([target])
 
 
-def _session(fitted, objects, pid, seconds, point, target, policy, warm, config):
+def _session(fitted, objects, pid, seconds, point, target, policy, warm, config, view=False):
     side = mp.get_context("spawn").Process(target=_headset, args=(objects, pid, seconds, point, target), daemon=True)
     side.start()
     lp = connect(pid, 20)
@@ -142,12 +143,15 @@ def _session(fitted, objects, pid, seconds, point, target, policy, warm, config)
         rows.append(row)
         commit_rows.append(lp.last_arrival)
 
+    observers = [SessionView(port=0, waypoints=worker.publish_guess, say=lambda s: None)] if view else []
     try:
         result = run_session(lp, filt, policy, events, worker, model="bf", config=config, say=lambda s: None,
-                             probe=probe)
+                             probe=probe, observers=observers)
         worker.close()
     finally:
         lp.close()
+        for o in observers:
+            o.close()
     side.join(15)
     return result, rows, np.array(arrival), np.array(push), events, commit_rows, filt, worker
 
@@ -156,6 +160,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--png", default="docs/images/live_latency.png")
+    ap.add_argument("--view", action="store_true", help="with the browser view attached (mrfetch live --view)")
     args = ap.parse_args()
     print(f"load average before: {os.getloadavg()}")
     ds, _ = simulate(SimulationConfig(participants=3, requests=6), seed=1)
@@ -166,7 +171,9 @@ def main() -> int:
 
     # 1. arrival -> belief
     res, rows, arrival, push, _, _, filt, _ = _session(fitted, objects, "bench1", args.seconds, False, target,
-                                                       Never(), False, InteractConfig(forced_after_s=None))
+                                                       Never(), False, InteractConfig(forced_after_s=None),
+                                                       view=args.view)
+    print(f"browser view attached: {args.view}")
     base = []
     filt.reset()
     for row in rows:
