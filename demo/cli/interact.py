@@ -1,6 +1,8 @@
 """``mrfetch interact [DATASET]``: the robot in the conversation.  The models are
-fitted on DATASET (default: the default data, all of its participants); then each
-of N people from a participant factory (``--person-model``, default the project's
+fitted on DATASET (default: the default data) out of sample: each person is
+served by models and a cost policy fitted on DATASET's other participants
+(leave-one-participant-out, matched by participant_id; ``training`` in the JSON);
+each of N people from a participant factory (``--person-model``, default the project's
 simulated people) makes R requests live: filter -> commit -> plan -> preview ->
 the person's reaction -> ... -> handover or give-up.  Prints per model the
 success rate, the time to handover and what wrong guesses cost, with paired
@@ -27,10 +29,10 @@ from demo.cli.args import (
 )
 from demo.loop import interactive_report as rep
 from demo.loop.commit_policy import FORCED_AFTER_S, ThresholdPolicy
-from demo.loop.cost_policy import fit_cost_policies
+from demo.loop.cost_policy import fit_cost_policies_out_of_sample
 from demo.loop.interactive import InteractConfig, ParticipantError
 from demo.loop.interactive_robot import RenderingRobotFactory
-from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_interactive, run_people
+from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_out_of_sample, person_ids, run_people
 from demo.loop.interactive_sweep import compare_policies, plot_sweep, sweep_table
 from demo.participants.protocol import load_factory
 from fusion.config import DEFAULT_THRESHOLD, PAPER_MODELS, FilterConfig
@@ -40,6 +42,7 @@ from fusion.evaluation.sweep import sweep_thresholds
 POLICIES = ("threshold", "cost")
 SWEEP_PNG = "interact_sweep.png"
 SWEEP_JSON = "interact_sweep.json"
+SWEEP_FROM = 0.2  # low enough that the best fixed threshold lies inside the sweep (docs/interactive.md)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,11 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="render every preview (first-person PNG) into DIR (slow: planning and rendering per "
                              "commit); without it only planning and motion timing")
     parser.add_argument("--sweep", action="store_true",
-                        help="also run the threshold policy at thresholds 0.5..0.99 and plot success rate and time "
+                        help=f"also run the threshold policy at thresholds {SWEEP_FROM:g}..0.99 and plot success rate and time "
                              f"to handover against the threshold (OUT DIR/{SWEEP_PNG}, {SWEEP_JSON}); with "
                              "--policy cost, compare it with the best fixed threshold")
     parser.add_argument("--sweep-step", type=float, default=0.05, metavar="STEP",
                         help="threshold step of the sweep (default 0.05; 0.99 is always included)")
+    parser.add_argument("--sweep-from", type=float, default=SWEEP_FROM, metavar="T",
+                        help=f"lowest threshold of the sweep (default {SWEEP_FROM:g})")
     parser.add_argument("--out", metavar="DIR", type=Path, default=Path("renders"),
                         help="folder for the sweep's plot and table (default renders/)")
     parser.add_argument("--planning-time", type=float, default=None, metavar="S",
@@ -105,9 +110,9 @@ def run(args: argparse.Namespace) -> int:
     thresholds = []
     if args.sweep:
         try:
-            thresholds = sweep_thresholds(step=args.sweep_step)
+            thresholds = sweep_thresholds(start=args.sweep_from, step=args.sweep_step)
         except ValueError as exc:
-            return _error(f"--sweep-step: {exc}")
+            return _error(f"--sweep-from/--sweep-step: {exc}")
     dataset = read_dataset_arg(args.dataset, "interact")
     if dataset is None:
         return 2
@@ -115,26 +120,37 @@ def run(args: argparse.Namespace) -> int:
     progress = False if args.quiet else None
     say = (lambda s: None) if args.quiet else (lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     fconfig = FilterConfig(threshold=args.threshold)
-    fitted = fit_interactive(dataset, args.models, fconfig, seed=args.seed, cache=not args.no_cache, progress=say,
-                             vocabulary=args.vocabulary)
+    try:
+        ids = person_ids(person_model, args.participants, args.seed)
+    except ParticipantError as exc:
+        return _error(str(exc))
+    # Out of sample: nobody is served by models or a cost policy fitted on a recording of them.
+    served = fit_out_of_sample(dataset, args.models, ids, fconfig, seed=args.seed, cache=not args.no_cache,
+                               progress=say, vocabulary=args.vocabulary, jobs=args.jobs)
     t1 = time.perf_counter()
     config = InteractConfig(forced_after_s=args.forced_after, seed=args.seed, planning_time_s=args.planning_time)
     if args.policy == "cost":
-        policies = fit_cost_policies(dataset, fitted, fconfig, cache=not args.no_cache, vocabulary=args.vocabulary)
+        served.cost = fit_cost_policies_out_of_sample(dataset, served, fconfig, cache=not args.no_cache,
+                                                      vocabulary=args.vocabulary, jobs=args.jobs)
+        policies = served.cost_policies()
+        say(f"learned the cost-aware commit for {len(set(map(id, served.cost.values())))} folds")
     else:
         policies = {m: ThresholdPolicy(args.threshold) for m in args.models}
     robot_for = RenderingRobotFactory(args.renders, threshold=args.threshold, seed=args.seed) if args.renders else None
     common = dict(jobs=args.jobs, progress=progress, config=config, filter_config=fconfig,
                   cache=not args.no_cache, robot_for=robot_for, vocabulary=args.vocabulary)
     try:
-        runs = run_people(person_model, args.participants, args.seed, fitted, args.requests, policies, **common)
+        runs = run_people(person_model, args.participants, args.seed, served, args.requests, policies, **common)
     except ParticipantError as exc:
         return _error(str(exc))
     t2 = time.perf_counter()
-    setting = {**policies[args.models[0]].describe(), "forced_after_s": args.forced_after}
-    extra = {"dataset": str(folder), "person_model": person_model, "timing_s": {"fit": t1 - t0, "people": t2 - t1}}
+    first = policies[ids[0]] if args.policy == "cost" else policies
+    setting = {**first[args.models[0]].describe(), "forced_after_s": args.forced_after,
+               "answer_grace_s": config.answer_grace_s}
+    extra = {"dataset": str(folder), "person_model": person_model, "timing_s": {"fit": t1 - t0, "people": t2 - t1},
+             "training": served.training}
     if args.policy == "cost":
-        extra["cost_policy"] = {m: p.describe() for m, p in policies.items()}
+        extra["cost_policy"] = {pid: {m: p.describe() for m, p in pols.items()} for pid, pols in served.cost.items()}
     doc = rep.report(runs, args.models, seed=args.seed, policy=setting, threshold=args.threshold, extra=extra)
 
     if args.sweep:
@@ -145,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
                 sweep_runs[th] = runs
                 continue
             pol = {m: ThresholdPolicy(th) for m in args.models}
-            sweep_runs[th] = run_people(person_model, args.participants, args.seed, fitted, args.requests, pol,
+            sweep_runs[th] = run_people(person_model, args.participants, args.seed, served, args.requests, pol,
                                         **sweep_common)
         table = sweep_table(sweep_runs, args.models)
         doc["sweep"] = table

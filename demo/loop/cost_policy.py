@@ -25,7 +25,7 @@ decisions, on the parts of them the robot's own rule would face:
   for the robot's forced decision: it comes about as long after the person's
   last word);
 - clarifications: the rows from the answer to a wrong wizard guess (heard as
-  the live loop hears it, :class:`demo.loop.interactive.AnswerListener`) to the
+  the live loop hears it, :class:`demo.loop.answer.AnswerListener`) to the
   next guess, with the wrong guesses excluded from the belief.
 
 ``q`` is an isotonic regression of "the top candidate is the target" on its
@@ -38,22 +38,26 @@ mean time to a commit plus B (L_answer + C).  ``W`` is what those thetas mean
 in cost, W = (1 - theta) (L_answer + C), so that a candidate whose motion takes
 longer than the answer raises its own bar.
 
-The beliefs are the fitted model's on its own training people (in-sample), so q
-is slightly optimistic.  Not priced: the person's patience (the simulated people
+The beliefs are the fitted model's on its own training people (in-sample for the
+model, so q is slightly optimistic); the people it serves are never among them
+(:func:`fit_cost_policies_out_of_sample`).  Not priced: the person's patience (the simulated people
 give up after 8 wrong previews; the recorded wizard never got that far).  The fit
 is cached on disk like the models.
 """
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from joblib import Parallel, delayed
 from sklearn.isotonic import IsotonicRegression
+from threadpoolctl import threadpool_limits
 
 from demo.default_data import cache_dir
 from demo.loop.commit_policy import SilenceClock
-from demo.loop.interactive import AnswerListener
+from demo.loop.answer import AnswerListener
 from demo.loop.session import fitted_key
 from fusion.config import FilterConfig
 from fusion.data import atomic
@@ -124,7 +128,7 @@ def _rows_of(tab) -> list[dict]:
     return [tab.row(i) for i in range(len(tab))]
 
 
-def request_traces(dataset, part, batch, beliefs) -> list[dict]:
+def request_traces(dataset, part, batch, beliefs, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> list[dict]:
     """Per recorded request of one participant: t, beliefs (rows, N), target slot,
     the silence before each row, the wizard's guesses (row, slot) and when the
     person's answer to each was heard."""
@@ -149,7 +153,7 @@ def request_traces(dataset, part, batch, beliefs) -> list[dict]:
         for g in guesses:  # when the answer to each guess was heard
             i0 = g[0]
             listen = AnswerListener(float(t[i0]), rows[i0 - 1]["speech_text"] if i0 else "",
-                                    bool(i0) and rows[i0 - 1]["speaking"] == 1)
+                                    bool(i0) and rows[i0 - 1]["speaking"] == 1, vocabulary=vocabulary)
             for i in range(i0, len(rows)):
                 if listen.observe(float(rows[i]["t"]), rows[i]):
                     g[2] = i
@@ -271,7 +275,8 @@ def learn_cost_model(traces: list[dict]) -> CostModel:
                      ((ft, fs), (ct, cs)), L, float(C), float(F), len(p), len(answers))
 
 
-def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = FilterConfig()) -> list[dict]:
+def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = FilterConfig(),
+                    vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> list[dict]:
     """Every training request's trace under ``model`` (beliefs of the fitted filter,
     no decisions); ``parts`` the dataset's prepared participants (prepare_participant)."""
     out = []
@@ -285,32 +290,72 @@ def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = F
         else:
             batch = fitted.batch([part])
         _, beliefs = replay(batch, NO_DECISION, record_beliefs=True)
-        out += request_traces(dataset, part, batch, beliefs)
+        out += request_traces(dataset, part, batch, beliefs, vocabulary)
     return out
 
 
 def fit_cost_policies(dataset, fitted: dict, config: FilterConfig = FilterConfig(),
                       calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
-                      vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> dict:
-    """{model: CostPolicy} learned on ``dataset`` (the models' training data) with the
-    fitted models ``fitted`` ({model: fitted}, as interactive_session.fit_interactive,
-    with ``vocabulary``)."""
-    out, parts = {}, None
+                      vocabulary: Vocabulary = DEFAULT_VOCABULARY, exclude: str | None = None,
+                      parts=None) -> dict:
+    """{model: CostPolicy} learned on the participants of ``dataset`` but ``exclude``
+    (the models' training data) with the fitted models ``fitted`` ({model: fitted}, as
+    interactive_session.fit_interactive, with ``vocabulary``); ``parts``: the dataset's
+    prepared participants, where already at hand."""
+    out = {}
     for model, fit in fitted.items():
-        key = fitted_key(dataset, model=model, silent=SILENT_S, thetas=THETAS.tolist(), config=asdict(config),
-                         calibration=asdict(calibration_config), fitted=type(fit).__name__,
-                         seed=getattr(fit, "random_state", None), vocabulary=vocabulary.fingerprint(),
-                         adaptation=str(getattr(fit, "adaptation_", None))) if cache else None
-        path = cache_dir() / "cost-policy" / f"{model}-{key}.json" if key else None
+        path = _path(dataset, model, fit, config, calibration_config, vocabulary, exclude, cache)
         cm = _read(path)
         if cm is None:
             if parts is None:  # calibrated once for all models
                 parts = [prepare_participant(dataset, pid, calibration_config, vocabulary=vocabulary)
                          for pid in dataset.participants]
-            cm = learn_cost_model(training_traces(dataset, fit, model, parts, config))
+            train = [p for p in parts if p.participant_id != exclude]
+            cm = learn_cost_model(training_traces(dataset, fit, model, train, config, vocabulary))
             _write(path, cm)
         out[model] = CostPolicy(cm)
     return out
+
+
+def fit_cost_policies_out_of_sample(dataset, served, config: FilterConfig = FilterConfig(),
+                                    calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
+                                    vocabulary: Vocabulary = DEFAULT_VOCABULARY, jobs: int = 1) -> dict:
+    """{pid: {model: CostPolicy}} for the people of ``served`` (an
+    interactive_session.Served): each learned with that person's fold on the same
+    training participants (never on a recording of them); ``jobs`` folds in parallel."""
+    members = set(dataset.participants)
+    folds = list(dict.fromkeys(p if p in members else None for p in served.ids))
+    fold_fit = {pid: served.fitted[pid if pid is not None else next(q for q in served.ids if q not in members)]
+                for pid in folds}
+    parts = None
+    need = [pid for pid in folds if any(_read(_path(dataset, m, f, config, calibration_config, vocabulary, pid,
+                                                      cache)) is None for m, f in fold_fit[pid].items())]
+    if need:
+        parts = [prepare_participant(dataset, pid, calibration_config, vocabulary=vocabulary)
+                 for pid in dataset.participants]
+    n = 1 if jobs == 1 or len(folds) < 2 else min(len(folds), jobs if jobs > 0 else (os.cpu_count() or 1))
+    chunks = [folds[i::n] for i in range(n)]
+    work = [delayed(_fold_policies)(dataset, {pid: fold_fit[pid] for pid in c}, config, calibration_config, cache,
+                                    vocabulary, parts) for c in chunks]
+    done = [f(*a, **kw) for f, a, kw in work] if n == 1 else Parallel(n_jobs=n, backend="loky")(work)
+    by_fold = {pid: pol for d in done for pid, pol in d.items()}
+    return {pid: by_fold[pid if pid in members else None] for pid in served.ids}
+
+
+def _fold_policies(dataset, fits: dict, config, calibration_config, cache, vocabulary, parts) -> dict:
+    with threadpool_limits(limits=1, user_api="blas"):
+        return {pid: fit_cost_policies(dataset, fit, config, calibration_config, cache, vocabulary, exclude=pid,
+                                       parts=parts) for pid, fit in fits.items()}
+
+
+def _path(dataset, model, fit, config, calibration_config, vocabulary, exclude, cache):
+    if not cache:
+        return None
+    key = fitted_key(dataset, model=model, silent=SILENT_S, thetas=THETAS.tolist(), config=asdict(config),
+                     calibration=asdict(calibration_config), fitted=type(fit).__name__,
+                     seed=getattr(fit, "random_state", None), vocabulary=vocabulary.fingerprint(),
+                     answers=vocabulary.answers, exclude=exclude, adaptation=str(getattr(fit, "adaptation_", None)))
+    return cache_dir() / "cost-policy" / f"{model}-{key}.json" if key else None
 
 
 def _read(path) -> CostModel | None:

@@ -17,15 +17,19 @@ rows keep coming and are fused, with no new decision (voluntary or forced)
 before the person's answer has been heard and the preview is over, as
 demo/loop/session.py does in the replay.
 
-The answer.  The robot hears the person's answer to a preview at the first row,
-after a speech onset (``speaking`` rising to 1) at or after the preview's start,
-whose recognised text differs from the text before that onset: the first words
-of the reaction ("no not that one", "yes").  Whether the guess was right is
-taken from the request's target (the loop started the request with it): the
-robot is assumed to understand "yes" and "no"; what was said is kept for the
-tables.  A wrong guess is excluded when its answer is heard.  The request ends
-when ``next_row`` returns None: after a preview of the target that was not
-rejected the block is handed over, otherwise the person gave up.
+The answer (demo/loop/answer.py, one rule for every loop).  The robot learns
+whether a guess was right from the person only: their explicit ``answer()``
+where the participant has one, else their words after a speech onset at or
+after the preview's start, read with the vocabulary's answer phrases ("no", "the
+other one" ... "yes", "correct" ...).  A "no" excludes the guess; after a "yes"
+the robot waits for the person to end the request and hands the block over.  No
+answer by ``answer_grace_s`` after the preview's end: the robot notes it
+(``Preview.no_answer_t``) and waits until the person says more (or the forced
+decision is due); a late answer is still taken.  The request ends when
+``next_row`` returns None: the block the person said yes to is handed over;
+without a yes the robot hands nothing over (outcome "gave_up": the person gave
+up, or the robot missed their yes).  ``target_id`` only scores the guesses
+(``Preview.correct``) and the outcome.
 
 Decisions never read ``target_id`` or ``wizard_guess_id`` from the rows (they
 are checked like every field, and otherwise ignored).
@@ -53,6 +57,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from demo.loop.answer import ANSWER_GRACE_S, AnswerListener, explicit_answer
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock
 from demo.loop.session import Attempt
 from demo.participants.protocol_checks import (
@@ -62,12 +67,12 @@ from demo.participants.protocol_checks import (
     person_calibration_table,
     show_preview,
     where,
-    words_after,
 )
 from demo.participants.reactive import target_order
 from fusion.data.rows import RowStream
 from fusion.data.schema import row_flag
 from fusion.filter.calibration import Calibration, CalibrationConfig
+from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 OUTCOMES = ("handed_over", "gave_up", "pick_failed")  # pick_failed: confirmed, but the pick could not be made
 
@@ -85,6 +90,8 @@ class InteractConfig:
     seed : planner seed of every pick and carry.
     planning_time_s : robot time counted for planning a pick; None: the planning
         time measured when the pick was first planned (cached, so reruns agree).
+    answer_grace_s : a preview unanswered this long after its end has no answer
+        (demo/loop/answer.py): the robot notes it and waits for the person to speak.
     """
 
     forced_after_s: float | None = FORCED_AFTER_S
@@ -92,8 +99,11 @@ class InteractConfig:
     max_request_s: float = MAX_REQUEST_S
     seed: int = 0
     planning_time_s: float | None = None
+    answer_grace_s: float = ANSWER_GRACE_S
 
     def __post_init__(self):
+        if not self.answer_grace_s >= 0:
+            raise ValueError(f"InteractConfig.answer_grace_s must be >= 0, got {self.answer_grace_s!r}")
         if self.forced_after_s is not None and not self.forced_after_s > 0:
             raise ValueError(f"InteractConfig.forced_after_s must be > 0 or None, got {self.forced_after_s!r}")
         if not self.max_request_s > 0:
@@ -108,13 +118,18 @@ class InteractConfig:
 class Preview(Attempt):
     """One guess the robot showed, a :class:`~demo.loop.session.Attempt` of the replayed
     demo's: committed at row time ``t`` (row index ``row``), previewed over [start,
-    end], its answer heard at ``answer_t`` (NaN: never); ``said`` is what the person
-    said after it (the participant's own account where it keeps one, else the words
-    heard), ``reaction`` the participant's label of what followed, where it gives one."""
+    end], its answer heard at ``answer_t`` (NaN: never) as ``heard``; ``correct``
+    scores it against the study's target (never read to decide); ``said`` is what the
+    person said after it (the participant's own account where it keeps one, else the
+    words heard), ``reaction`` the participant's label of what followed, where it gives one."""
 
     start: float = math.nan
     end: float = math.nan
     reaction: str = ""
+    heard: str = ""  # what the robot understood: "yes", "no", "" (no answer)
+    heard_from: str = ""  # demo.loop.answer.EXPLICIT or SPEECH
+    heard_words: str = ""  # the words it read the answer from
+    no_answer_t: float = math.nan  # when the robot noted that no answer had come (then it waited)
 
 
 @dataclass
@@ -190,37 +205,6 @@ def person_calibration(person, config: CalibrationConfig = CalibrationConfig()) 
     return Calibration(config).fit(person_calibration_table(person), person.participant_id)
 
 
-# ----------------------------------------------------------------------------- the answer
-
-class AnswerListener:
-    """Hears the person's answer to a preview that starts at ``start`` (see the
-    module docstring): ``observe(t, row)`` is True at the row where it is heard."""
-
-    def __init__(self, start: float, text: str, speaking: bool):
-        self.start = start
-        self.text_before = text
-        self.was_speaking = speaking
-        self.onset = False
-        self.heard_text = ""
-
-    def observe(self, t: float, row) -> bool:
-        text, speaking = row["speech_text"], row_flag(row["speaking"])
-        if not self.onset:
-            if t >= self.start and speaking and not self.was_speaking:
-                self.onset = True
-            else:
-                self.text_before = text
-        self.was_speaking = speaking
-        if self.onset and text != self.text_before:
-            self.heard_text = text
-            return True
-        return False
-
-    def said(self, text: str) -> str:
-        """The words after the preview's start, from the text now."""
-        return words_after(self.text_before, text)
-
-
 # ----------------------------------------------------------------------------- one request
 
 def _reaction_of(person) -> tuple[str, str]:
@@ -233,23 +217,25 @@ def _reaction_of(person) -> tuple[str, str]:
 
 
 def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
-                config: InteractConfig = InteractConfig()) -> RequestOutcome:
+                config: InteractConfig = InteractConfig(), vocabulary: Vocabulary | None = None) -> RequestOutcome:
     """One live request (see the module docstring).  ``filt`` is a BeliefFilter on
     the person's table, ``robot`` costs commits (``cost(oid)``), may render them
-    (``on_commit``) and hands over (``handover``), ``policy`` decides voluntary commits."""
+    (``on_commit``) and hands over (``handover``), ``policy`` decides voluntary commits;
+    ``vocabulary`` reads the person's answers (default: the filter's).  ``target_id``
+    is told to the person and kept for scoring; no decision reads it."""
     pid = person.participant_id
     person.start(request_id, target_id)
     filt.reset()
     ids = filt.object_ids_
     if target_id not in ids:
         raise ValueError(f"{where(person, request_id)}: target {target_id!r} is not on the table")
+    vocabulary = vocabulary if vocabulary is not None else getattr(filt, "vocabulary", DEFAULT_VOCABULARY)
     stream = RowStream(pid, request_id, ids)
     clock = SilenceClock(config.forced_after_s)
     needs_cost = getattr(policy, "needs_cost", False)
     previews: list[Preview] = []
-    pending: Preview | None = None  # shown, answer not heard yet
-    listener: AnswerListener | None = None
-    confirmed: Preview | None = None  # answered, and right: the person is about to end the request
+    listener: AnswerListener | None = None  # the last preview's, until it is answered or another is shown
+    confirmed: Preview | None = None  # the person said yes: they are about to end the request
     free_at = -math.inf  # no decision before the preview is over
     refused = ""  # a preview the person refused (they were ending the request)
     onset = math.nan
@@ -269,16 +255,21 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
             onset = t
         clock.observe(t, row)
         text, speaking = row["speech_text"], row_flag(row["speaking"])
-        if pending is not None:
-            if not listener.observe(t, row):
-                continue
-            pending.answer_t = t
-            if pending.correct:
-                confirmed, pending = pending, None
-            else:
-                filt.exclude(pending.object_id)
-                b = filt.belief
-                pending = None
+        if listener is not None and listener.answer is None:
+            heard = listener.observe(t, row, explicit_answer(person, request_id, t))
+            shown = previews[-1]
+            if heard is not None:
+                shown.answer_t, shown.heard, shown.heard_from = t, heard, listener.source
+                shown.heard_words = listener.words
+                if heard == "yes":
+                    confirmed = shown
+                else:
+                    filt.exclude(shown.object_id)
+                    b = filt.belief
+            elif not math.isnan(listener.no_answer_t) and math.isnan(shown.no_answer_t):
+                shown.no_answer_t = listener.no_answer_t  # the robot says so, and waits
+            if listener.waiting and not (listener.overdue(t) and clock.due(t)):
+                continue  # no decision while the answer may still come (forced: only once overdue)
         if confirmed is not None or t < free_at or (config.after_onset and math.isnan(onset)):
             continue
         active = filt.active_
@@ -306,8 +297,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
             free_at = math.inf
             continue
         previews.append(p)
-        pending = p
-        listener = AnswerListener(start, text, speaking)
+        listener = AnswerListener(start, text, speaking, end=end, vocabulary=vocabulary, grace_s=config.answer_grace_s)
         free_at = end
 
     if row is None:
@@ -315,12 +305,10 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
     if previews:
         _close(previews[-1], person, listener, text)
     end_t = row["t"]
-    shown = previews[-1] if previews else None
-    if confirmed is None and shown is not None and shown is pending and shown.correct:
-        confirmed = shown  # the person ended the request during a right preview: they took it
     onset = 0.0 if math.isnan(onset) else onset  # never spoke: the onset is the start
     for p in previews:
         p.decision_time_s = max(0.0, p.t - onset)
+    # Without a yes the robot hands nothing over: the person gave up, or it missed their yes.
     outcome = RequestOutcome(pid, int(request_id), target_id, "gave_up", previews, onset, end_t, k + 1)
     if confirmed is not None:
         hand = robot.handover(confirmed, row, filt, target_id, f"{pid}_r{request_id}")

@@ -11,6 +11,8 @@ at 0; requests with a commit); robot_motion_s = planning + preview motion of
 every guess + the handover's execution, per request; wrong_motion_s and
 wrong_ee_path_m the same on wrong guesses only (s, m).  A model's figure is the
 mean of its people's (``time_to_handover_se`` the standard error across people).
+``answers``: how the robot read the people's answers (:func:`answer_summary`);
+``per_request``: every request's record (RequestOutcome.record).
 """
 from __future__ import annotations
 
@@ -50,7 +52,38 @@ def person_metrics(participant_id: str, outcomes) -> dict:
         **{k: _mean(m[k] for m in motion) for k in ("robot_motion_s", "wrong_motion_s", "wrong_ee_path_m")},
         "forced": sum(not p.voluntary for o in outcomes for p in o.previews),
         "previews": sum(len(o.previews) for o in outcomes),
+        "answers": answer_counts(p for o in outcomes for p in o.previews),
     }
+
+
+ANSWER_COUNTS = ("heard_yes", "heard_no", "no_answer", "misread", "missed_yes", "late_noted")
+
+
+def answer_counts(previews) -> dict:
+    """How the robot read the answers to its previews, scored against the target:
+    ``heard_yes``/``heard_no``/``no_answer``; ``misread``: a yes heard to a wrong
+    preview or a no to a right one; ``missed_yes``: a right preview with no answer
+    heard; ``late_noted``: previews whose answer had not come by the grace period's
+    end (the robot noted it and waited)."""
+    c = dict.fromkeys(ANSWER_COUNTS, 0)
+    for p in previews:
+        c["heard_yes"] += p.heard == "yes"
+        c["heard_no"] += p.heard == "no"
+        c["no_answer"] += not p.heard
+        c["misread"] += (p.heard == "yes" and not p.correct) or (p.heard == "no" and p.correct)
+        c["missed_yes"] += p.correct and not p.heard
+        c["late_noted"] += not math.isnan(p.no_answer_t)
+    return c
+
+
+def answer_summary(counts: list[dict]) -> dict:
+    """The answer counts summed over people, with ``misread_rate`` (misread among the
+    answers heard) and ``unheard_rate`` (previews with no answer heard)."""
+    tot = {k: int(sum(c[k] for c in counts)) for k in ANSWER_COUNTS}
+    heard = tot["heard_yes"] + tot["heard_no"]
+    shown = heard + tot["no_answer"]
+    return {**tot, "previews": shown, "misread_rate": tot["misread"] / heard if heard else math.nan,
+            "unheard_rate": tot["no_answer"] / shown if shown else math.nan}
 
 
 def model_summary(per_person: list[dict]) -> dict:
@@ -71,6 +104,7 @@ def model_summary(per_person: list[dict]) -> dict:
         "gave_up_share": mean_se(col("gave_up_share"))[0],
         "success_rate_se": mean_se(col("success_rate"))[1],
         "forced_share": sum(col("forced")) / previews if previews else math.nan,
+        "answers": answer_summary(col("answers")),
         "per_participant": per_person,
     }
 
@@ -104,7 +138,8 @@ def report(runs, models, *, seed: int, policy: dict, threshold: float, extra: di
     """The JSON document of ``mrfetch interact`` (NaN as null)."""
     people = per_model(runs, models)
     doc = {
-        "models": {m: model_summary(people[m]) for m in models},
+        "models": {m: {**model_summary(people[m]), "per_request": [o.record() for r in runs for o in r.results[m]]}
+                   for m in models},
         "tests": model_tests(people),
         "participants": len(runs),
         "requests": len(next(iter(runs[0].results.values()))) if runs else 0,
@@ -125,7 +160,7 @@ def json_text(doc: dict) -> str:
 # ----------------------------------------------------------------------------- tables
 
 HEADER = ("Model", "Success", "Time to handover (s)", "First decision (s)", "Attempts", "Wrong", "Gave up",
-          "Robot motion (s)", "Wrong motion (s)", "Wrong ee path (m)", "Forced")
+          "Robot motion (s)", "Wrong motion (s)", "Wrong ee path (m)", "Forced", "Misread answers", "Unheard")
 
 
 def _num(x, fmt: str, unit: str = "") -> str:
@@ -143,8 +178,16 @@ def table_rows(doc: dict) -> list[tuple[str, ...]]:
                      _num(100 * s["gave_up_share"] if is_finite(s["gave_up_share"]) else None, ".1f", "%"),
                      _num(s["robot_motion_s_mean"], ".2f"), _num(s["wrong_motion_s_mean"], ".2f"),
                      _num(s["wrong_ee_path_m_mean"], ".3f"),
-                     _num(100 * s["forced_share"] if is_finite(s["forced_share"]) else None, ".1f", "%")))
+                     _num(100 * s["forced_share"] if is_finite(s["forced_share"]) else None, ".1f", "%"),
+                     *_answer_cells(s.get("answers"))))
     return rows
+
+
+def _answer_cells(a: dict | None) -> tuple[str, str]:
+    if not a:
+        return "-", "-"
+    heard = a["heard_yes"] + a["heard_no"]
+    return (f"{a['misread']}/{heard}", f"{a['no_answer']}/{a['previews']}")
 
 
 TEST_HEADER = ("Metric", "H1 (one-tailed)", "n", "mean diff", "t", "df", "p", "Note")

@@ -1,7 +1,9 @@
 """People through the live loop: each of N people from a factory makes R requests
 per model (docs/interactive.md).
 
-The models are fitted once on a dataset (all of its participants).  Every model
+The models are fitted on a dataset out of sample: each person is served by models
+(and a cost policy) fitted on the dataset's other participants, matched by
+participant_id (:func:`fit_out_of_sample`).  Every model
 meets a fresh person from the factory (the same index and seed, so the same
 person, table and targets: the comparison between models is paired), and the
 people run in parallel (joblib, one task per person, all models in it so that a
@@ -28,7 +30,15 @@ from demo.loop.interactive import (
     run_request,
 )
 from demo.loop.interactive_robot import CostedRobot, RenderingRobotFactory, ScenePicks
-from demo.loop.session import RequestResult, SessionConfig, SessionResult, fit_models, live_filter, model_kind
+from demo.loop.session import (
+    RequestResult,
+    SessionConfig,
+    SessionResult,
+    fit_folds,
+    fit_models,
+    live_filter,
+    model_kind,
+)
 from demo.participants.protocol import load_factory
 from demo.participants.protocol_checks import ParticipantError, make_person, person_objects
 from fusion.config import FilterConfig, check_models
@@ -67,6 +77,53 @@ def fit_interactive(dataset, models, config: FilterConfig = FilterConfig(),
     return {m: fitted for m in models}
 
 
+@dataclass
+class Served:
+    """What serves each person, out of sample: person ``index`` is ``ids[index]``;
+    ``fitted[pid]`` ({model: fitted}) was fitted on the participants ``training[pid]``
+    of the dataset, never on ``pid`` (matched by participant_id); ``cost[pid]``
+    ({model: CostPolicy}) learned on the same participants, where asked for."""
+
+    ids: list
+    fitted: dict
+    training: dict
+    cost: dict = field(default_factory=dict)
+
+    def cost_policies(self) -> "PerPerson":
+        """The cost policies, as run_people's ``policies``."""
+        return PerPerson(self.cost)
+
+
+class PerPerson(dict):
+    """``policies`` for :func:`run_people` that differ by person: {pid: {model: policy}}."""
+
+
+def fit_out_of_sample(dataset, models, participant_ids, config: FilterConfig = FilterConfig(),
+                      calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = True,
+                      progress: Callable[[str], None] | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY,
+                      jobs: int = 1) -> Served:
+    """Leave-one-participant-out for the people served: for each of ``participant_ids``,
+    the models (as :func:`fit_interactive`) fitted on every participant of ``dataset``
+    whose participant_id is not theirs; a person who is not in the dataset is served by
+    the fit on all of them.  Folds share their work (demo.loop.session.fit_folds)."""
+    models = check_models(models)
+    kinds = {model_kind(m) for m in models}
+    kind = "tp-chosen" if "tp-chosen" in kinds else ("tp" if "tp" in kinds else "bf")
+    pids = list(participant_ids)
+    folds = fit_folds(dataset, kind, pids, config=config, calibration_config=calibration_config, seed=seed,
+                      cache=cache, progress=progress, vocabulary=vocabulary, jobs=jobs)
+    members = list(dataset.participants)
+    return Served(pids, {pid: {m: folds[pid] for m in models} for pid in pids},
+                  {pid: [q for q in members if q != pid] for pid in pids})
+
+
+def person_ids(person_model, n: int, seed: int) -> list[str]:
+    """The participant_id of people 0..n-1 of the factory (made once each, to be
+    matched against the training data before any of them is served)."""
+    factory, spec = _factory(person_model)
+    return [make_person(factory, i, seed, spec).participant_id for i in range(n)]
+
+
 def _factory(person_model):
     if isinstance(person_model, str):
         return load_factory(person_model), person_model
@@ -76,15 +133,20 @@ def _factory(person_model):
 def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: int, policies: Mapping, *,
                config: InteractConfig = InteractConfig(), filter_config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
-               robot_for: Callable | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> PersonRun:
+               robot_for: Callable | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY,
+               expect_id: str | None = None) -> PersonRun:
     """Person ``index`` of ``person_model`` (a factory or its ``MODULE:FUNCTION``) makes
     ``requests`` requests under each model of ``fitted`` ({model: fitted models}),
-    deciding with ``policies[model]``.  ``robot_for(picks, model)`` makes the robot
+    deciding with ``policies[model]``; ``expect_id``: the participant_id the models were
+    chosen for (:func:`run_people` with a :class:`Served`).  ``robot_for(picks, model)`` makes the robot
     (default: :class:`CostedRobot`, no renders); ``vocabulary`` the one the models
     were fitted with."""
     t0, c0 = time.perf_counter(), time.process_time()
     factory, spec = _factory(person_model)
     first = make_person(factory, index, seed, spec)
+    if expect_id is not None and first.participant_id != expect_id:
+        raise ParticipantError(f"{spec}({index}, {seed}) gave participant {first.participant_id!r}, then "
+                               f"{expect_id!r}: a factory must make the same person every time")
     objects = person_objects(first)
     calibration = person_calibration(first, calibration_config)
     targets = person_targets(first, objects, requests, seed)
@@ -116,27 +178,38 @@ def _person_task(*args, **kwargs) -> PersonRun:
         return run_person(*args, **kwargs)
 
 
-def run_people(person_model, n: int, seed: int, fitted: Mapping, requests: int, policies: Mapping, *,
+def run_people(person_model, n: int, seed: int, fitted, requests: int, policies: Mapping, *,
                jobs: int = 1, progress: bool | None = None, **kwargs) -> list[PersonRun]:
     """People 0..n-1 (see :func:`run_person`), ``jobs`` at a time (joblib loky
     workers; -1: all cores); in index order whatever the order they finish in.
+    ``fitted``: {model: fitted} for everyone, or a :class:`Served` (each person their
+    own fold); ``policies``: {model: policy}, or a :class:`PerPerson`.
     ``progress``: a bar on stderr (None: only when stderr is a terminal)."""
     if n < 1 or requests < 1:
         raise ValueError(f"need at least one person and one request, got {n} and {requests}")
     if isinstance(person_model, str):
         load_factory(person_model)  # a clear error here, not in a worker
+    if isinstance(fitted, Served) and len(fitted.ids) < n:
+        raise ValueError(f"the models were fitted for {len(fitted.ids)} people, not {n}")
+
+    def task(i):
+        pid = fitted.ids[i] if isinstance(fitted, Served) else None
+        fit = fitted.fitted[pid] if pid is not None else fitted
+        pol = policies[pid] if isinstance(policies, PerPerson) else policies
+        return delayed(_person_task)(person_model, i, seed, fit, requests, pol, expect_id=pid, **kwargs)
+
     disable = (not sys.stderr.isatty()) if progress is None else not progress
     bar = tqdm(total=n, desc="people", unit="person", file=sys.stderr, disable=disable, leave=False)
     runs: dict[int, PersonRun] = {}
     try:
         if jobs == 1 or n == 1:
             for i in range(n):
-                runs[i] = _person_task(person_model, i, seed, fitted, requests, policies, **kwargs)
+                f, a, kw = task(i)
+                runs[i] = f(*a, **kw)
                 bar.update(1)
         else:
             par = Parallel(n_jobs=jobs, backend="loky", return_as="generator_unordered")
-            for run in par(delayed(_person_task)(person_model, i, seed, fitted, requests, policies, **kwargs)
-                           for i in range(n)):
+            for run in par(task(i) for i in range(n)):
                 runs[run.index] = run
                 bar.update(1)
     finally:

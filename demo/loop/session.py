@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import pickle
 import time
 import warnings
@@ -35,12 +36,16 @@ from pathlib import Path
 
 import numpy as np
 
+from joblib import Parallel, delayed
+from threadpoolctl import threadpool_limits
+
 import fusion
 from demo.default_data import cache_dir
 from fusion.config import FilterConfig, check_models
 from fusion.data import atomic
 from fusion.data.head_pose import head_pose_from_row
 from fusion.data.schema import row_flag
+from fusion.evaluation.folds import prepare
 from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
@@ -292,6 +297,72 @@ def fit_models(dataset, kind: str, *, exclude: str | None = None, config: Filter
     fitted = _fit_lopo(dataset, exclude, kind, config, calibration_config, seed, say, vocabulary)
     _store(path, fitted)
     return fitted
+
+
+def fit_folds(dataset, kind: str, held_out, *, config: FilterConfig = FilterConfig(),
+              calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
+              progress: Callable[[str], None] | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY,
+              jobs: int = 1) -> dict:
+    """{pid: fitted} for each ``pid`` of ``held_out``: :func:`fit_models` with
+    ``exclude=pid`` (a pid that is not a participant of ``dataset``, or None: all of
+    them), for many folds at once.  The folds share their work as the evaluation's
+    do: the study is prepared once (fusion.evaluation.folds.prepare), each fold is
+    fitted on the study's statistics less its participant's, and capped GMM fits are
+    shared; ``jobs`` folds in parallel (joblib).  Each fold is cached as fit_models
+    caches it."""
+    if kind not in set(MODEL_KINDS.values()):
+        raise ValueError(f"kind must be one of {', '.join(sorted(set(MODEL_KINDS.values())))}, got {kind!r}")
+    say = progress or (lambda s: None)
+    members = set(dataset.participants)
+    folds = list(dict.fromkeys(p if p in members else None for p in held_out))
+    out, todo, paths = {}, [], {}
+    for pid in folds:
+        paths[pid] = _cache_path(dataset, pid, kind, config, calibration_config, seed, vocabulary) if cache else None
+        fitted = _load(paths[pid])
+        if fitted is None:
+            todo.append(pid)
+        else:
+            out[pid] = fitted
+    if out:
+        say(f"{len(out)} of {len(folds)} fits loaded from the cache")
+    if todo:
+        t0 = time.perf_counter()
+        prepared = prepare(dataset, config, calibration_config, jobs=jobs, vocabulary=vocabulary)
+        say(f"calibrated {len(prepared.parts)} participants in {time.perf_counter() - t0:.1f} s")
+        t1 = time.perf_counter()
+        index = {pid: i for i, pid in enumerate(prepared.participants)}
+        held = [index.get(pid, -1) if pid is not None else -1 for pid in todo]
+        n = 1 if jobs == 1 else min(len(todo), jobs if jobs > 0 else (os.cpu_count() or 1))
+        chunks = [held[i::n] for i in range(n)]
+        if n == 1:
+            done = [_fit_fold_chunk(prepared, chunks[0], kind, config, seed)]
+        else:
+            done = Parallel(n_jobs=n, backend="loky")(delayed(_fit_fold_chunk)(prepared, c, kind, config, seed)
+                                                      for c in chunks)
+        fitted_by_index = {i: f for chunk in done for i, f in chunk.items()}
+        for pid, i in zip(todo, held):
+            out[pid] = fitted_by_index[i]
+            _store(paths[pid], out[pid])
+        say(f"fitted {len(todo)} folds in {time.perf_counter() - t1:.1f} s (jobs={jobs})")
+    return {pid: out[pid if pid in members else None] for pid in held_out}
+
+
+def _fit_fold_chunk(prepared, held: list[int], kind: str, config: FilterConfig, seed: int) -> dict:
+    """{held index: fitted} for the folds ``held`` (-1: no one held out)."""
+    out = {}
+    with threadpool_limits(limits=1, user_api="blas"):  # the same results in every process
+        for i in held:
+            others = [j for j in range(len(prepared.parts)) if j != i]
+            if kind == "bf":
+                out[i] = BFModel(config).fit_statistics(prepared.bf_statistics(config), i if i >= 0 else None)
+                continue
+            tp = TPModel(config, random_state=seed).fit_statistics(
+                prepared.bf_statistics(config), prepared.timing_statistics(), i if i >= 0 else None,
+                prepared.gmm_fits())
+            if kind == "tp-chosen":
+                tp.select_adaptation([prepared.parts[j] for j in others], [prepared.feats[j] for j in others])
+            out[i] = tp
+    return out
 
 
 def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say, vocabulary):

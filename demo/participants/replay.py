@@ -21,7 +21,11 @@ class ReplayParticipant:
     ``targets(n)`` are the recorded targets in the order performed; ``start(r,
     target)`` begins the recorded request r (ValueError if the recording asked
     for another block); ``next_row`` gives its rows as recorded, then None;
-    ``show`` is recorded in ``shows`` and changes nothing.
+    ``show`` is recorded in ``shows`` and changes nothing in the rows.  Since the
+    recorded speech answers the wizard's guesses, not the robot's, the person answers
+    the robot's previews with the protocol's explicit ``answer()``, as with a button:
+    "yes" for the recorded target, "no" otherwise, from the first row at or after
+    the preview's start.
     """
 
     def __init__(self, dataset, participant_id: str):
@@ -39,6 +43,7 @@ class ReplayParticipant:
         self.shows: list[tuple[str, float, float]] = []
         self._rows = None
         self._next = 0
+        self._last_t = -1.0
 
     def _recorded_target(self, request_id: int) -> str:
         return str(self.dataset.request_rows(self._requests[request_id])["target_id"][0])
@@ -57,7 +62,9 @@ class ReplayParticipant:
             raise ValueError(f"{self.participant_id}'s recorded request {request_id} asked for {recorded!r}, "
                              f"not {target_id!r}")
         self._rows = self.dataset.request_rows(self._requests[request_id])
+        self._target = recorded
         self._next = 0
+        self._last_t = -1.0
         self.shows = []
 
     def next_row(self) -> dict | None:
@@ -67,10 +74,17 @@ class ReplayParticipant:
             return None
         row = self._rows.row(self._next)
         self._next += 1
+        self._last_t = float(row["t"])
         return row
 
     def show(self, object_id: str, start: float, end: float) -> None:
         self.shows.append((object_id, float(start), float(end)))
+
+    def answer(self) -> str | None:
+        """The explicit answer to the last preview (None before it has started)."""
+        if not self.shows or self._last_t < self.shows[-1][1]:
+            return None
+        return "yes" if self.shows[-1][0] == self._target else "no"
 
 
 @lru_cache(maxsize=2)

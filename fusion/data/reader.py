@@ -470,9 +470,14 @@ def _number_cell(kind: str, value):
 # per schema file: (column, kind, required, must not be empty), in schema order
 _ROW_RULES = {name: tuple((col, kind, required, col in schema.NON_EMPTY[name]) for col, kind, required in cols)
               for name, cols in COLUMNS.items()}
+# A live person's rows: what only a recording knows (the study's target, the wizard's
+# guess) may be left out or empty; every other rule is the file's.
+RECORDING_ONLY = ("target_id", "wizard_guess_id")
+_LIVE_RULES = tuple((col, kind, required and col not in RECORDING_ONLY, non_empty and col not in RECORDING_ONLY)
+                    for col, kind, required, non_empty in _ROW_RULES["datapoints"])
 
 
-def parse_row(row, name: str = "datapoints") -> dict:
+def parse_row(row, name: str = "datapoints", *, live: bool = False) -> dict:
     """One row of the schema file ``name`` given as a mapping (``csv.DictReader``'s
     text, or numbers: a live sensor stream), checked and converted field by field
     with the reader's rules: the dict the reader's Table.row would give (bool
@@ -480,9 +485,11 @@ def parse_row(row, name: str = "datapoints") -> dict:
     number must be of the column's kind; NaN or None is an empty field (and
     MISSING_BOOL in a bool column, as a Table row holds it).  Columns
     the schema does not know are ignored, as the reader ignores them.  Raises
-    :class:`RowError` naming the first bad column."""
+    :class:`RowError` naming the first bad column.  ``live`` (datapoints only): a
+    live person's row, whose RECORDING_ONLY columns may be left out or empty."""
     out = {}
-    for col, kind, required, non_empty in _ROW_RULES[name]:
+    rules = _LIVE_RULES if live and name == "datapoints" else _ROW_RULES[name]
+    for col, kind, required, non_empty in rules:
         try:
             value = row[col]
         except KeyError:

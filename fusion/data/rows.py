@@ -81,7 +81,7 @@ class RowStream:
     def check(self, row) -> dict:
         if not isinstance(row, Mapping):
             raise RowError("-", f"expected a mapping of column to value (or None), found {type(row).__name__}")
-        out = parse_row(row, "datapoints")
+        out = parse_row(row, "datapoints", live=True)  # a live person need not know target_id
         if out["participant_id"] != self.participant_id:
             raise RowError("participant_id", f"{out['participant_id']!r} is not this participant "
                                              f"({self.participant_id!r})")

@@ -12,6 +12,16 @@ ambiguous there and only the values themselves count.
 
 Deictic words point into space instead of describing ("this", "that", ...).
 
+Answer phrases are how a person answers a preview of the robot's guess: a
+*confirmation* ("yes", "yeah", "correct", ...) or a *rejection* ("no", "wrong",
+"the other one", ...), one or more words each.  :meth:`Vocabulary.answer_in` reads
+the words a person said after a preview started: a rejection phrase anywhere wins
+(so that "not that one" is no), else a confirmation phrase is yes, else there is no
+answer in them.  They never change the filter's words: a phrase may hold any word,
+attribute or deictic.  "that one" and "this one" are not default confirmations: in
+a clarification whose "no" the recogniser missed ("know, that one, the red one")
+they would read as a yes; a lab whose people confirm that way adds them.
+
 ``DEFAULT_VOCABULARY`` is the documented table below (docs/model.md lists it); a
 user extends it with a file (``Vocabulary.from_file``, ``mrfetch ... --vocabulary
 FILE``), one group a line::
@@ -20,6 +30,8 @@ FILE``), one group a line::
     colour: red cherry          # joins the default group of "red"
     size: small teeny
     deictic: yonder
+    confirm: sure, that one     # answer phrases: comma-separated, a phrase may have several words
+    reject: not this
 
 A line's words must be lowercase; a group that shares a word with another group
 of the same kind (default or earlier line) is merged with it; a word may belong
@@ -38,7 +50,9 @@ from pathlib import Path
 
 ATTRIBUTE_KINDS = ("colour", "shape", "size")
 DEICTIC = "deictic"
-KINDS = ATTRIBUTE_KINDS + (DEICTIC,)
+ANSWER_KINDS = ("confirm", "reject")
+KINDS = ATTRIBUTE_KINDS + (DEICTIC,) + ANSWER_KINDS
+ANSWERS = {"confirm": "yes", "reject": "no"}  # what an answer phrase of each kind means
 
 # The default synonym groups: common English words for colours, shapes and sizes
 # of table-top objects.  Words that also have an everyday non-attribute use in
@@ -65,6 +79,13 @@ DEFAULT_GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("size", ("medium", "mid-sized", "average")),
 )
 DEFAULT_DEICTIC: tuple[str, ...] = ("this", "that", "here", "there")
+# Answers to a preview (docs/interactive.md, "The answer"): common English ways to say
+# yes and no to "is it this one?".  Not "right": "the one on the right" is a request.
+DEFAULT_ANSWERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("confirm", ("yes", "yeah", "yep", "yup", "correct", "exactly", "perfect", "thanks", "thank you",
+                 "that's it", "that is it", "that's the one")),
+    ("reject", ("no", "nope", "not", "wrong", "the other", "other one", "not that", "not this")),
+)
 
 _WORD = re.compile(r"^[a-z0-9][a-z0-9'-]*$")
 
@@ -79,8 +100,12 @@ class Vocabulary:
 
     groups: tuple[tuple[str, tuple[str, ...]], ...]
     deictic: tuple[str, ...]
+    answers: tuple[tuple[str, tuple[str, ...]], ...] = DEFAULT_ANSWERS  # (kind, phrases), ANSWER_KINDS
 
     def __post_init__(self):
+        for kind, phrases in self.answers:
+            if kind not in ANSWER_KINDS:
+                raise ValueError(f"answer phrases {phrases!r}: unknown kind {kind!r}; use one of {ANSWER_KINDS}")
         seen: dict[str, str] = {}
         for kind, words in self.groups:
             if kind not in ATTRIBUTE_KINDS:
@@ -105,6 +130,8 @@ class Vocabulary:
             raise VocabularyError(f"{path}: cannot read the vocabulary file ({exc})") from None
         groups = [(kind, set(words), "the default table") for kind, words in base.groups]
         deictic = {w: "the default table" for w in base.deictic}
+        answers = {kind: list(phrases) for kind, phrases in base.answers}
+        answer_src = {p: (kind, "the default table") for kind, phrases in base.answers for p in phrases}
         for n, raw in enumerate(text.splitlines(), start=1):
             where = f"{path}:{n}"
             line = raw.split("#", 1)[0].strip()
@@ -117,6 +144,18 @@ class Vocabulary:
                                       f"got {raw.strip()!r}")
             if kind not in KINDS:
                 raise VocabularyError(f"{where}: unknown kind {kind!r}; use one of {', '.join(KINDS)}")
+            if kind in ANSWER_KINDS:
+                for phrase in (" ".join(p.split()) for p in rest.split(",")):
+                    bad = [w for w in phrase.split() if not _WORD.match(w)]
+                    if not phrase or bad:
+                        raise VocabularyError(f"{where}: {phrase!r}: an answer phrase is one or more lowercase "
+                                              "words, phrases separated by commas")
+                    k, src = answer_src.setdefault(phrase, (kind, where))
+                    if k != kind:
+                        raise VocabularyError(f"{where}: {phrase!r} is already a {k} phrase ({src})")
+                    if phrase not in answers.setdefault(kind, []):
+                        answers[kind].append(phrase)
+                continue
             words = rest.split()
             if not words:
                 raise VocabularyError(f"{where}: no words after '{kind}:'")
@@ -144,7 +183,8 @@ class Vocabulary:
                 else:
                     keep.append((k, ws, s))
             groups = keep + [(kind, merged, src)]
-        return cls(tuple((k, tuple(sorted(ws))) for k, ws, _ in groups), tuple(sorted(deictic)))
+        return cls(tuple((k, tuple(sorted(ws))) for k, ws, _ in groups), tuple(sorted(deictic)),
+                   tuple((k, tuple(sorted(answers.get(k, ())))) for k in ANSWER_KINDS))
 
     def lookup(self, values: Mapping[str, Iterable[str]]) -> dict[str, tuple[str, str]]:
         """{word: (canonical value, kind)} for a scene whose objects have the values
@@ -165,9 +205,25 @@ class Vocabulary:
                 table.setdefault(w, (value, kind))
         return table
 
+    def answer_in(self, words) -> str | None:
+        """What ``words`` (a list of lowercase words, or a text) answer to a preview:
+        "no" where a rejection phrase is among them, else "yes" where a confirmation
+        phrase is, else None (no answer in them)."""
+        tokens = words.split() if isinstance(words, str) else list(words)
+        found = {kind for kind, phrases in self.answers for p in phrases if _has_phrase(tokens, p.split())}
+        if "reject" in found:
+            return ANSWERS["reject"]
+        return ANSWERS["confirm"] if "confirm" in found else None
+
     def fingerprint(self) -> str:
-        """A short hash of the groups and deictic words (cache keys)."""
+        """A short hash of the groups and deictic words (the cache keys of what is
+        fitted on the words; the answer phrases play no part in a fit)."""
         return hashlib.sha256(repr((self.groups, self.deictic)).encode()).hexdigest()[:16]
+
+
+def _has_phrase(tokens: list[str], phrase: list[str]) -> bool:
+    n = len(phrase)
+    return any(tokens[i:i + n] == phrase for i in range(len(tokens) - n + 1))
 
 
 DEFAULT_VOCABULARY = Vocabulary(tuple((k, tuple(sorted(ws))) for k, ws in DEFAULT_GROUPS),

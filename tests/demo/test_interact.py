@@ -263,8 +263,8 @@ def test_replayed_people_get_the_replays_first_decisions(small, model):
     a = res.attempts
     checked = 0
     for r, out in enumerate(outs):
-        if model in ("bf+tp+oa", "bf+tp+oa*") and not all(o.handed_over for o in outs[:r]):
-            break  # the evaluation's OA learns from every target, the live loop from confirmed blocks only
+        if model in ("bf+tp+oa", "bf+tp+oa*") and not all(o.handed_over_id == o.target_id for o in outs[:r]):
+            break  # the evaluation's OA learns from every target, the live loop from the blocks it heard a yes to
         first = np.flatnonzero(a["request"] == r)[0]
         if a["voluntary"][first]:
             p = out.previews[0]

@@ -9,6 +9,7 @@ import pytest
 from demo.cli.main import main
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SimulationConfig
+from fusion.data.reader import read_dataset
 from tests.demo.scripted_people import REPLAY_ENV
 
 MODEL_KEYS = {"success_rate", "attempts_mean", "wrong_attempts_mean", "time_to_handover_mean", "time_to_handover_se",
@@ -41,6 +42,10 @@ def test_person_model_that_makes_no_participant(folder, capsys):
     assert "not a Participant (missing: participant_id, objects, calibration, start, next_row, show" in err
 
 
+PER_REQUEST_KEYS = {"participant_id", "request_id", "outcome", "attempts", "wrong_attempts", "handed_over_id",
+                    "time_to_handover"}
+
+
 def test_interact_writes_the_json_the_issue_lists(folder, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv(REPLAY_ENV, str(folder))
     out, md = tmp_path / "i.json", tmp_path / "i.md"
@@ -60,6 +65,13 @@ def test_interact_writes_the_json_the_issue_lists(folder, tmp_path, capsys, monk
             assert 0.0 <= s[k] <= 1.0
         assert len(s["per_participant"]) == 3
         assert [p["participant_id"] for p in s["per_participant"]] == ["p01", "p02", "p03"]
+        assert [(r["participant_id"], r["request_id"]) for r in s["per_request"]] == [
+            (p, r) for p in ("p01", "p02", "p03") for r in range(3)]
+        assert all(set(r) == PER_REQUEST_KEYS for r in s["per_request"])
+        assert set(s["answers"]) >= {"heard_yes", "heard_no", "no_answer", "misread", "misread_rate"}
+    # out of sample: each person was served by models fitted on the folder's other participants
+    everyone = read_dataset(folder).participants
+    assert doc["training"] == {p: [q for q in everyone if q != p] for p in ("p01", "p02", "p03")}
     assert {(t["a"], t["b"], t["metric"]) for t in doc["tests"]} == {
         ("bf", "bf+tp", "time_to_handover"), ("bf", "bf+tp", "success"),
         ("bf+tp", "bf+tp+oa", "time_to_handover"), ("bf+tp", "bf+tp+oa", "success")}
@@ -82,14 +94,15 @@ def test_interact_sweep_and_the_cost_policy(folder, tmp_path, capsys, monkeypatc
                  "--no-cache"])
     assert code == 0
     doc = json.loads(out.read_text())
-    assert doc["policy"] == "cost" and set(doc["cost_policy"]) == {"bf", "bf+tp"}
-    assert doc["sweep"]["thresholds"] == [0.5, 0.75, 0.99]
+    assert doc["policy"] == "cost" and set(doc["cost_policy"]) == {"p01", "p02", "p03"}  # a policy per fold
+    assert all(set(c) == {"bf", "bf+tp"} for c in doc["cost_policy"].values())
+    assert doc["sweep"]["thresholds"] == [0.2, 0.45, 0.7, 0.95, 0.99]
     sweep = json.loads((tmp_path / "interact_sweep.json").read_text())
     assert sweep == doc["sweep"]
     assert (tmp_path / "interact_sweep.png").stat().st_size > 1000
     for m in ("bf", "bf+tp"):
         c = doc["policy_comparison"][m]
-        assert c["best_threshold"] == doc["sweep"]["best"][m]["threshold"] in (0.5, 0.75, 0.99)
+        assert c["best_threshold"] == doc["sweep"]["best"][m]["threshold"] in (0.2, 0.45, 0.7, 0.95, 0.99)
         assert {t["metric"] for t in c["tests"]} == {"time_to_handover", "success"}
         assert all(t["model"] == m and t["b"].endswith(" cost") for t in c["tests"])
     assert "best fixed threshold" in capsys.readouterr().out
