@@ -150,7 +150,10 @@ def run(args: argparse.Namespace) -> int:
     extra = {"dataset": str(folder), "person_model": person_model, "timing_s": {"fit": t1 - t0, "people": t2 - t1},
              "training": served.training}
     if args.policy == "cost":
-        extra["cost_policy"] = {pid: {m: p.describe() for m, p in pols.items()} for pid, pols in served.cost.items()}
+        # per fold its learned constants; the calibration curve q(p) of the first person's fold
+        extra["cost_policy"] = {pid: {m: {k: v for k, v in p.describe().items() if k != "q"} for m, p in pols.items()}
+                                for pid, pols in served.cost.items()}
+        extra["cost_policy_q"] = {ids[0]: {m: p.describe()["q"] for m, p in served.cost[ids[0]].items()}}
     doc = rep.report(runs, args.models, seed=args.seed, policy=setting, threshold=args.threshold, extra=extra)
 
     if args.sweep:

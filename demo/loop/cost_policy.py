@@ -128,17 +128,30 @@ def _rows_of(tab) -> list[dict]:
     return [tab.row(i) for i in range(len(tab))]
 
 
-def request_traces(dataset, part, batch, beliefs, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> list[dict]:
+def request_traces(dataset, part, batch, beliefs, vocabulary: Vocabulary = DEFAULT_VOCABULARY,
+                   skeleton: list[dict] | None = None) -> list[dict]:
     """Per recorded request of one participant: t, beliefs (rows, N), target slot,
     the silence before each row, the wizard's guesses (row, slot) and when the
-    person's answer to each was heard."""
+    person's answer to each was heard (``skeleton``: :func:`request_skeleton`'s, where
+    already at hand: it does not depend on the model)."""
+    skeleton = request_skeleton(dataset, part, vocabulary) if skeleton is None else skeleton
+    out = []
+    for r, sk in enumerate(skeleton):
+        a, b = batch.offsets[r], batch.offsets[r + 1]
+        out.append({"t": batch.t[a:b], "beliefs": beliefs[a:b], "target": int(batch.target[r]),
+                    "silent": sk["silent"], "guesses": sk["guesses"], "onset": float(batch.onset[r])})
+    return out
+
+
+def request_skeleton(dataset, part, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> list[dict]:
+    """Per recorded request of one participant, what no model changes: the silence
+    before each row and the wizard's guesses [row, slot, row where the answer was
+    heard (None: never)], the answer heard as the live loop hears it."""
     out = []
     ks = dataset.requests.of_participant(part.participant_id)
     ids = list(part.object_ids)
-    for r, k in enumerate(ks):
-        a, b = batch.offsets[r], batch.offsets[r + 1]
+    for k in ks:
         rows = _rows_of(dataset.request_rows(int(k)))
-        t = batch.t[a:b]
         clock = SilenceClock(None)
         silent = np.empty(len(rows))
         guesses = []
@@ -152,14 +165,13 @@ def request_traces(dataset, part, batch, beliefs, vocabulary: Vocabulary = DEFAU
             prev = g
         for g in guesses:  # when the answer to each guess was heard
             i0 = g[0]
-            listen = AnswerListener(float(t[i0]), rows[i0 - 1]["speech_text"] if i0 else "",
+            listen = AnswerListener(float(rows[i0]["t"]), rows[i0 - 1]["speech_text"] if i0 else "",
                                     bool(i0) and rows[i0 - 1]["speaking"] == 1, vocabulary=vocabulary)
             for i in range(i0, len(rows)):
                 if listen.observe(float(rows[i]["t"]), rows[i]):
                     g[2] = i
                     break
-        out.append({"t": t, "beliefs": beliefs[a:b], "target": int(batch.target[r]), "silent": silent,
-                    "guesses": guesses, "onset": float(batch.onset[r])})
+        out.append({"silent": silent, "guesses": guesses})
     return out
 
 
@@ -276,9 +288,10 @@ def learn_cost_model(traces: list[dict]) -> CostModel:
 
 
 def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = FilterConfig(),
-                    vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> list[dict]:
+                    vocabulary: Vocabulary = DEFAULT_VOCABULARY, skeletons: dict | None = None) -> list[dict]:
     """Every training request's trace under ``model`` (beliefs of the fitted filter,
-    no decisions); ``parts`` the dataset's prepared participants (prepare_participant)."""
+    no decisions); ``parts`` the dataset's prepared participants (prepare_participant);
+    ``skeletons``: {participant_id: request_skeleton} where already at hand."""
     out = []
     for part in parts:
         if isinstance(fitted, TPModel):
@@ -290,18 +303,19 @@ def training_traces(dataset, fitted, model: str, parts, config: FilterConfig = F
         else:
             batch = fitted.batch([part])
         _, beliefs = replay(batch, NO_DECISION, record_beliefs=True)
-        out += request_traces(dataset, part, batch, beliefs, vocabulary)
+        out += request_traces(dataset, part, batch, beliefs, vocabulary,
+                              (skeletons or {}).get(part.participant_id))
     return out
 
 
 def fit_cost_policies(dataset, fitted: dict, config: FilterConfig = FilterConfig(),
                       calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
                       vocabulary: Vocabulary = DEFAULT_VOCABULARY, exclude: str | None = None,
-                      parts=None) -> dict:
+                      parts=None, skeletons: dict | None = None) -> dict:
     """{model: CostPolicy} learned on the participants of ``dataset`` but ``exclude``
     (the models' training data) with the fitted models ``fitted`` ({model: fitted}, as
     interactive_session.fit_interactive, with ``vocabulary``); ``parts``: the dataset's
-    prepared participants, where already at hand."""
+    prepared participants and ``skeletons`` their request_skeleton's, where already at hand."""
     out = {}
     for model, fit in fitted.items():
         path = _path(dataset, model, fit, config, calibration_config, vocabulary, exclude, cache)
@@ -311,7 +325,7 @@ def fit_cost_policies(dataset, fitted: dict, config: FilterConfig = FilterConfig
                 parts = [prepare_participant(dataset, pid, calibration_config, vocabulary=vocabulary)
                          for pid in dataset.participants]
             train = [p for p in parts if p.participant_id != exclude]
-            cm = learn_cost_model(training_traces(dataset, fit, model, train, config, vocabulary))
+            cm = learn_cost_model(training_traces(dataset, fit, model, train, config, vocabulary, skeletons))
             _write(path, cm)
         out[model] = CostPolicy(cm)
     return out
@@ -327,25 +341,26 @@ def fit_cost_policies_out_of_sample(dataset, served, config: FilterConfig = Filt
     folds = list(dict.fromkeys(p if p in members else None for p in served.ids))
     fold_fit = {pid: served.fitted[pid if pid is not None else next(q for q in served.ids if q not in members)]
                 for pid in folds}
-    parts = None
+    parts, skeletons = None, None
     need = [pid for pid in folds if any(_read(_path(dataset, m, f, config, calibration_config, vocabulary, pid,
                                                       cache)) is None for m, f in fold_fit[pid].items())]
     if need:
         parts = [prepare_participant(dataset, pid, calibration_config, vocabulary=vocabulary)
                  for pid in dataset.participants]
+        skeletons = {p.participant_id: request_skeleton(dataset, p, vocabulary) for p in parts}  # shared by folds
     n = 1 if jobs == 1 or len(folds) < 2 else min(len(folds), jobs if jobs > 0 else (os.cpu_count() or 1))
     chunks = [folds[i::n] for i in range(n)]
     work = [delayed(_fold_policies)(dataset, {pid: fold_fit[pid] for pid in c}, config, calibration_config, cache,
-                                    vocabulary, parts) for c in chunks]
+                                    vocabulary, parts, skeletons) for c in chunks]
     done = [f(*a, **kw) for f, a, kw in work] if n == 1 else Parallel(n_jobs=n, backend="loky")(work)
     by_fold = {pid: pol for d in done for pid, pol in d.items()}
     return {pid: by_fold[pid if pid in members else None] for pid in served.ids}
 
 
-def _fold_policies(dataset, fits: dict, config, calibration_config, cache, vocabulary, parts) -> dict:
+def _fold_policies(dataset, fits: dict, config, calibration_config, cache, vocabulary, parts, skeletons) -> dict:
     with threadpool_limits(limits=1, user_api="blas"):
         return {pid: fit_cost_policies(dataset, fit, config, calibration_config, cache, vocabulary, exclude=pid,
-                                       parts=parts) for pid, fit in fits.items()}
+                                       parts=parts, skeletons=skeletons) for pid, fit in fits.items()}
 
 
 def _path(dataset, model, fit, config, calibration_config, vocabulary, exclude, cache):

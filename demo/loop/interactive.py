@@ -52,6 +52,7 @@ confirmed preview if later) plus the execution of the pick, :func:`planner.execu
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
@@ -71,7 +72,7 @@ from demo.participants.protocol_checks import (
 from demo.participants.reactive import target_order
 from fusion.data.rows import RowStream
 from fusion.data.schema import row_flag
-from fusion.filter.calibration import Calibration, CalibrationConfig
+from fusion.filter.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
 OUTCOMES = ("handed_over", "gave_up", "pick_failed")  # pick_failed: confirmed, but the pick could not be made
@@ -201,8 +202,21 @@ class RequestOutcome:
 
 def person_calibration(person, config: CalibrationConfig = CalibrationConfig()) -> Calibration:
     """The person's Calibration, fitted on their calibration rows (checked as
-    calibration.csv would be); no rows: the geometric fallback (with a warning)."""
-    return Calibration(config).fit(person_calibration_table(person), person.participant_id)
+    calibration.csv would be); modalities without enough rows fall back to geometry,
+    said in one warning for the person (Calibration.fit warns per modality)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CalibrationFallbackWarning)
+        cal = Calibration(config).fit(person_calibration_table(person), person.participant_id)
+    fallback = [w for w in caught if issubclass(w.category, CalibrationFallbackWarning)]
+    for w in caught:
+        if w not in fallback:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if fallback:
+        modalities = [m for m, f in cal.fallback_.items() if f]
+        why = "no calibration rows" if person_calibration_table(person) is None else "too few calibration points"
+        warnings.warn(f"participant {person.participant_id!r}: {why}; {', '.join(modalities)} fall back to the "
+                      "geometric ray on the table", CalibrationFallbackWarning, stacklevel=2)
+    return cal
 
 
 # ----------------------------------------------------------------------------- one request

@@ -19,7 +19,9 @@ from fusion.data.dataset import Table
 from fusion.data.reader import RowError
 from fusion.data.rows import RowStream, check_rows
 from fusion.data.schema import DatasetError
+from robot_assets import catalog
 
+CATALOGUE = {"colour": catalog.COLOURS, "shape": catalog.SHAPES, "size": catalog.SIZES}  # what a block may be
 MAX_REQUEST_S = 900.0  # default: a request whose rows go on past this request time is an error
 PROTOCOL_MEMBERS = tuple(Participant.__annotations__) + ("start", "next_row", "show")
 _MISSING = object()
@@ -91,7 +93,14 @@ def person_objects(person) -> list[dict]:
     if set(table["participant_id"].tolist()) != {pid}:
         raise ParticipantError(f"participant {pid}: objects rows name another participant: "
                                f"{sorted(set(table['participant_id'].tolist()) - {pid})}")
-    return [table.row(i) for i in range(len(table))]
+    rows = [table.row(i) for i in range(len(table))]
+    # The robot plans and renders catalogue blocks only (robot_assets.catalog).
+    bad = [f"participant {pid} objects:{i + 2}: block {r['object_id']}: {field}: {r[field]!r} is not in the robot's "
+           f"block catalogue ({', '.join(values)})"
+           for i, r in enumerate(rows) for field, values in CATALOGUE.items() if r[field] not in values]
+    if bad:
+        raise ParticipantError("; ".join(bad[:5]) + (f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""))
+    return rows
 
 
 def person_calibration_table(person) -> Table | None:

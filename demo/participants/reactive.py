@@ -59,7 +59,7 @@ from demo.participants.person import sample_person
 from demo.participants.sampling import live_times, row_value
 from demo.participants.scene import make_scene
 from demo.participants.sensors import calibration_columns, datapoint_columns
-from demo.participants.simulation_config import SimulationConfig
+from demo.participants.simulation_config import LIVE_REACTION, SimulationConfig
 from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS
 
 SPOKEN = ("request", "repeat", "clarification")  # utterances that ask for the block
@@ -116,8 +116,10 @@ def study_targets(object_ids, n: int, seed: int, index: int) -> list[str]:
 
 def make_participant(index: int, seed: int) -> ReactivePerson:
     """Participant ``index`` (0-based) of ``mrfetch simulate --seed SEED`` with the
-    default simulator parameters (the protocol's factory)."""
-    return ReactivePerson(index, seed)
+    default simulator parameters (the protocol's factory): the same person, table,
+    calibration, targets and first round; their answers to previews are heard as
+    people's are in a live session (``LIVE_REACTION``: misrecognised, sometimes late)."""
+    return ReactivePerson(index, seed, SimulationConfig(reaction=LIVE_REACTION))
 
 
 def targets(index: int, seed: int, n: int, config: SimulationConfig | None = None) -> list[str]:
@@ -446,6 +448,8 @@ class ReactivePerson:
             delay = lognormal(rng["speech"], *((rc.confirm_median, rc.confirm_sigma) if right
                                               else (rc.reject_median, rc.reject_sigma)))
             speech_at = rnd(max(start + delay, look_at + rc.speech_after_look, free_at))
+            if rc.p_late_answer > 0 and rng["speech"].random() < rc.p_late_answer:  # hesitates until it is over
+                speech_at = rnd(max(speech_at, req.shows[-1]["end"] + rng["speech"].uniform(*rc.late_answer_after)))
             if not right and speech_at >= rc.give_up_after:
                 kind = "give_up"
             role = "preview" if right else "rejected"
@@ -465,12 +469,23 @@ class ReactivePerson:
             plan = sp.describe(rng["speech"], person, scene.rows[target], kind != "request", sc,
                                reject=kind == "clarification")
             phrases, about, deictic, point = plan["phrases"], plan["about"], plan["deictic"], plan["point"]
-        if kind in ENDING:  # always recognised correctly: it ends the request
+        if kind in ENDING and rc.exact_endings:  # recognised correctly: it ends the request
             hearing = replace(sc, p_delete=0.0, p_substitute=0.0)
         words, spans = sp.time_words(rng["speech"], phrases, speech_at, person, sc, round_index, about)
         n0 = len(req.words)
         phase = _Phase(p, kind, start, start, n0, req.recogniser.copy(), hearing)
         self._hear(req, rng["recogniser"], hearing, words)
+        for _ in range(rc.max_repeats if kind == "confirmation" and not rc.exact_endings else 0):
+            if _acknowledged(req.recogniser, words, n0):
+                break
+            # nothing of the "yes" came through: the robot does not react, so they say it again
+            again, more = sp.time_words(rng["speech"], [["yes"]], rnd(spans[-1][1] + rng["speech"].uniform(
+                *rc.repeat_unheard)), person, sc, round_index)
+            for w in again:
+                w.phrase = len(phrases)
+            phrases = phrases + [["yes"]]
+            self._hear(req, rng["recogniser"], hearing, again)
+            words, spans = words + again, spans + more
         req.words += words
         offsets = np.cumsum([0] + [len(ph) for ph in phrases])
         utt = {"kind": kind, "phase": p, "round": round_index, "start": words[0].start, "end": spans[-1][1],
@@ -481,7 +496,10 @@ class ReactivePerson:
         req.utterances.append(utt)
         # when the phase ends
         if kind in ENDING:
-            first_heard = req.recogniser.word_update[n0]
+            heard = [t for t in req.recogniser.word_update[n0:] if not math.isnan(t)]
+            first_heard = heard[0] if heard else spans[-1][1]
+            if kind == "confirmation" and not rc.exact_endings:  # the last "yes", when it came through
+                first_heard = _acknowledged(req.recogniser, words, n0) or first_heard
             end = rnd(max(first_heard, spans[-1][1]) + rng["speech"].uniform(*rc.end_delay))
             req.end, req.outcome = end, "confirmed" if kind == "confirmation" else "gave_up"
         else:
@@ -609,6 +627,18 @@ class ReactivePerson:
                                             for name, kind, _ in DATAPOINT_COLUMNS}))
             elif final:
                 return
+
+
+def _acknowledged(rec: sp.Recogniser, words, n0: int) -> float:
+    """When the last attempt at a confirmation (its words from index ``n0``) was
+    recognised as said or as its sound-alike, which a listener would take as a yes
+    (0.0: nothing of it was)."""
+    for i in range(len(words) - 1, -1, -1):
+        t = rec.word_update[n0 + i]
+        said = words[i].text
+        if not math.isnan(t) and rec.first_shown[n0 + i] in (said, sp.CONFUSIONS.get(said)):
+            return t
+    return 0.0
 
 
 def _last_heard(rec: sp.Recogniser, utt: dict) -> float:

@@ -183,6 +183,20 @@ class ReactionConfig:
     give_up_wrong: int = 8  # the person gives up at this wrong preview ...
     give_up_after: float = 180.0  # ... or when a repeat or a clarification would start after this much request time
     forced_after: float = 15.0  # the robot's rule: forced decision once the person has been silent this long
+    # How answers are heard.  The recorded study (mrfetch simulate, calibrated on BF) hears
+    # "yes" and "never mind" exactly; the people the robot meets live (LIVE_REACTION,
+    # reactive.make_participant) are heard like any speech, and answer late at times.
+    exact_endings: bool = True  # confirmations and give-ups are recognised without error
+    repeat_unheard: tuple[float, float] = (1.0, 2.5)  # a "yes" nothing of which was recognised is said again this long after
+    max_repeats: int = 3  # ... at most this many times; then the person ends the request all the same
+    p_late_answer: float = 0.0  # a preview is answered only after it ends (no draw at all when 0)
+    late_answer_after: tuple[float, float] = (0.5, 4.0)  # ... this long after its end, uniform
+
+
+# The people ``mrfetch interact`` meets: their answers are heard like any speech
+# (misrecognised words, a "yes" said again when nothing of it was recognised), and one
+# preview in ten is answered late, after it ends (docs/simulator.md, "Answers").
+LIVE_REACTION = ReactionConfig(exact_endings=False, p_late_answer=0.1)
 
 
 @dataclass(frozen=True)

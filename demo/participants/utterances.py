@@ -223,6 +223,7 @@ class Recogniser:
         self.times: list[float] = []
         self.texts: list[str] = []
         self.word_update: list[float] = []  # per heard word: time it first appears (nan: deleted)
+        self.first_shown: list[str] = []  # per heard word: how it first appears ("": deleted)
 
     def copy(self) -> "Recogniser":
         """Its state (what it has heard so far), without the random generator."""
@@ -230,6 +231,7 @@ class Recogniser:
         out.tokens, out.truth, out.pending = list(self.tokens), list(self.truth), list(self.pending)
         out.last, out.times, out.texts = self.last, list(self.times), list(self.texts)
         out.word_update = list(self.word_update)
+        out.first_shown = list(self.first_shown)
         return out
 
     def hear(self, words: list[Word]) -> None:
@@ -237,6 +239,7 @@ class Recogniser:
         for w in words:
             if rng.random() < cfg.p_delete:
                 self.word_update.append(float("nan"))
+                self.first_shown.append("")
                 continue
             shown = w.text
             if rng.random() < cfg.p_substitute:
@@ -259,3 +262,4 @@ class Recogniser:
             self.times.append(t)
             self.texts.append(" ".join(self.tokens))
             self.word_update.append(t)
+            self.first_shown.append(shown)
