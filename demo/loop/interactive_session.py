@@ -44,6 +44,7 @@ from demo.participants.protocol_checks import ParticipantError, make_person, per
 from fusion.config import FilterConfig, check_models
 from fusion.filter.calibration import CalibrationConfig
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
+from fusion.temporal.tp_model import TPModel
 
 # The project's simulated people (demo/participants/reactive.py, issue 13 section 2).
 DEFAULT_PERSON_MODEL = "demo.participants.reactive:make_participant"
@@ -112,9 +113,13 @@ def fit_out_of_sample(dataset, models, participant_ids, config: FilterConfig = F
     pids = list(participant_ids)
     folds = fit_folds(dataset, kind, pids, config=config, calibration_config=calibration_config, seed=seed,
                       cache=cache, progress=progress, vocabulary=vocabulary, jobs=jobs)
-    members = list(dataset.participants)
     return Served(pids, {pid: {m: folds[pid] for m in models} for pid in pids},
-                  {pid: [q for q in members if q != pid] for pid in pids})
+                  {pid: list(trained_on(folds[pid])) for pid in pids})
+
+
+def trained_on(fitted) -> list[str]:
+    """The participants whose recordings a fitted BFModel or TPModel learned from."""
+    return list((fitted.bf_ if isinstance(fitted, TPModel) else fitted).train_participants_)
 
 
 def person_ids(person_model, n: int, seed: int) -> list[str]:

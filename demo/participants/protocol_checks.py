@@ -139,7 +139,9 @@ def check_row(stream: RowStream, person, request_id: int, raw, max_request_s: fl
 
 def words_after(before: str, text: str) -> str:
     """What a recognised ``text`` adds to an earlier hypothesis ``before``: its
-    words after that prefix, or all of it where the recogniser revised ``before``."""
+    words after that prefix or, where the recogniser revised a word of ``before``
+    (a hypothesis is revised word for word), its words past as many words as
+    ``before`` had."""
     if text.startswith(before):
         return text[len(before):].strip()
-    return text
+    return " ".join(text.split()[len(before.split()):])
