@@ -4,7 +4,8 @@ process (docs/benchmarks.md).
 
     PYTHONPATH=. python bench/bench_interact.py [--participants 30] [--requests 20] [--jobs 2] [--cold]
 
-Timed: reading the default data, fitting the models on all of it, and the live
+Timed: reading the default data, fitting the models out of sample (a fold per person,
+as ``interact`` does: fit_out_of_sample), and the live
 requests (people in parallel, ``--jobs``); ``--cold`` fits and plans everything
 afresh (no model or pick-cost cache), otherwise the caches of an earlier run are
 used, as a second ``mrfetch interact`` would.  The baseline is the evaluation's
@@ -22,7 +23,7 @@ import time
 from demo.default_data import default_dataset
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive_report import model_summary, per_model
-from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_interactive, run_people
+from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_out_of_sample, person_ids, run_people
 from fusion.config import PAPER_MODELS, FilterConfig
 from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import prepare
@@ -43,7 +44,8 @@ def main() -> None:
     t0 = time.perf_counter()
     dataset = read_dataset(default_dataset("event"))
     t1 = time.perf_counter()
-    fitted = fit_interactive(dataset, PAPER_MODELS, FilterConfig(), cache=cache)
+    fitted = fit_out_of_sample(dataset, PAPER_MODELS, person_ids(DEFAULT_PERSON_MODEL, args.participants, 0),
+                               FilterConfig(), cache=cache, jobs=args.jobs)
     t2 = time.perf_counter()
     policies = {m: ThresholdPolicy() for m in PAPER_MODELS}
     runs = run_people(DEFAULT_PERSON_MODEL, args.participants, 0, fitted, args.requests, policies, jobs=args.jobs,

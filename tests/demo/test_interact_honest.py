@@ -4,6 +4,8 @@ outcome is the one the person gives of it, for both policies and several
 thresholds."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from demo.loop.interactive_session import PerPerson, fit_out_of_sample, run_peop
 from demo.loop.session import fit_models
 from demo.participants.reactive import ReactivePerson
 from demo.participants.simulate import simulate
-from demo.participants.simulation_config import LIVE_REACTION, SimulationConfig
+from demo.participants.simulation_config import LIVE_REACTION, SimulationConfig, SpeechConfig
 
 # The small study has too few events of some patterns to fit their priors, which it says.
 pytestmark = pytest.mark.filterwarnings("ignore::fusion.temporal.tp_model.TemporalPriorWarning")
@@ -65,23 +67,37 @@ class _Accounting(ReactivePerson):
         return row
 
 
+# The live people with a poor recogniser and many late answers: more misheard and
+# revised words, more answers past the grace period, for the record to get wrong.
+HARD = SimulationConfig(reaction=replace(LIVE_REACTION, p_late_answer=0.5),
+                        speech=replace(SpeechConfig(), p_substitute=0.3, p_delete=0.1))
+
+
 def _factory(policy):
     def make(index, seed):
-        p = _Accounting(index, seed, SimulationConfig(reaction=LIVE_REACTION))
+        p = _Accounting(index, seed, HARD)
         p.policy = policy
         return p
     return make
 
 
+N_PEOPLE, REQUESTS, PEOPLE_SEED = 2, 4, 9  # people of another seed than the data
+
+
+@pytest.fixture(scope="module")
+def served(small):
+    served = fit_out_of_sample(small, MODELS, [f"p{i + 1:02d}" for i in range(N_PEOPLE)], cache=False)
+    served.cost = fit_cost_policies_out_of_sample(small, served, cache=False)
+    return served
+
+
 @pytest.mark.parametrize("policy", ["threshold 0.3", "threshold 0.85", "cost"])
-def test_every_recorded_outcome_is_the_persons_own_account(small, policy):
+def test_every_recorded_outcome_is_the_persons_own_account(served, policy):
     """handed_over exactly when the person confirmed, and of the block they confirmed;
-    gave_up when they gave up; no yes is ever heard to a preview the person did not
-    confirm (people of another seed than the data, out-of-sample models)."""
-    n, requests, seed = 3, 4, 9
-    served = fit_out_of_sample(small, MODELS, [f"p{i + 1:02d}" for i in range(n)], cache=False)
+    gave_up when they gave up; no yes is ever heard for a block the person did not
+    confirm (out-of-sample models; people with a poor recogniser and late answers)."""
+    n, requests, seed = N_PEOPLE, REQUESTS, PEOPLE_SEED
     if policy == "cost":
-        served.cost = fit_cost_policies_out_of_sample(small, served, cache=False)
         policies = PerPerson(served.cost)
     else:
         policies = {m: ThresholdPolicy(float(policy.split()[1])) for m in MODELS}
@@ -100,7 +116,9 @@ def test_every_recorded_outcome_is_the_persons_own_account(small, policy):
                     assert rec["time_to_handover"] is not None
                 else:
                     assert rec["handed_over_id"] is None and rec["time_to_handover"] is None
-                said_yes = [r["start"] for r in reactions if r["then"] == "confirmed"]
-                assert all(any(abs(p.start - s) < 1e-3 for s in said_yes) for p in o.previews if p.heard == "yes")
+                # a yes is only ever heard for the block the person said yes to (a block shown
+                # again while its yes was still unheard takes that yes)
+                said_yes = {r["object_id"] for r in reactions if r["then"] == "confirmed"}
+                assert {p.object_id for p in o.previews if p.heard == "yes"} <= said_yes, (o.previews, reactions)
                 checked += 1
     assert checked == n * requests * len(MODELS)
