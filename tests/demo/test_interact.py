@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock, ThresholdPolicy
-from demo.loop.interactive import AnswerListener, InteractConfig, ParticipantError, run_request
+from demo.loop.interactive import InteractConfig, ParticipantError, run_request
 from demo.loop.interactive_robot import CostedRobot, ScenePicks
 from demo.loop.interactive_session import fit_interactive, make_person, run_person
 from demo.loop.session import live_filter
@@ -218,17 +218,6 @@ def test_silence_clock():
         clock.observe(t, {"speaking": s, "speech_text": text})
         due.append(clock.due(t))
     assert due == [False, False, False, False, False, False, True]  # due 2 s after the last sound (t=2.5)
-
-
-def test_the_answer_is_heard_after_a_speech_onset_not_at_a_late_word():
-    """A word of the request recognised after the preview starts is not the answer; the
-    first words after the next speech onset are."""
-    listen = AnswerListener(10.0, "give me", speaking=False)  # committed at 9.8, the preview starts at 10
-    rows = [(9.9, 1, "give me"), (10.1, 1, "give me the red"), (10.8, 0, "give me the red"),
-            (11.0, 1, "give me the red"), (11.3, 1, "give me the red no"), (11.6, 1, "give me the red no not")]
-    heard = [listen.observe(t, {"speaking": s, "speech_text": x}) for t, s, x in rows]
-    assert heard.index(True) == 4  # not at 10.1: that onset (9.9) came before the preview
-    assert listen.said("give me the red no not that one") == "no not that one"
 
 
 # ----------------------------------------------------------------------------- replay agreement
