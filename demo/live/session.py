@@ -276,10 +276,9 @@ def run_session(person: LiveParticipant, filt, policy, events: RobotEvents, work
             current = (rid, target)
             loop_obs.begin()
             say(f"r{rid} request_start" + (f" (target {target})" if target else ""))
-            if target not in filt.object_ids_:
-                # The loop scores by target_id and, until the answer alone decides, needs it (issue 25).
-                events.error(f"request {rid}: request_start has no target_id on the table ({target!r}); "
-                             "this robot needs it: the request is skipped")
+            if target and target not in filt.object_ids_:  # without a target the answers alone decide
+                events.error(f"request {rid}: request_start's target_id {target!r} is not on the table; "
+                             "the request is skipped")
                 while person.next_row() is not None:
                     pass
                 finish(RequestOutcome(person.participant_id, rid, target, "skipped", [], 0.0, 0.0, 0))
