@@ -25,6 +25,7 @@ from demo.cli.main import main  # noqa: E402  (after the importorskip: these nee
 from demo.live.headset import Headset  # noqa: E402
 from demo.live.robot import PickWorker, RobotEvents  # noqa: E402
 from demo.live.session import connect, run_session  # noqa: E402
+from demo.loop.answer import EXPLICIT  # noqa: E402
 from demo.loop.commit_policy import ThresholdPolicy  # noqa: E402
 from demo.loop.interactive import InteractConfig, person_calibration, run_request  # noqa: E402
 from demo.loop.interactive_robot import CostedRobot, ScenePicks  # noqa: E402
@@ -101,6 +102,23 @@ class QuickPerson(ScriptedPerson):
             self.fault(self.request_id, row["t"])
         self.log.append(dict(row))
         return row
+
+
+class ButtonPerson(QuickPerson):
+    """QuickPerson who answers a preview with the session stream's ``feedback`` (a
+    button) and never in speech."""
+
+    def start(self, request_id, target_id):
+        super().start(request_id, target_id)
+        self.explicit = None
+
+    def show(self, object_id, start, end):
+        super().show(object_id, start, end)
+        self.answers = [(at, word) for at, word in self.answers if word not in ("yes", "no")]  # silent
+        self.explicit = "yes" if object_id == self.target else "no"
+
+    def answer(self):
+        return self.explicit
 
 
 @contextlib.contextmanager
@@ -217,6 +235,17 @@ def test_live_view_follows_the_session_off_the_loop(small, fitted):
             assert page.status == 200 and b"<html" in page.read(4096).lower()
     finally:
         view.close()
+
+
+def test_a_feedback_answer_decides_where_the_person_says_nothing(small, fitted):
+    """The spec's explicit answer: a ``feedback`` sample, the person silent after the preview."""
+    table = _table(small)
+    targets = [table[3]["object_id"]]
+    result, seen, headset, lp = _run(fitted, ButtonPerson(table, "lv8"), targets)
+    (outcome,) = result.outcomes
+    assert outcome.outcome == "handed_over" and outcome.handed_over_id == targets[0]
+    shown = outcome.previews[-1]
+    assert (shown.heard, shown.heard_from) == ("yes", EXPLICIT)  # heard from the button, not from speech
 
 
 def test_a_stream_that_vanishes_is_a_tracking_loss_with_an_error_and_the_session_goes_on(small, fitted, tmp_path):
