@@ -278,6 +278,11 @@ def live_filter(objects: list[dict], fitted, calibration: Calibration, model: st
                         language=model in LANGUAGE_MODELS)
 
 
+# fit_models calibrates on every core: each participant's calibration is their own,
+# so the fitted model does not depend on the number of workers.
+PREPARE_JOBS = -1
+
+
 def fit_models(dataset, kind: str, *, exclude: str | None = None, config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = False,
                progress: Callable[[str], None] | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY):
@@ -285,18 +290,10 @@ def fit_models(dataset, kind: str, *, exclude: str | None = None, config: Filter
     kind "tp", the temporal priors; "tp-chosen": with BF+TP+OA*'s adaptation chosen),
     fitted on every participant of ``dataset`` but ``exclude`` (None: all of them): a
     BFModel (kind "bf") or a TPModel. ``seed`` is the TPModel's random_state;
-    ``vocabulary`` classifies the training words; ``cache`` as :func:`fit_filter`."""
-    if kind not in set(MODEL_KINDS.values()):
-        raise ValueError(f"kind must be one of {', '.join(sorted(set(MODEL_KINDS.values())))}, got {kind!r}")
-    say = progress or (lambda s: None)
-    path = _cache_path(dataset, exclude, kind, config, calibration_config, seed, vocabulary) if cache else None
-    fitted = _load(path)
-    if fitted is not None:
-        say(f"models fitted on the {'other ' if exclude else ''}participants loaded from the cache ({path.name})")
-        return fitted
-    fitted = _fit_lopo(dataset, exclude, kind, config, calibration_config, seed, say, vocabulary)
-    _store(path, fitted)
-    return fitted
+    ``vocabulary`` classifies the training words; ``cache`` as :func:`fit_filter`.  One
+    fold of :func:`fit_folds`, the participants calibrated on every core."""
+    return fit_folds(dataset, kind, [exclude], config=config, calibration_config=calibration_config, seed=seed,
+                     cache=cache, progress=progress, vocabulary=vocabulary, jobs=PREPARE_JOBS)[exclude]
 
 
 def fit_folds(dataset, kind: str, held_out, *, config: FilterConfig = FilterConfig(),
@@ -363,32 +360,6 @@ def _fit_fold_chunk(prepared, held: list[int], kind: str, config: FilterConfig, 
                 tp.select_adaptation([prepared.parts[j] for j in others], [prepared.feats[j] for j in others])
             out[i] = tp
     return out
-
-
-# Training participants are calibrated on every core: each one's calibration is its
-# own, so the fitted model does not depend on the number of workers.
-PREPARE_JOBS = -1
-
-
-def _fit_lopo(dataset, pid, kind, config, calibration_config, seed, say, vocabulary):
-    """BFModel (kind "bf") or TPModel ("tp"; "tp-chosen": with BF+TP+OA*'s adaptation
-    chosen) fitted on every participant but ``pid`` (None: all)."""
-    t0 = time.perf_counter()
-    prepared = prepare(dataset, config, calibration_config, jobs=PREPARE_JOBS, vocabulary=vocabulary,
-                       participants={p for p in dataset.participants if p != pid})
-    train, feats = prepared.parts, prepared.feats
-    say(f"calibrated {len(train)} training participants in {time.perf_counter() - t0:.1f} s")
-    if kind == "bf":
-        return BFModel(config).fit(train)
-    t1 = time.perf_counter()
-    tp = TPModel(config, random_state=seed).fit(train, feats)
-    say(f"fitted the temporal priors in {time.perf_counter() - t1:.1f} s")
-    if kind == "tp-chosen":
-        t2 = time.perf_counter()
-        tp.select_adaptation(train, feats)
-        say(f"chose the online adaptation ({tp.adaptation_.label}) by leave-one-participant-out over "
-            f"{len(train)} participants in {time.perf_counter() - t2:.1f} s")
-    return tp
 
 
 # A fitted model is reused only for the same dataset files, participant, model

@@ -72,14 +72,13 @@ def _prepare_one(dataset: Dataset, pid: str, config: FilterConfig, calibration_c
 
 def prepare(dataset: Dataset, config: FilterConfig = FilterConfig(),
             calibration_config: CalibrationConfig = CalibrationConfig(), progress: bool = False,
-            jobs: int = 1, vocabulary: Vocabulary = DEFAULT_VOCABULARY, participants=None) -> Prepared:
-    """Per participant (every one, or those in ``participants``, in the dataset's
-    order): calibration on their own calibration data, keyword changes (words
-    classified with ``vocabulary``) and lag vectors.  ``jobs`` > 1 (or -1: all
+            jobs: int = 1, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> Prepared:
+    """Per participant: calibration on their own calibration data, keyword changes
+    (words classified with ``vocabulary``) and lag vectors.  ``jobs`` > 1 (or -1: all
     cores) prepares participants in that many joblib workers, each sent only its
     participant's rows (identical results)."""
     subsets = participant_datasets(dataset)
-    pids = [p for p in subsets if participants is None or p in participants]
+    pids = list(subsets)
     it = pids
     if progress:
         it = tqdm(pids, desc="calibrate + features", unit="participant", leave=False)
