@@ -245,7 +245,7 @@ class SessionView(LiveObserver):
         self.host, self.port, self.waypoints, self.say = host, port, waypoints, say
         self.view: LiveView | None = None
         self._request = None
-        self._answered = ("", 0.0)
+        self._answered_t = 0.0
 
     def session(self, participant_id: str, objects: list[dict]) -> None:
         self.view = LiveView(objects, participant_id=participant_id, host=self.host, port=self.port).start()
@@ -270,12 +270,11 @@ class SessionView(LiveObserver):
             self.waypoints(preview.object_id, send)
 
     def answer(self, request_id: int, preview, right: bool) -> None:
-        self._answered = (preview.object_id, float(preview.answer_t))
+        self._answered_t = float(preview.answer_t)
         self.view.answer(preview.object_id, right, preview.answer_t)
 
     def exclude(self, request_id: int, object_id: str) -> None:
-        oid, t = self._answered  # a guess is excluded at the row where its "no" was heard
-        self.view.exclude(object_id, t if oid == object_id else self._answered[1])
+        self.view.exclude(object_id, self._answered_t)  # at the row where its "no" was heard
 
     def close(self) -> None:
         if self.view is not None:
