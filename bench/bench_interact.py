@@ -23,7 +23,8 @@ import time
 from demo.default_data import default_dataset
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive_report import model_summary, per_model
-from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_out_of_sample, person_ids, run_people
+from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, person_ids, run_people
+from demo.loop.fitting import fit_out_of_sample
 from fusion.config import PAPER_MODELS, FilterConfig
 from fusion.data.reader import read_dataset
 from fusion.evaluation.folds import prepare

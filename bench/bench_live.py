@@ -36,8 +36,8 @@ from demo.live.robot import PickWorker, RobotEvents
 from demo.live.session import connect, run_session
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig, person_calibration
-from demo.loop.interactive_session import fit_interactive
-from demo.loop.session import live_filter
+from demo.loop.fitting import fit_interactive
+from demo.loop.fitting import live_filter
 from demo.participants.protocol_checks import person_objects
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig

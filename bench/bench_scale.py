@@ -18,7 +18,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from bench.measure import in_child, load
-from demo.default_data import cache_dir, default_dataset, fingerprint
+from demo.cache import cache_dir
+from demo.default_data import default_dataset, fingerprint
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SimulationConfig
 from fusion.config import PAPER_MODELS, FilterConfig

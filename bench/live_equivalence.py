@@ -24,7 +24,8 @@ from pathlib import Path
 from demo.default_data import default_dataset
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig
-from demo.loop.interactive_session import fit_interactive, run_people
+from demo.loop.interactive_session import run_people
+from demo.loop.fitting import fit_interactive
 from fusion.data import atomic
 from fusion.data.reader import read_dataset
 

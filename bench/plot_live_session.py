@@ -16,7 +16,7 @@ from demo.live.robot import PickWorker, RobotEvents
 from demo.live.session import LiveObserver, connect, run_session
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig, person_calibration
-from demo.loop.session import fit_models, live_filter
+from demo.loop.fitting import fit_models, live_filter
 from demo.participants.protocol_checks import person_objects
 from fusion.data.reader import read_dataset
 

@@ -15,16 +15,13 @@ complete one.  The lock holder first removes what a killed generator left.
 """
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
-import os
 import shutil
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import asdict
 from pathlib import Path
 
+from demo.cache import cache_dir, locked
 from demo.participants import simulate as simulation  # a module: tests swap its simulate_to for a small one
 from demo.participants.simulation_config import SAMPLING_EVENT, SimulationConfig
 from fusion.data.atomic import remove_temporaries, replacing_folder
@@ -37,11 +34,6 @@ KINDS_HELP = "'event' or a sampling rate in Hz such as '60'"
 # joblib workers behind until their idle timeout, as `mrfetch evaluate --jobs` would;
 # they hold no lock and write nothing.)
 GENERATE_JOBS = -1
-
-
-def cache_dir() -> Path:
-    env = os.environ.get("MRFETCH_CACHE")
-    return Path(env).expanduser() if env else Path.home() / ".cache" / "mrfetch"
 
 
 def _sampling(kind) -> str | int | float:
@@ -75,19 +67,6 @@ def is_complete(folder: Path) -> bool:
     return (folder / COMPLETE_MARKER).is_file()
 
 
-@contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    """Holds an exclusive ``flock`` on ``path`` (created if needed; never removed,
-    since removing a lock file that another process waits on splits the lock).
-    The kernel releases it when the holder exits, however it exits."""
-    with open(path, "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 def default_dataset(kind="event", *, seed: int = 0) -> Path:
     """Folder of the default simulated dataset (30 participants x 20 requests,
     seed 0), generating it on first use.  ``kind``: 'event' (the paper's event
@@ -101,7 +80,7 @@ def default_dataset(kind="event", *, seed: int = 0) -> Path:
     if is_complete(final):  # no lock needed: a complete folder is never changed or removed
         return final
     root.mkdir(parents=True, exist_ok=True)
-    with _locked(root / f".{name}.lock"):
+    with locked(root / f".{name}.lock"):
         # Checked again under the lock: another process may have completed it since
         # the check above, and removing it then would pull it from under its readers.
         if is_complete(final):

@@ -158,7 +158,7 @@ def test_the_graph_is_read(project_graph):
     assert "fusion.filter.bayes" in graph["fusion.filter.replay"]  # from fusion.filter import bayes
     assert "fusion.config" in graph["fusion.filter.replay"]  # from fusion.config import NAME
     assert "demo.cli.main" in graph["demo.cli"]
-    assert any(t.startswith("planner") for t in graph["demo.loop.session"])
+    assert any(t.startswith("planner") for t in graph["demo.loop.interactive_robot"])
     assert len(graph) > 60
 
 

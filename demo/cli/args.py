@@ -75,6 +75,17 @@ def positive_float_arg(text: str) -> float:
     return v
 
 
+def non_negative_arg(text: str) -> float:
+    """A finite number >= 0 (a time in seconds)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not (0.0 <= v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return v
+
+
 def jobs_arg(text: str) -> int:
     try:
         v = int(text)

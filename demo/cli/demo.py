@@ -13,10 +13,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from demo.cli.args import (
     add_vocabulary_argument,
+    non_negative_arg,
     person_model_arg,
     positive_arg,
     read_dataset_arg,
@@ -24,11 +26,14 @@ from demo.cli.args import (
     threshold_arg,
 )
 from demo.loop import session_report as summary
+from demo.loop.commit_policy import ThresholdPolicy
+from demo.loop.fitting import fit_filter, fit_models, model_kind
 from demo.loop.interactive import InteractConfig, ParticipantError
+from demo.loop.interactive_robot import RenderConfig
 from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, run_demo_session
-from demo.loop.session import SessionConfig, fit_filter, fit_models, model_kind, run_session, select_requests
+from demo.loop.session import REPLAYED, run_session, select_requests
 from demo.participants.protocol import load_factory
-from fusion.config import MODELS, FilterConfig
+from fusion.config import DEFAULT_THRESHOLD, MODELS, FilterConfig
 
 DEFAULT_OUT = Path("renders") / "demo"
 # On the built-in data, the requests the demo shows by default (README, docs/demo.md):
@@ -67,8 +72,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"session folder (default {DEFAULT_OUT})")
     parser.add_argument("--seed", type=seed_arg, default=0,
                         help="seed of the planner and of the temporal priors' fit (default 0)")
-    parser.add_argument("--threshold", type=threshold_arg, default=None,
-                        help="voluntary decision threshold (default: the filter's, 0.85)")
+    parser.add_argument("--threshold", type=threshold_arg, default=DEFAULT_THRESHOLD,
+                        help=f"voluntary decision threshold (default {DEFAULT_THRESHOLD}, the paper's)")
+    parser.add_argument("--planning-time", type=non_negative_arg, default=None, metavar="S",
+                        help="robot time counted for planning a pick (default: the planning time measured when the "
+                             "pick was first planned, cached per scene); a number makes the timeline independent of "
+                             "the machine")
     parser.add_argument("--clip", choices=("first", "all", "none"), default="first",
                         help="clip of the first right pick (default), of every right pick, or none")
     parser.add_argument("--no-overview", action="store_true", help="only the first-person PNG per attempt")
@@ -120,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         return _error("--person-model is used with --interactive")
     print(f"mrfetch demo: {pid} of {folder} ({len(dataset.participants)} participants), model {args.model}, "
           f"{_requests_text(args.requests)}, seed {args.seed}; read in {time.perf_counter() - t0:.1f} s", flush=True)
-    config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
+    config = FilterConfig(threshold=args.threshold)  # the fit's (BF+TP+OA* chooses its adaptation at it)
     try:
         filt = fit_filter(dataset, pid, args.model, config=config, seed=args.seed, cache=not args.no_cache,
                           progress=lambda s: print(f"  {s}", flush=True), vocabulary=args.vocabulary)
@@ -130,17 +139,21 @@ def run(args: argparse.Namespace) -> int:
           f"{len(dataset.participants) - 1} participants)\n", flush=True)
     objects = {row["object_id"]: row for row in (dataset.objects_of(pid).row(i)
                                                  for i in range(len(dataset.objects_of(pid))))}
-    scfg = SessionConfig(seed=args.seed, threshold=args.threshold, clip=args.clip, overview=not args.no_overview,
-                         execute=not args.no_execute)
 
     def show(req):
         sys.stdout.write(summary.request_text(req, objects) + f"  ({req.wall_s:.1f} s)\n\n")
         sys.stdout.flush()
 
     summary.remove_summary(args.out)  # until this session's summary is written, there is none
-    session = run_session(dataset, pid, filt, args.out, requests=args.requests, config=scfg, model=args.model,
+    loop = replace(REPLAYED, seed=args.seed, planning_time_s=args.planning_time)
+    session = run_session(dataset, pid, filt, args.out, requests=args.requests, policy=ThresholdPolicy(args.threshold),
+                          config=_render_config(args), loop=loop, model=args.model, cache=not args.no_cache,
                           on_request=show)
     return _finish(args, session, objects, folder, t0)
+
+
+def _render_config(args) -> RenderConfig:
+    return RenderConfig(clip=args.clip, overview=not args.no_overview, execute=not args.no_execute)
 
 
 def _finish(args, session, objects: dict, folder: Path, t0: float) -> int:
@@ -171,15 +184,14 @@ def _interactive(args, dataset, pid: str, t0: float) -> int:
     index = dataset.participants.index(pid)
     print(f"mrfetch demo --interactive: person {index} of {person_model} (seed {args.seed}), models fitted on "
           f"the other participants of {folder}, model {args.model}, {args.requests} live request(s)", flush=True)
-    config = FilterConfig() if args.threshold is None else FilterConfig(threshold=args.threshold)
+    config = FilterConfig(threshold=args.threshold)
     fitted = fit_models(dataset, model_kind(args.model), exclude=pid, config=config, seed=args.seed,
                         cache=not args.no_cache, progress=lambda s: print(f"  {s}", flush=True),
                         vocabulary=args.vocabulary)
-    scfg = SessionConfig(seed=args.seed, threshold=args.threshold, clip=args.clip, overview=not args.no_overview,
-                         execute=not args.no_execute)
     try:
         session = run_demo_session(person_model, index, args.seed, fitted, args.model, args.requests, args.out,
-                                   session_config=scfg, threshold=args.threshold, config=InteractConfig(seed=args.seed),
+                                   policy=ThresholdPolicy(args.threshold), session_config=_render_config(args),
+                                   config=InteractConfig(seed=args.seed, planning_time_s=args.planning_time),
                                    filter_config=config, cache=not args.no_cache, vocabulary=args.vocabulary)
     except ParticipantError as exc:
         return _error(str(exc))

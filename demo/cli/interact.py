@@ -20,6 +20,7 @@ from demo.cli.args import (
     add_vocabulary_argument,
     jobs_arg,
     models_arg,
+    non_negative_arg,
     person_model_arg,
     positive_arg,
     positive_float_arg,
@@ -31,8 +32,9 @@ from demo.loop import interactive_report as rep
 from demo.loop.commit_policy import FORCED_AFTER_S, ThresholdPolicy
 from demo.loop.cost_policy import fit_cost_policies_out_of_sample
 from demo.loop.interactive import InteractConfig, ParticipantError
-from demo.loop.interactive_robot import RenderingRobotFactory
-from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_out_of_sample, person_ids, run_people
+from demo.loop.interactive_robot import RobotFactory
+from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, person_ids, run_people
+from demo.loop.fitting import fit_out_of_sample
 from demo.loop.interactive_sweep import compare_policies, plot_sweep, sweep_table
 from demo.participants.protocol import load_factory
 from fusion.config import DEFAULT_THRESHOLD, MODELS, PAPER_MODELS, FilterConfig
@@ -86,7 +88,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"lowest threshold of the sweep (default {SWEEP_FROM:g})")
     parser.add_argument("--out", metavar="DIR", type=Path, default=Path("renders"),
                         help="folder for the sweep's plot and table (default renders/)")
-    parser.add_argument("--planning-time", type=float, default=None, metavar="S",
+    parser.add_argument("--planning-time", type=non_negative_arg, default=None, metavar="S",
                         help="robot time counted for planning a pick (default: as measured when first planned)")
     parser.add_argument("--no-cache", action="store_true",
                         help="refit the models and replan the picks instead of reusing the cached ones")
@@ -105,8 +107,6 @@ def run(args: argparse.Namespace) -> int:
         load_factory(person_model)
     except ValueError as exc:
         return _error(str(exc))
-    if args.planning_time is not None and not args.planning_time >= 0:
-        return _error(f"--planning-time must be >= 0, got {args.planning_time}")
     thresholds = []
     if args.sweep:
         try:
@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         say(f"learned the cost-aware commit for {len(set(map(id, served.cost.values())))} folds")
     else:
         policies = {m: ThresholdPolicy(args.threshold) for m in args.models}
-    robot_for = RenderingRobotFactory(args.renders, threshold=args.threshold, seed=args.seed) if args.renders else None
+    robot_for = RobotFactory(args.renders, threshold=args.threshold) if args.renders else None
     common = dict(jobs=args.jobs, progress=progress, config=config, filter_config=fconfig,
                   cache=not args.no_cache, robot_for=robot_for, vocabulary=args.vocabulary)
     try:

@@ -26,7 +26,7 @@ from demo.live.session import MissingStreams, connect, run_session
 from demo.loop.commit_policy import FORCED_AFTER_S, ThresholdPolicy
 from demo.loop.cost_policy import fit_cost_policies
 from demo.loop.interactive import InteractConfig, person_calibration
-from demo.loop.session import fit_models, live_filter, model_kind
+from demo.loop.fitting import fit_models, live_filter, model_kind
 from demo.participants.protocol_checks import ParticipantError, person_objects
 from demo.view.live import SessionView
 from fusion.config import DEFAULT_THRESHOLD, MODELS, FilterConfig

@@ -26,9 +26,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from demo.live import lsl
-from demo.loop.interactive_robot import RenderingRobot, ScenePicks
+from demo.loop.interactive_robot import PREVIEWS_ONLY, Robot, ScenePicks
 from demo.loop.robot_cost import PickCost
-from demo.loop.session import SessionConfig
 from fusion.data.live_streams import BELIEF_MAX_HZ, BELIEF_TOP, ROBOT
 
 
@@ -150,8 +149,7 @@ class PickWorker:
                         arg[0].set()
                     elif kind == "render":
                         if renderer is None:
-                            cfg = SessionConfig(seed=self.seed, overview=False, clip="none", execute=False)
-                            renderer = RenderingRobot(picks, self.renders, cfg, self.threshold)
+                            renderer = Robot(picks, self.renders, PREVIEWS_ONLY, self.threshold)
                         preview, row, filt, target, stem = arg
                         for key, path in (renderer.on_commit(preview, row, filt, target, stem) or {}).items():
                             setattr(preview, key, path)

@@ -46,7 +46,6 @@ is cached on disk like the models.
 """
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import asdict, dataclass
 
@@ -55,12 +54,11 @@ from joblib import Parallel, delayed
 from sklearn.isotonic import IsotonicRegression
 from threadpoolctl import threadpool_limits
 
-from demo.default_data import cache_dir
+import fusion
+from demo.cache import dataset_key, entry, read_json, write_json
 from demo.loop.commit_policy import SilenceClock
 from demo.loop.answer import AnswerListener
-from demo.loop.session import fitted_key
 from fusion.config import FilterConfig
-from fusion.data import atomic
 from fusion.filter.calibration import CalibrationConfig
 from fusion.filter.prepare import prepare_participant
 from fusion.filter.replay import replay
@@ -365,27 +363,24 @@ def _fold_policies(dataset, fits: dict, config, calibration_config, cache, vocab
 def _path(dataset, model, fit, config, calibration_config, vocabulary, exclude, cache):
     if not cache:
         return None
-    key = fitted_key(dataset, model=model, silent=SILENT_S, thetas=THETAS.tolist(), config=asdict(config),
-                     calibration=asdict(calibration_config), fitted=type(fit).__name__,
-                     seed=getattr(fit, "random_state", None), vocabulary=vocabulary.fingerprint(),
-                     answers=vocabulary.answers, exclude=exclude, adaptation=str(getattr(fit, "adaptation_", None)))
-    return cache_dir() / "cost-policy" / f"{model}-{key}.json" if key else None
+    key = dataset_key(dataset, fusion, model=model, silent=SILENT_S, thetas=THETAS.tolist(),
+                      config=asdict(config), calibration=asdict(calibration_config), fitted=type(fit).__name__,
+                      seed=getattr(fit, "random_state", None), vocabulary=vocabulary.fingerprint(),
+                      answers=vocabulary.answers, exclude=exclude, adaptation=str(getattr(fit, "adaptation_", None)))
+    return entry("cost-policy", f"{model}-{key}.json") if key else None
 
 
 def _read(path) -> CostModel | None:
-    if path is None or not path.is_file():
+    d = read_json(path)
+    if d is None:
         return None
     try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-        tup = lambda x: tuple(tuple(v) for v in x)
+        tup = lambda x: tuple(tuple(v) for v in x)  # noqa: E731
         return CostModel(tuple(d["q_x"]), tuple(d["q_y"]), tup(d["wait_s"]), tup(d["theta"]), d["answer_s"],
                          d["clarify_s"], d["first_s"], d["n_rows"], d["n_wrong_guesses"])
-    except (OSError, ValueError, KeyError, TypeError):  # damaged: learn again (and overwrite it)
+    except (KeyError, TypeError):  # damaged: learn again (and overwrite it)
         return None
 
 
 def _write(path, cm: CostModel) -> None:
-    if path is None:
-        return
-    atomic.write_text(path, json.dumps(asdict(cm)))  # another run never reads half a file
-
+    write_json(path, asdict(cm))

@@ -54,13 +54,12 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from demo.loop.answer import ANSWER_GRACE_S, AnswerListener, explicit_answer
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock
-from demo.loop.session import Attempt
 from demo.participants.protocol_checks import (
     MAX_REQUEST_S,
     ParticipantError,
@@ -93,6 +92,10 @@ class InteractConfig:
         time measured when the pick was first planned (cached, so reruns agree).
     answer_grace_s : a preview unanswered this long after its end has no answer
         (demo/loop/answer.py): the robot notes it and waits for the person to speak.
+    forced_at_end : when the person ends the request without a yes to any preview (and
+        none awaits an answer), the robot makes one forced guess on the last belief:
+        the paper's forced decision at the end of a recorded request (the replayed
+        demo); a live person who ended the request gets none (False).
     """
 
     forced_after_s: float | None = FORCED_AFTER_S
@@ -101,6 +104,7 @@ class InteractConfig:
     seed: int = 0
     planning_time_s: float | None = None
     answer_grace_s: float = ANSWER_GRACE_S
+    forced_at_end: bool = False
 
     def __post_init__(self):
         if not self.answer_grace_s >= 0:
@@ -116,14 +120,37 @@ class InteractConfig:
 
 
 @dataclass
-class Preview(Attempt):
-    """One guess the robot showed, a :class:`~demo.loop.session.Attempt` of the replayed
-    demo's: committed at row time ``t`` (row index ``row``), previewed over [start,
-    end], its answer heard at ``answer_t`` (NaN: never) as ``heard``; ``correct``
-    scores it against the study's target (never read to decide); ``said`` is what the
-    person said after it (the participant's own account where it keeps one, else the
-    words heard), ``reaction`` the participant's label of what followed, where it gives one."""
+class Preview:
+    """One guess the robot showed: committed at row time ``t`` (row index ``row``) with
+    belief ``belief``, planned from ``robot_start_t`` (the commit, or the end of the
+    preview still playing for a guess forced at the end), previewed over [start, end],
+    its answer heard at ``answer_t`` (NaN: never) as ``heard``.  ``correct`` scores it
+    against the study's target (never read to decide); ``said`` is what the person said
+    after it (the participant's own account where it keeps one, else the words heard),
+    ``reaction`` the participant's label of what followed, where it gives one.  The
+    robot's cost: ``planning_time_s``, ``duration_s`` (the preview's motion) and the
+    path lengths; the files it rendered, if any; ``beliefs``: the top beliefs at the commit."""
 
+    object_id: str
+    t: float
+    row: int
+    belief: float
+    voluntary: bool
+    correct: bool
+    planning_time_s: float
+    duration_s: float
+    joint_path_length_rad: float
+    ee_path_length_m: float
+    preview_png: str = ""
+    overview_png: str = ""
+    plan_npz: str = ""
+    plan_error: str = ""
+    planner: str = ""
+    decision_time_s: float = 0.0  # from speech onset, clipped at 0
+    robot_start_t: float = 0.0
+    answer_t: float = math.nan
+    beliefs: dict = field(default_factory=dict)
+    said: str = ""
     start: float = math.nan
     end: float = math.nan
     reaction: str = ""
@@ -131,6 +158,11 @@ class Preview(Attempt):
     heard_from: str = ""  # demo.loop.answer.EXPLICIT or SPEECH
     heard_words: str = ""  # the words it read the answer from
     no_answer_t: float = math.nan  # when the robot noted that no answer had come (then it waited)
+
+    @property
+    def robot_time_s(self) -> float:
+        """Planning and preview motion."""
+        return self.planning_time_s + self.duration_s
 
 
 @dataclass
@@ -148,6 +180,7 @@ class RequestOutcome:
     execution: dict | None = None  # planner.ExecutionResult fields when executed in physics
     return_home: dict | None = None  # the arm's way home after a physical handover
     clip: str = ""
+    wall_s: float = 0.0  # the request's wall time
 
     @property
     def handed_over(self) -> bool:
@@ -167,14 +200,24 @@ class RequestOutcome:
     def n_wrong(self) -> int:
         return sum(not p.correct for p in self.previews)
 
+    @property
+    def robot_time_s(self) -> float:
+        """Planning and preview motion of every guess, plus the handover's execution."""
+        return sum(p.robot_time_s for p in self.previews) + self.execution_s
+
+    @property
+    def wrong_robot_time_s(self) -> float:
+        return sum(p.robot_time_s for p in self.previews if not p.correct)
+
+    @property
+    def wrong_ee_path_length_m(self) -> float:
+        return sum(p.ee_path_length_m for p in self.previews if not p.correct)
+
     def motion(self) -> dict[str, float]:
-        """What the robot spent: ``robot_motion_s`` (planning and preview motion of every
-        guess, plus the handover's execution), and on the wrong guesses
-        ``wrong_motion_s`` (planning + motion) and ``wrong_ee_path_m``."""
-        wrong = [p for p in self.previews if not p.correct]
-        return {"robot_motion_s": sum(p.robot_time_s for p in self.previews) + self.execution_s,
-                "wrong_motion_s": sum(p.robot_time_s for p in wrong),
-                "wrong_ee_path_m": sum(p.ee_path_length_m for p in wrong)}
+        """What the robot spent: ``robot_motion_s`` (:attr:`robot_time_s`), and on the
+        wrong guesses ``wrong_motion_s`` (planning + motion) and ``wrong_ee_path_m``."""
+        return {"robot_motion_s": self.robot_time_s, "wrong_motion_s": self.wrong_robot_time_s,
+                "wrong_ee_path_m": self.wrong_ee_path_length_m}
 
     @property
     def handed_over_id(self) -> str | None:
@@ -190,12 +233,17 @@ class RequestOutcome:
                 "handed_over_id": self.handed_over_id, "time_to_handover": None if math.isnan(tth) else tth}
 
     def to_dict(self) -> dict:
+        """Everything about the request (the demo's summary.json, docs/demo.md)."""
         return {"participant_id": self.participant_id, "request_id": self.request_id, "target_id": self.target_id,
-                "outcome": self.outcome, "previews": [asdict(p) for p in self.previews], "onset_s": self.onset_s,
-                "end_t": self.end_t, "n_rows": self.n_rows, "execution_s": self.execution_s,
-                "handover_end_t": self.handover_end_t, "time_to_handover_s": self.time_to_handover_s,
-                "decision_time_first_s": self.decision_time_first_s, **self.motion(), "execution": self.execution,
-                "clip": self.clip}
+                "outcome": self.outcome, "attempts": [asdict(p) for p in self.previews],
+                "n_attempts": len(self.previews), "n_wrong": self.n_wrong, "onset_s": self.onset_s,
+                "end_t": self.end_t, "n_rows": self.n_rows,
+                "decision_time_s": self.previews[-1].decision_time_s if self.previews else None,
+                "decision_time_first_s": self.decision_time_first_s, "robot_time_s": self.robot_time_s,
+                "wrong_robot_time_s": self.wrong_robot_time_s, "wrong_ee_path_length_m": self.wrong_ee_path_length_m,
+                "execution_s": self.execution_s, "handover_end_t": self.handover_end_t,
+                "time_to_handover_s": self.time_to_handover_s, "execution": self.execution,
+                "return_home": self.return_home, "clip": self.clip, "wall_s": self.wall_s}
 
 
 # ----------------------------------------------------------------------------- the person's table
@@ -283,6 +331,50 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
     row = None
     text, speaking = "", False
     k = -1
+
+    def hear(t: float, row: dict) -> None:
+        """The answer to the last preview, if it comes at this row."""
+        nonlocal confirmed
+        heard = listener.observe(t, row, explicit_answer(person, request_id, t))
+        shown = previews[-1]
+        if heard is not None:
+            shown.answer_t, shown.heard, shown.heard_from = t, heard, listener.source
+            shown.heard_words = listener.words
+            obs.answer(request_id, shown, heard == "yes")
+            if heard == "yes":
+                confirmed = shown
+            else:
+                filt.exclude(shown.object_id)
+                obs.exclude(request_id, shown.object_id)
+        elif not math.isnan(listener.no_answer_t) and math.isnan(shown.no_answer_t):
+            shown.no_answer_t = listener.no_answer_t  # the robot says so, and waits
+
+    def commit(t: float, row: dict, top: int, belief: float, voluntary: bool, robot_start: float) -> bool:
+        """Plans, renders and shows the guess ``ids[top]``; False if the person refused it."""
+        nonlocal listener, free_at, refused
+        oid = ids[top]
+        if previews:  # the previous preview's answer, now complete
+            _close(previews[-1], person, listener, text)
+        cost = robot.cost(oid)
+        start = robot_start + cost.planning_time_s
+        end = start + cost.duration_s
+        p = Preview(oid, t, k, belief, voluntary, oid == target_id, cost.planning_time_s, cost.duration_s,
+                    cost.joint_path_length_rad, cost.ee_path_length_m, plan_error=cost.reason,
+                    robot_start_t=robot_start, start=start, end=end)
+        for key, path in (robot.on_commit(p, row, filt, target_id, f"{pid}_r{request_id}_a{len(previews) + 1}")
+                          or {}).items():
+            setattr(p, key, path)  # preview_png, overview_png, plan_npz
+        refused = show_preview(person, request_id, t, oid, start, end)
+        if refused:  # no preview, no more decisions: the rows run out
+            free_at = math.inf
+            return False
+        previews.append(p)
+        obs.guess(request_id, len(previews), p)
+        listener = AnswerListener(start, text, speaking, end=end, vocabulary=vocabulary, grace_s=config.answer_grace_s)
+        free_at = end
+        hear(t, row)  # an explicit answer may come at once (a replayed recording knows its target)
+        return True
+
     while True:
         raw = person.next_row()
         if raw is None:
@@ -298,55 +390,27 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         clock.observe(t, row)
         text, speaking = row["speech_text"], row_flag(row["speaking"])
         if listener is not None and listener.answer is None:
-            heard = listener.observe(t, row, explicit_answer(person, request_id, t))
-            shown = previews[-1]
-            if heard is not None:
-                shown.answer_t, shown.heard, shown.heard_from = t, heard, listener.source
-                shown.heard_words = listener.words
-                obs.answer(request_id, shown, heard == "yes")
-                if heard == "yes":
-                    confirmed = shown
-                else:
-                    filt.exclude(shown.object_id)
-                    obs.exclude(request_id, shown.object_id)
-                    b = filt.belief
-            elif not math.isnan(listener.no_answer_t) and math.isnan(shown.no_answer_t):
-                shown.no_answer_t = listener.no_answer_t  # the robot says so, and waits
+            hear(t, row)
             if listener.waiting and not (listener.overdue(t) and clock.due(t)):
                 continue  # no decision while the answer may still come (forced: only once overdue)
         if confirmed is not None or t < free_at or (config.after_onset and math.isnan(onset)):
             continue
-        active = filt.active_
-        if not active.any():
+        b = filt.belief
+        if not filt.active_.any():
             continue
         top = int(np.argmax(b))
-        oid = ids[top]
-        busy = robot.cost(oid).busy_s if needs_cost else math.nan
+        busy = robot.cost(ids[top]).busy_s if needs_cost else math.nan
         voluntary = policy.commit(top, float(b[top]), clock.silent_s(t), busy, len(previews))
-        if not voluntary and not clock.due(t):
-            continue
-        if previews:  # the previous preview's answer, now complete
-            _close(previews[-1], person, listener, text)
-        cost = robot.cost(oid)
-        start = t + cost.planning_time_s
-        end = start + cost.duration_s
-        p = Preview(oid, t, k, float(b[top]), voluntary, oid == target_id, cost.planning_time_s, cost.duration_s,
-                    cost.joint_path_length_rad, cost.ee_path_length_m, preview_png="", plan_error=cost.reason,
-                    robot_start_t=t, answer_t=math.nan, start=start, end=end)
-        for key, path in (robot.on_commit(p, row, filt, target_id, f"{pid}_r{request_id}_a{len(previews) + 1}")
-                          or {}).items():
-            setattr(p, key, path)  # preview_png, overview_png, plan_npz
-        refused = show_preview(person, request_id, t, oid, start, end)
-        if refused:  # no preview, no more decisions: the rows run out
-            free_at = math.inf
-            continue
-        previews.append(p)
-        obs.guess(request_id, len(previews), p)
-        listener = AnswerListener(start, text, speaking, end=end, vocabulary=vocabulary, grace_s=config.answer_grace_s)
-        free_at = end
+        if voluntary or clock.due(t):
+            commit(t, row, top, float(b[top]), voluntary, t)
 
     if row is None:
         raise ParticipantError(f"{where(person, request_id)}: the request ended before its first row")
+    if (config.forced_at_end and confirmed is None and not refused and filt.active_.any()
+            and (listener is None or listener.answer is not None)):
+        b = np.where(filt.active_, filt.belief, -1.0)
+        top = int(np.argmax(b))
+        commit(row["t"], row, top, float(b[top]), False, max(row["t"], free_at))
     if previews:
         _close(previews[-1], person, listener, text)
     end_t = row["t"]

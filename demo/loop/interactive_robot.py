@@ -18,20 +18,20 @@ run in tests/planner), which is what lets 1800 live requests run in a minute.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import time
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+
+import numpy as np
 
 import planner
 import robot_assets
-from demo.default_data import cache_dir
+from demo.cache import entry, key, read_json, source_hash, write_json
 from demo.loop.robot_cost import PickCost
-from demo.loop.session import SessionConfig, SessionRobot, source_hash, top_beliefs
 from fusion.data import atomic
-from planner import PlanningError, World, execution_time_s, plan_pick
+from fusion.data.head_pose import head_pose_from_row
+from planner import PlanningError, World, execute, execution_time_s, panda, plan_home, plan_pick
 from planner import preview as pv
 
 CACHE_FOLDER = "pick-costs"
@@ -47,8 +47,7 @@ def scene_key(objects, seed: int) -> str:
     planner seed and the planner's and the assets' source."""
     blocks = sorted((str(o["object_id"]), *(round(float(o[k]), 9) for k in ("x", "y", "z")), _yaw(o),
                      str(o["colour"]), str(o["shape"]), str(o["size"])) for o in objects)
-    text = json.dumps({"blocks": blocks, "seed": int(seed), "code": source_hash(planner, robot_assets)})
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+    return key(blocks=blocks, seed=int(seed), code=source_hash(planner, robot_assets))
 
 
 class ScenePicks:
@@ -62,7 +61,7 @@ class ScenePicks:
         self.objects = list(objects)
         self.seed = int(seed)
         self.planning_time_s = planning_time_s
-        self.path = cache_dir() / CACHE_FOLDER / f"{scene_key(self.objects, seed)}.json" if cache else None
+        self.path = entry(CACHE_FOLDER, f"{scene_key(self.objects, seed)}.json") if cache else None
         self._costs: dict[str, PickCost] = self._read()
         self._dirty = False
         self._world: World | None = None
@@ -70,11 +69,9 @@ class ScenePicks:
         self.planned_ = 0  # picks planned by this object (not found in the cache)
 
     def _read(self) -> dict[str, PickCost]:
-        if self.path is None or not self.path.is_file():
-            return {}
         try:
-            return {k: PickCost(**v) for k, v in json.loads(self.path.read_text(encoding="utf-8")).items()}
-        except (OSError, ValueError, TypeError):  # a damaged file: plan again (and overwrite it)
+            return {k: PickCost(**v) for k, v in (read_json(self.path) or {}).items()}
+        except TypeError:  # a damaged file: plan again (and overwrite it)
             return {}
 
     def _world_(self) -> World:
@@ -135,8 +132,7 @@ class ScenePicks:
             self._world.close()
             self._world = None
         if self._dirty and self.path is not None:
-            # atomic: another run never reads half a file
-            atomic.write_text(self.path, json.dumps({k: asdict(v) for k, v in self._costs.items()}, sort_keys=True))
+            write_json(self.path, {k: asdict(v) for k, v in self._costs.items()})
             self._dirty = False
 
     def __enter__(self) -> ScenePicks:
@@ -146,39 +142,62 @@ class ScenePicks:
         self.close()
 
 
-class CostedRobot:
-    """The live loop's robot without renders: commits are costed by :class:`ScenePicks`,
-    the handover by its execution time."""
+@dataclass(frozen=True)
+class RenderConfig:
+    """What the robot renders and does with a confirmed pick (:class:`Robot`).
 
-    def __init__(self, picks: ScenePicks):
-        self.picks = picks
+    size : image size (width, height) of the previews and the clip.
+    overview : also render an overview PNG (the wizard's view) per preview.
+    clip : "first" (a clip of the first confirmed pick), "all" (one per confirmed pick) or "none".
+    clip_frames : frames per clip.
+    execute : run confirmed picks in physics (otherwise their execution is costed).
+    renderer : "tiny", "egl" or "auto" (planner.preview).
+    n_ghosts : ghost arms drawn along the planned path in a preview.
+    """
 
-    def cost(self, oid: str) -> PickCost:
-        return self.picks.cost(oid)
+    size: tuple[int, int] = (640, 480)
+    overview: bool = True
+    clip: str = "first"
+    clip_frames: int = 30
+    execute: bool = True
+    renderer: str = "tiny"
+    n_ghosts: int = 4
 
-    def on_commit(self, preview, row, filt, target_id: str, stem: str) -> dict:
-        return {}
+    def __post_init__(self):
+        if self.clip not in CLIPS:
+            raise ValueError(f"RenderConfig.clip must be one of {CLIPS}, got {self.clip!r}")
+        if self.clip_frames < 1:
+            raise ValueError(f"RenderConfig.clip_frames must be >= 1, got {self.clip_frames!r}")
 
-    def handover(self, preview, row, filt, target_id: str, stem: str) -> dict:
-        ex = self.picks.execution_s(preview.object_id)
-        return {"success": math.isfinite(ex), "execution_s": ex}
+
+CLIPS = ("first", "all", "none")  # which confirmed picks get a clip
+# interact --renders: first-person previews only, nothing executed
+PREVIEWS_ONLY = RenderConfig(overview=False, clip="none", execute=False)
 
 
-class RenderingRobot:
-    """The live loop's robot with the mixed-reality previews of the replayed demo
-    (demo/loop/session.py's :class:`~demo.loop.session.SessionRobot`): every commit is
-    planned and rendered into ``out``; a confirmed pick gets a clip (``config.clip``)
-    and is executed in physics (``config.execute``; otherwise costed by its execution
-    time).  The loop's timeline takes the commit's cost from ``picks`` (the same
-    deterministic plan)."""
+def top_beliefs(ids, b, n: int = 5) -> dict:
+    """The ``n`` highest beliefs, {object_id: belief} (zeros left out)."""
+    order = np.argsort(-b, kind="stable")[:n]
+    return {ids[i]: float(b[i]) for i in order if b[i] > 0}
 
-    def __init__(self, picks: ScenePicks, out, config: SessionConfig, threshold: float):
-        self.picks, self.config = picks, config
-        self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
-        self._world = World(picks.objects)
-        self._stage = pv.PreviewStage(self._world, config.renderer)
-        self.session = SessionRobot(self._world, self._stage, self.out, config, threshold)
+
+class Robot:
+    """The loop's robot.  A commit is costed by ``picks`` (:class:`ScenePicks`: the
+    timeline's planning time and motion).  With ``out`` every commit is also planned
+    and rendered there (first-person and overview previews, the plan as npz), a
+    confirmed pick gets a clip (``config.clip``) and is executed in physics
+    (``config.execute``); otherwise nothing is rendered and a handover is costed by
+    its execution time.  ``threshold`` is marked on the previews' belief bars."""
+
+    def __init__(self, picks: ScenePicks, out=None, config: RenderConfig = RenderConfig(),
+                 threshold: float | None = None):
+        self.picks, self.config, self.threshold = picks, config, threshold
+        self.out = None if out is None else Path(out)
+        self._world = self._stage = None
+        if self.out is not None:
+            self.out.mkdir(parents=True, exist_ok=True)
+            self._world = World(picks.objects)
+            self._stage = pv.PreviewStage(self._world, config.renderer)
         self._shown: dict[str, tuple] = {}
         self.clips = 0
 
@@ -186,45 +205,93 @@ class RenderingRobot:
         return self.picks.cost(oid)
 
     def on_commit(self, preview, row, filt, target_id: str, stem: str) -> dict:
+        """Renders the commit's previews (with ``out``); returns the files written."""
         beliefs = top_beliefs(filt.object_ids_, filt.belief)
-        plan, _, files = self.session.attempt(stem, preview.object_id, target_id, row, beliefs)
-        self._shown[preview.object_id] = (plan, row, beliefs)
+        preview.beliefs = beliefs
+        if self.out is None:
+            return {}
+        cfg, oid = self.config, preview.object_id
+        try:
+            plan = plan_pick(self._world, oid, seed=self.picks.seed)
+        except PlanningError:
+            plan = None
+        self._shown[oid] = (plan, row, beliefs)
+        common = dict(guess_id=oid, target_id=target_id, plan=plan, beliefs=beliefs,
+                      speech_text=str(row.get("speech_text") or ""), head_pose=head_pose_from_row(row),
+                      size=cfg.size, threshold=self.threshold, n_ghosts=cfg.n_ghosts)
+        files = {"preview_png": str(pv.save_png(self.out / f"{stem}_first_person.png",
+                                                pv.render_preview(self._stage, camera="first_person", **common)))}
+        if cfg.overview:
+            files["overview_png"] = str(pv.save_png(self.out / f"{stem}_overview.png",
+                                                    pv.render_preview(self._stage, camera="overview", **common)))
+        files["planner"] = plan.planner if plan is not None else ""
+        if plan is not None:
+            npz = self.out / f"{stem}_plan.npz"
+            with atomic.replacing(npz) as tmp:
+                np.savez_compressed(tmp, waypoints=plan.waypoints, times=plan.times, ee_path=plan.ee_path)
+            files["plan_npz"] = str(npz)
         return files
 
     def handover(self, preview, row, filt, target_id: str, stem: str) -> dict:
+        """The confirmed pick: {"success", "execution_s"}, with a clip and the physical
+        execution's fields ("execution", "return_home") where rendered and executed."""
+        if self.out is None or not self.config.execute:
+            ex = self.picks.execution_s(preview.object_id)
+            out = {"success": math.isfinite(ex), "execution_s": ex}
+        else:
+            out = {}
         plan, shown_row, beliefs = self._shown.get(preview.object_id, (None, row, {}))
+        if self.out is None:
+            return out
         if plan is None:
             return {"success": False, "execution_s": math.nan}
-        out = {"clip": ""}
         cfg = self.config
         if cfg.clip == "all" or (cfg.clip == "first" and self.clips == 0):
-            out["clip"] = self.session.clip(stem, plan, target_id, shown_row, beliefs)
+            out["clip"] = str(pv.render_clip(self._stage, plan, self.out / f"{stem}_clip.mp4",
+                                             frames=cfg.clip_frames, camera="overview",
+                                             head_pose=head_pose_from_row(shown_row), size=cfg.size,
+                                             guess_id=plan.object_id, target_id=target_id, beliefs=beliefs,
+                                             speech_text=str(shown_row.get("speech_text") or ""),
+                                             threshold=self.threshold))
             self.clips += 1
         if cfg.execute:
-            execution, home = self.session.pick(plan)
+            execution, home = self._pick(plan)
             out.update(success=bool(execution["success"]), execution_s=float(execution["sim_time_s"]),
                        execution=execution, return_home=home)
-        else:
-            ex = self.picks.execution_s(preview.object_id)
-            out.update(success=math.isfinite(ex), execution_s=ex)
         return out
 
+    def _pick(self, plan) -> tuple[dict, dict]:
+        """Executes a pick in physics, then puts the blocks back and the arm home."""
+        world, seed = self._world, self.picks.seed
+        res = execute(world, plan, seed=seed)
+        try:
+            h = plan_home(world, world.arm_configuration(), seed=seed)
+            home = {k: h[k] for k in ("planner", "planning_time_s", "duration_s", "joint_path_length_rad",
+                                      "ee_path_length_m")}
+        except PlanningError as exc:  # reported; the arm is put home regardless (a reset, as between trials)
+            home = {"error": str(exc)}
+        world.reset_objects()
+        world.set_arm(world.home, fingers=panda.FINGER_OPEN)
+        return asdict(res), home
+
     def close(self) -> None:
-        self._stage.close()
-        self._world.close()
+        if self._stage is not None:
+            self._stage.close()
+            self._world.close()
+            self._stage = self._world = None
 
 
-class RenderingRobotFactory:
+class RobotFactory:
     """``robot_for(picks, model)`` of :func:`demo.loop.interactive_session.run_person`:
-    a :class:`RenderingRobot` writing into ``out/MODEL`` (``out`` itself unless
+    a :class:`Robot` rendering into ``out/MODEL`` (``out`` itself unless
     ``per_model``); picklable, for joblib."""
 
-    def __init__(self, out, threshold: float, seed: int = 0, config: SessionConfig | None = None,
+    def __init__(self, out, threshold: float | None = None, config: RenderConfig = PREVIEWS_ONLY,
                  per_model: bool = True):
         self.out = Path(out)
         self.threshold = threshold
-        self.config = config or SessionConfig(seed=seed, overview=False, clip="none", execute=False)
+        self.config = config
         self.per_model = per_model
 
-    def __call__(self, picks: ScenePicks, model: str) -> RenderingRobot:
-        return RenderingRobot(picks, self.out / model if self.per_model else self.out, self.config, self.threshold)
+    def __call__(self, picks: ScenePicks, model: str) -> Robot:
+        return Robot(picks, self.out / model if self.per_model else self.out, self.config, self.threshold)

@@ -29,22 +29,14 @@ from demo.loop.interactive import (
     person_targets,
     run_request,
 )
-from demo.loop.interactive_robot import CostedRobot, RenderingRobotFactory, ScenePicks
-from demo.loop.session import (
-    RequestResult,
-    SessionConfig,
-    SessionResult,
-    fit_folds,
-    fit_models,
-    live_filter,
-    model_kind,
-)
+from demo.loop.fitting import PerPerson, Served, live_filter
+from demo.loop.interactive_robot import RenderConfig, Robot, RobotFactory, ScenePicks
+from demo.loop.session import SessionResult
 from demo.participants.protocol import load_factory
 from demo.participants.protocol_checks import ParticipantError, make_person, person_objects
-from fusion.config import FilterConfig, check_models
+from fusion.config import FilterConfig
 from fusion.filter.calibration import CalibrationConfig
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
-from fusion.temporal.tp_model import TPModel
 
 # The project's simulated people (demo/participants/reactive.py, issue 13 section 2).
 DEFAULT_PERSON_MODEL = "demo.participants.reactive:make_participant"
@@ -61,65 +53,6 @@ class PersonRun:
     cpu_s: float = 0.0  # process time spent on this person (the work, whatever the machine's load)
     planned: int = 0  # picks planned (not found in the pick-cost cache)
     rows: dict = field(default_factory=dict)  # model -> rows fused
-
-
-def fit_interactive(dataset, models, config: FilterConfig = FilterConfig(),
-                    calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = True,
-                    progress: Callable[[str], None] | None = None,
-                    vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> dict:
-    """{model: fitted} on every participant of ``dataset``: one TPModel serves all
-    the models (BF uses its BF part, as the evaluation's folds do; with BF+TP+OA*
-    among them, its adaptation is chosen too); ``vocabulary`` classifies the words."""
-    models = check_models(models)
-    kinds = {model_kind(m) for m in models}
-    kind = "tp-chosen" if "tp-chosen" in kinds else ("tp" if "tp" in kinds else "bf")
-    fitted = fit_models(dataset, kind, config=config, calibration_config=calibration_config, seed=seed, cache=cache,
-                        progress=progress, vocabulary=vocabulary)
-    return {m: fitted for m in models}
-
-
-@dataclass
-class Served:
-    """What serves each person, out of sample: person ``index`` is ``ids[index]``;
-    ``fitted[pid]`` ({model: fitted}) was fitted on the participants ``training[pid]``
-    of the dataset, never on ``pid`` (matched by participant_id); ``cost[pid]``
-    ({model: CostPolicy}) learned on the same participants, where asked for."""
-
-    ids: list
-    fitted: dict
-    training: dict
-    cost: dict = field(default_factory=dict)
-
-    def cost_policies(self) -> "PerPerson":
-        """The cost policies, as run_people's ``policies``."""
-        return PerPerson(self.cost)
-
-
-class PerPerson(dict):
-    """``policies`` for :func:`run_people` that differ by person: {pid: {model: policy}}."""
-
-
-def fit_out_of_sample(dataset, models, participant_ids, config: FilterConfig = FilterConfig(),
-                      calibration_config: CalibrationConfig = CalibrationConfig(), seed: int = 0, cache: bool = True,
-                      progress: Callable[[str], None] | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY,
-                      jobs: int = 1) -> Served:
-    """Leave-one-participant-out for the people served: for each of ``participant_ids``,
-    the models (as :func:`fit_interactive`) fitted on every participant of ``dataset``
-    whose participant_id is not theirs; a person who is not in the dataset is served by
-    the fit on all of them.  Folds share their work (demo.loop.session.fit_folds)."""
-    models = check_models(models)
-    kinds = {model_kind(m) for m in models}
-    kind = "tp-chosen" if "tp-chosen" in kinds else ("tp" if "tp" in kinds else "bf")
-    pids = list(participant_ids)
-    folds = fit_folds(dataset, kind, pids, config=config, calibration_config=calibration_config, seed=seed,
-                      cache=cache, progress=progress, vocabulary=vocabulary, jobs=jobs)
-    return Served(pids, {pid: {m: folds[pid] for m in models} for pid in pids},
-                  {pid: list(trained_on(folds[pid])) for pid in pids})
-
-
-def trained_on(fitted) -> list[str]:
-    """The participants whose recordings a fitted BFModel or TPModel learned from."""
-    return list((fitted.bf_ if isinstance(fitted, TPModel) else fitted).train_participants_)
 
 
 def person_ids(person_model, n: int, seed: int) -> list[str]:
@@ -144,7 +77,7 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
     ``requests`` requests under each model of ``fitted`` ({model: fitted models}),
     deciding with ``policies[model]``; ``expect_id``: the participant_id the models were
     chosen for (:func:`run_people` with a :class:`Served`).  ``robot_for(picks, model)`` makes the robot
-    (default: :class:`CostedRobot`, no renders); ``vocabulary`` the one the models
+    (default: :class:`~demo.loop.interactive_robot.Robot`, no renders); ``vocabulary`` the one the models
     were fitted with."""
     t0, c0 = time.perf_counter(), time.process_time()
     factory, spec = _factory(person_model)
@@ -162,7 +95,7 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
             if person.participant_id != first.participant_id:
                 raise ParticipantError(f"{spec}({index}, {seed}) gave participant {person.participant_id!r}, then "
                                        f"{first.participant_id!r}: a factory must make the same person every time")
-            robot = robot_for(picks, model) if robot_for is not None else CostedRobot(picks)
+            robot = robot_for(picks, model) if robot_for is not None else Robot(picks)
             filt = live_filter(objects, fitted[model], calibration, model, filter_config, vocabulary=vocabulary)
             try:
                 out = []
@@ -226,32 +159,26 @@ def run_people(person_model, n: int, seed: int, fitted, requests: int, policies:
 
 # ----------------------------------------------------------------------------- the demo
 
-def as_session_request(o: RequestOutcome, wall_s: float = 0.0) -> RequestResult:
-    """A live request in the shape of the replayed demo's (demo/loop/session_report.py's tables)."""
-    for p in o.previews:
-        p.said = p.said or "(nothing heard)"
-    return RequestResult(o.participant_id, o.request_id, o.target_id, o.outcome, list(o.previews), o.onset_s,
-                         o.end_t, o.execution, o.return_home, o.clip, wall_s)
-
-
 def run_demo_session(person_model, index: int, seed: int, fitted, model: str, requests: int, out, *,
-                     session_config: SessionConfig = SessionConfig(), threshold: float | None = None,
+                     policy=None, session_config: RenderConfig = RenderConfig(),
                      config: InteractConfig = InteractConfig(), filter_config: FilterConfig = FilterConfig(),
                      cache: bool = True, vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> SessionResult:
     """``mrfetch demo --interactive``: person ``index`` of ``person_model`` makes
-    ``requests`` live requests under ``model``, with the replayed demo's previews,
-    clip and physical handover (``session_config``) written into ``out``; returns
-    the session in the replayed demo's shape (session_report writes its summary)."""
+    ``requests`` live requests under ``model``, committing by ``policy`` (default: the
+    paper's threshold), with the replayed demo's previews, clip and physical handover
+    (``session_config``) written into ``out``; returns the session in the replayed
+    demo's shape (session_report writes its summary)."""
     t0 = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    th = threshold if threshold is not None else filter_config.threshold
-    robot_for = RenderingRobotFactory(out, th, config=session_config, per_model=False)
-    run = run_person(person_model, index, seed, {model: fitted}, requests, {model: ThresholdPolicy(th)},
+    policy = policy or ThresholdPolicy()
+    robot_for = RobotFactory(out, getattr(policy, "threshold", None), config=session_config, per_model=False)
+    run = run_person(person_model, index, seed, {model: fitted}, requests, {model: policy},
                      config=config, filter_config=filter_config, cache=cache, robot_for=robot_for,
                      vocabulary=vocabulary)
-    reqs = [as_session_request(o) for o in run.results[model]]
-    meta = {"threshold": th, "wall_s": time.perf_counter() - t0, "config": asdict(session_config),
+    reqs = run.results[model]
+    meta = {**policy.describe(), "seed": seed, "wall_s": time.perf_counter() - t0, "config": asdict(session_config),
+            "loop": asdict(config),
             "interactive": {"person_model": person_model if isinstance(person_model, str) else "", "index": index,
                             "seed": seed, "forced_after_s": config.forced_after_s,
                             "outcomes": [o.outcome for o in run.results[model]]}}

@@ -18,7 +18,9 @@ import math
 import os
 from pathlib import Path
 
-from demo.loop.session import RequestResult, SessionResult
+from demo.loop.answer import EXPLICIT
+from demo.loop.interactive import RequestOutcome
+from demo.loop.session import SessionResult
 from fusion.data import atomic
 from fusion.evaluation.report import nan_to_none
 
@@ -37,18 +39,19 @@ def _describe(objects: dict, oid: str) -> str:
 SAID = "person said"  # the column of a live session (mrfetch demo --interactive)
 
 
-def live(req: RequestResult) -> bool:
-    """A request of a live session, where the person's answers were heard."""
-    return any(a.said for a in req.attempts) or req.outcome == "gave_up"
+def live(req: RequestOutcome) -> bool:
+    """A request of a live session, where the person's answers were heard (a replayed
+    recording answers explicitly, demo/participants/replay.py)."""
+    return any(a.heard_from != EXPLICIT for a in req.previews)
 
 
-def header(req: RequestResult) -> tuple[str, ...]:
+def header(req: RequestOutcome) -> tuple[str, ...]:
     return HEADER + (SAID,) if live(req) else HEADER
 
 
-def attempt_rows(req: RequestResult) -> list[tuple[str, ...]]:
+def attempt_rows(req: RequestOutcome) -> list[tuple[str, ...]]:
     rows = []
-    for i, a in enumerate(req.attempts, 1):
+    for i, a in enumerate(req.previews, 1):
         rows.append((str(i), f"{a.t:.2f}", f"{a.decision_time_s:.2f}", f"{a.belief:.3f}",
                      "voluntary" if a.voluntary else "forced", a.object_id, "right" if a.correct else "wrong",
                      f"{1000 * a.planning_time_s:.0f}", f"{a.duration_s:.2f}", f"{a.joint_path_length_rad:.2f}",
@@ -64,43 +67,43 @@ def _text_table(header, rows) -> str:
     return "\n".join([line(header), line(["-" * w for w in widths])] + [line(r) for r in rows])
 
 
-def outcome_line(req: RequestResult) -> str:
-    excluded = [a.object_id for a in req.attempts if not a.correct]
+def outcome_line(req: RequestOutcome) -> str:
+    excluded = [a.object_id for a in req.previews if not a.correct]
     wrong = f"{req.n_wrong} wrong" + (f", excluded {', '.join(excluded)}" if excluded else "")
-    parts = [f"outcome: {req.outcome}", f"{len(req.attempts)} attempt(s), {wrong}",
+    parts = [f"outcome: {req.outcome}", f"{len(req.previews)} attempt(s), {wrong}",
              f"robot time {req.robot_time_s:.2f} s (wrong guesses {req.wrong_robot_time_s:.2f} s, "
              f"{req.wrong_ee_path_length_m:.2f} m)"]
     if req.execution:
         parts.append(f"pick {req.execution['reason']} in {req.execution['sim_time_s']:.2f} s")
-    elif req.outcome == "pick_failed" and req.attempts[-1].plan_error:
-        parts.append(f"no plan for the right guess ({req.attempts[-1].plan_error})")
+    elif req.outcome == "pick_failed" and req.previews[-1].plan_error:
+        parts.append(f"no plan for the right guess ({req.previews[-1].plan_error})")
     if req.return_home and "error" in req.return_home:
         parts.append(f"return home failed ({req.return_home['error']})")
     return "; ".join(parts)
 
 
-def request_text(req: RequestResult, objects: dict | None = None) -> str:
+def request_text(req: RequestOutcome, objects: dict | None = None) -> str:
     """The table printed after each request."""
     objects = objects or {}
     head = (f"{req.participant_id} request {req.request_id}: target {_describe(objects, req.target_id)}, "
             f"speech onset {req.onset_s:.2f} s, {req.end_t:.2f} s {'live' if live(req) else 'recorded'}")
-    return "\n".join([head, _text_table(header(req), attempt_rows(req)) if req.attempts else "(no guess)",
+    return "\n".join([head, _text_table(header(req), attempt_rows(req)) if req.previews else "(no guess)",
                       outcome_line(req)]) + "\n"
 
 
 def totals(session: SessionResult) -> dict:
     reqs = session.requests
     n = len(reqs)
-    n_att = sum(len(r.attempts) for r in reqs)
+    n_att = sum(len(r.previews) for r in reqs)
     mean = (lambda xs: sum(xs) / n) if n else (lambda xs: math.nan)  # noqa: E731
     return {
         "n_requests": n,
         "n_attempts": n_att,
         "n_wrong": sum(r.n_wrong for r in reqs),
-        "n_previews": sum(1 for r in reqs for a in r.attempts if a.preview_png),
+        "n_previews": sum(1 for r in reqs for a in r.previews if a.preview_png),
         "outcomes": {o: sum(r.outcome == o for r in reqs) for o in sorted({r.outcome for r in reqs})},
-        "first_attempt_right": sum(bool(r.attempts) and r.attempts[0].correct for r in reqs),
-        "mean_attempts": mean([len(r.attempts) for r in reqs]),
+        "first_attempt_right": sum(bool(r.previews) and r.previews[0].correct for r in reqs),
+        "mean_attempts": mean([len(r.previews) for r in reqs]),
         "robot_time_s": sum(r.robot_time_s for r in reqs),
         "wrong_robot_time_s": sum(r.wrong_robot_time_s for r in reqs),
         "wrong_ee_path_length_m": sum(r.wrong_ee_path_length_m for r in reqs),
@@ -132,7 +135,7 @@ def markdown(session: SessionResult, objects: dict | None = None) -> str:
     s = doc["session"]
     lines = [f"# mrfetch demo: {session.participant_id}, {session.model or 'filter'}", "",
              (f"Dataset `{s['dataset']}`, threshold" if s.get("dataset") else "Threshold") + f" {s['threshold']:g}, planner seed "
-             f"{session.config.seed}.  {tot['n_requests']} request(s), {tot['n_attempts']} attempt(s) "
+             f"{s['seed']}.  {tot['n_requests']} request(s), {tot['n_attempts']} attempt(s) "
              f"({tot['n_wrong']} wrong), robot time {tot['robot_time_s']:.2f} s "
              f"(wrong guesses {tot['wrong_robot_time_s']:.2f} s, {tot['wrong_ee_path_length_m']:.2f} m of "
              "end-effector path).", ""]
@@ -143,7 +146,7 @@ def markdown(session: SessionResult, objects: dict | None = None) -> str:
                   "| " + " | ".join(header(req)) + " |", "|" + "---|" * len(header(req))]
         lines += ["| " + " | ".join(r) + " |" for r in attempt_rows(req)]
         lines += ["", outcome_line(req) + ".", ""]
-        for i, a in enumerate(req.attempts, 1):
+        for i, a in enumerate(req.previews, 1):
             cap = f"attempt {i}: {a.object_id} ({'right' if a.correct else 'wrong'})"
             imgs = f"![{cap}]({rel(a.preview_png)})"
             if a.overview_png:

@@ -24,8 +24,9 @@ class ReplayParticipant:
     ``show`` is recorded in ``shows`` and changes nothing in the rows.  Since the
     recorded speech answers the wizard's guesses, not the robot's, the person answers
     the robot's previews with the protocol's explicit ``answer()``, as with a button:
-    "yes" for the recorded target, "no" otherwise, from the first row at or after
-    the preview's start.
+    "yes" for the recorded target, "no" otherwise, as soon as the preview is shown
+    (the loop hears it at the commit's row: a wrong guess is excluded where the
+    evaluation's replay excludes it, fusion/filter/replay.py).
     """
 
     def __init__(self, dataset, participant_id: str):
@@ -43,7 +44,6 @@ class ReplayParticipant:
         self.shows: list[tuple[str, float, float]] = []
         self._rows = None
         self._next = 0
-        self._last_t = -1.0
 
     def _recorded_target(self, request_id: int) -> str:
         return str(self.dataset.request_rows(self._requests[request_id])["target_id"][0])
@@ -64,7 +64,6 @@ class ReplayParticipant:
         self._rows = self.dataset.request_rows(self._requests[request_id])
         self._target = recorded
         self._next = 0
-        self._last_t = -1.0
         self.shows = []
 
     def next_row(self) -> dict | None:
@@ -74,15 +73,14 @@ class ReplayParticipant:
             return None
         row = self._rows.row(self._next)
         self._next += 1
-        self._last_t = float(row["t"])
         return row
 
     def show(self, object_id: str, start: float, end: float) -> None:
         self.shows.append((object_id, float(start), float(end)))
 
     def answer(self) -> str | None:
-        """The explicit answer to the last preview (None before it has started)."""
-        if not self.shows or self._last_t < self.shows[-1][1]:
+        """The explicit answer to the last preview (None before one is shown)."""
+        if not self.shows:
             return None
         return "yes" if self.shows[-1][0] == self._target else "no"
 

@@ -9,8 +9,8 @@
   belief at each commit is checked against the one the summary recorded.
 - :func:`dataset_timeline`: one request of a dataset folder (also what ``mrfetch live
   --record`` writes): the filter fitted on the other participants, the decisions of
-  ``mrfetch demo`` (:func:`demo.loop.session.run_request`) with the picks planned but
-  neither rendered nor executed.
+  ``mrfetch demo`` (:func:`demo.loop.session.run_session`'s request loop) with the picks
+  planned but neither rendered nor executed.
 
 Files are only read inside the session folder: a plan is looked up by its file name
 there, whatever folder the summary names.
@@ -21,18 +21,22 @@ import copy
 import json
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from demo.loop.session import SessionConfig, fit_filter, run_request, select_requests
+from demo.loop.commit_policy import ThresholdPolicy
+from demo.loop.fitting import fit_filter
+from demo.loop.interactive import run_request
+from demo.loop.interactive_robot import Robot, ScenePicks
+from demo.loop.session import REPLAYED, select_requests
+from demo.participants.replay import ReplayParticipant
 from demo.loop.session_report import SUMMARY_JSON
 from demo.view.timeline import Guess, RequestTimeline
 from fusion.config import FilterConfig
 from fusion.data.reader import inspect_dataset
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
-from planner import PlanningError, World, plan_pick
 
 BELIEF_TOLERANCE = 1e-6  # recomputed vs recorded belief at a commit
 
@@ -181,29 +185,6 @@ def demo_timeline(folder, request_id: int | None = None, *, progress=None,
                      title=f"mrfetch demo {summary.folder.name}: {pid} request {rid} ({summary.model})")
 
 
-class PlanningRobot:
-    """The robot side of :func:`demo.loop.session.run_request` that plans each guess
-    (``plan_pick`` from home) but renders no preview and executes nothing."""
-
-    def __init__(self, world, seed: int = 0):
-        self.world, self.seed = world, seed
-        self.plans: list = []
-
-    def attempt(self, stem, oid, target, row, beliefs):
-        plan, error = None, ""
-        try:
-            plan = plan_pick(self.world, oid, seed=self.seed)
-        except PlanningError as exc:
-            error = str(exc)
-        self.plans.append(plan)
-        cost = {"planning_time_s": float(plan.planning_time_s) if plan is not None else 0.0,
-                "duration_s": float(plan.duration_s) if plan is not None else 0.0,
-                "joint_path_length_rad": float(plan.joint_path_length_rad) if plan is not None else 0.0,
-                "ee_path_length_m": float(plan.ee_path_length_m) if plan is not None else 0.0,
-                "plan_error": error, "planner": plan.planner if plan is not None else ""}
-        return plan, cost, {"preview_png": ""}
-
-
 def dataset_timeline(folder, participant_id: str | None, request_id: int | None, *, model: str = "bf+tp+oa",
                      seed: int = 0, threshold: float | None = None, progress=None,
                      vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> RequestTimeline:
@@ -228,18 +209,19 @@ def dataset_timeline(folder, participant_id: str | None, request_id: int | None,
     rows = dataset.request_rows(k).rows()
     rid = int(dataset.requests.request_id[k])
     start = copy.deepcopy(filt)  # the filter as it enters the request, for the belief replay
-    scfg = SessionConfig(seed=seed, threshold=threshold, clip="none", execute=False, planning_time_s=None)
-    with World(objects) as world:
-        robot = PlanningRobot(world, seed)
-        res = run_request(filt, robot, rows, participant_id=pid, request_id=rid, threshold=filt.config.threshold
-                          if threshold is None else threshold, config=scfg, clip=False)
+    policy = ThresholdPolicy(filt.config.threshold if threshold is None else threshold)
+    target = str(rows[0]["target_id"])
+    with ScenePicks(objects, seed) as picks:
+        res = run_request(ReplayParticipant(dataset, pid), filt, Robot(picks), policy, request_id=rid,
+                          target_id=target, config=replace(REPLAYED, seed=seed))
+        plans = [picks.plan(a.object_id) for a in res.previews]
     wrong_at: dict[int, list[str]] = {}
-    for a in res.attempts:
+    for a in res.previews:
         if not a.correct:
             wrong_at.setdefault(a.row, []).append(a.object_id)
     beliefs = replay_beliefs(start, rows, wrong_at, res.target_id)
     guesses = []
-    for a, plan in zip(res.attempts, robot.plans):
+    for a, plan in zip(res.previews, plans):
         motion = ({"waypoints": plan.waypoints, "times": plan.times, "ee_path": plan.ee_path}
                   if plan is not None else {})
         guesses.append(Guess(a.object_id, a.t, belief=a.belief, voluntary=a.voluntary,

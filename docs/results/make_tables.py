@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from demo.cli import main as mrfetch
-from demo.default_data import cache_dir, default_dataset
+from demo.cache import cache_dir
+from demo.default_data import default_dataset
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SimulationConfig
 

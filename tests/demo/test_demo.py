@@ -19,9 +19,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from demo.loop import robot_cost
-from demo.loop import session as loop_session
-from demo.loop.session import SessionConfig, fit_filter, run_session
+from dataclasses import replace
+
+from demo.loop import interactive_robot, robot_cost
+from demo.loop.commit_policy import ThresholdPolicy
+from demo.loop.fitting import fit_filter
+from demo.loop.interactive_robot import RenderConfig
+from demo.loop.session import REPLAYED, run_session
 from demo.loop.session_report import SUMMARY_JSON, write_summary
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
@@ -38,7 +42,9 @@ from tests.planner.preview.saved_marks import assert_marks_guess_and_target
 NUDGE = 40.0  # log-likelihood added for the twin: belief ~1 after one row
 ATTEMPT_KEYS = {"object_id", "t", "belief", "voluntary", "correct", "planning_time_s", "duration_s",
                 "joint_path_length_rad", "ee_path_length_m", "preview_png"}
-SMALL = dict(size=(240, 180), clip_frames=3, planning_time_s=0.05)  # fast, and a machine-independent timeline
+SMALL = dict(size=(240, 180), clip_frames=3)  # fast
+PLANNING_S = 0.05  # a machine-independent timeline
+LOOP = replace(REPLAYED, planning_time_s=PLANNING_S)
 
 
 class Nudge:
@@ -101,7 +107,8 @@ def session(small, tmp_path_factory):
     nudges = {row: [ids.index(o) for o in oids] for row, oids in _session_nudges(twin, target).items()}
     filt.temporal = Nudge(len(objs), {0: nudges})
     out = tmp_path_factory.mktemp("demo")
-    res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
+    res = run_session(ds, pid, filt, out, requests=None, config=RenderConfig(**SMALL), loop=LOOP, model="bf",
+                      cache=False)
     return ds, pid, filt, res, target, twin
 
 
@@ -109,13 +116,15 @@ def test_wrong_first_guess_is_excluded_and_a_second_plan_follows(session):
     ds, pid, filt, res, target, twin = session
     req = res.requests[0]
     assert req.target_id == target
-    first, rest = req.attempts[0], req.attempts[1:]
+    first, rest = req.previews[0], req.previews[1:]
     assert first.object_id == twin and not first.correct and first.voluntary and first.row == 0
     assert rest, "after the wrong guess disambiguation must go on"
     assert twin not in [a.object_id for a in rest]
-    # While the preview plays no voluntary decision: the next one waits for the answer.
+    # The recording answers at once (the wrong guess is excluded at its commit, as in the
+    # evaluation); while the preview plays no voluntary decision: the next one waits for its end.
+    assert first.answer_t == first.t and first.heard == "no"
     answer = first.t + first.planning_time_s + first.duration_s
-    assert first.answer_t == pytest.approx(answer)
+    assert first.end == pytest.approx(answer)
     k0 = int(ds.requests.of_participant(pid)[0])
     rows_t = ds.request_rows(k0)["t"]
     assert rows_t[1] < answer, "the target's nudge must come while the first preview plays"
@@ -123,18 +132,19 @@ def test_wrong_first_guess_is_excluded_and_a_second_plan_follows(session):
     assert second.object_id == target and second.correct and second.voluntary
     assert second.row == int(np.argmax(rows_t >= answer))  # the first row at or after the answer
     # Two plans, two previews, each a real file; plans saved beside them.
-    assert len(req.attempts) >= 2
-    for a in req.attempts:
+    assert len(req.previews) >= 2
+    for a in req.previews:
         for f in (a.preview_png, a.plan_npz):
             assert f and Path(f).is_file() and Path(f).stat().st_size > 0
-        assert a.duration_s > 0 and a.planning_time_s == SMALL["planning_time_s"]
+        assert a.duration_s > 0 and a.planning_time_s == PLANNING_S
     # Every attempt but the last is wrong, and the outcome follows the last one.
-    assert all(not a.correct for a in req.attempts[:-1])
-    assert req.outcome == ("handed_over" if req.attempts[-1].correct else "unresolved")
-    if req.attempts[-1].correct:
+    assert all(not a.correct for a in req.previews[:-1])
+    assert req.outcome == ("handed_over" if req.previews[-1].correct else "gave_up")
+    if req.previews[-1].correct:
         assert req.execution["success"] and req.clip
-    # The adaptation hook is told every request's target once the request is over.
-    assert filt.temporal.resolved == [r.target_id for r in res.requests]
+    # The adaptation hook is told the confirmed block of each request once it is over.
+    assert filt.temporal.resolved == [r.target_id for r in res.requests if r.previews and r.previews[-1].correct]
+    assert filt.temporal.resolved
 
 
 def test_summary_counts_and_shape_match_the_attempts(session, tmp_path):
@@ -147,7 +157,7 @@ def test_summary_counts_and_shape_match_the_attempts(session, tmp_path):
     for rd, req in zip(doc["requests"], res.requests):
         assert set(rd) >= {"participant_id", "request_id", "target_id", "outcome", "attempts"}
         assert rd["participant_id"] == pid and rd["target_id"] == req.target_id and rd["outcome"] == req.outcome
-        assert rd["n_attempts"] == len(rd["attempts"]) == len(req.attempts)
+        assert rd["n_attempts"] == len(rd["attempts"]) == len(req.previews)
         assert rd["n_wrong"] == sum(not a["correct"] for a in rd["attempts"])
         n_att += len(rd["attempts"])
         n_wrong += rd["n_wrong"]
@@ -177,7 +187,7 @@ def test_saved_previews_mark_the_guess_white_and_the_target_orange(session):
     from planner import World
 
     ds, pid, filt, res, target, twin = session
-    a = res.requests[0].attempts[0]
+    a = res.requests[0].previews[0]
     assert a.object_id == twin != target
     row = ds.request_rows(int(ds.requests.of_participant(pid)[0])).row(a.row)
     head = head_pose_from_row(row)
@@ -207,13 +217,13 @@ def test_session_decisions_equal_the_evaluation_replay_with_the_same_busy_times(
     for row, oids in _session_nudges(twin, target).items():
         extra[part.offsets[0] + row, [list(part.object_ids).index(o) for o in oids]] = NUDGE
     batch = batch.with_disc(extra)
-    busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
+    busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.previews}
     out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, part.object_ids[s])])
-    got = [(r, a.t, a.object_id, a.voluntary, a.correct) for r, req in enumerate(res.requests) for a in req.attempts]
+    got = [(r, a.t, a.object_id, a.voluntary, a.correct) for r, req in enumerate(res.requests) for a in req.previews]
     want = [(int(r), float(t), part.object_ids[s], bool(v), bool(c)) for r, t, s, v, c in
             zip(*(out.attempts[k] for k in ("request", "t", "slot", "voluntary", "correct")))]
     assert sorted(got) == sorted(want)
-    beliefs = sorted(a.belief for req in res.requests for a in req.attempts)
+    beliefs = sorted(a.belief for req in res.requests for a in req.previews)
     np.testing.assert_allclose(beliefs, np.sort(out.attempts["belief"]), atol=1e-9)
 
 
@@ -222,7 +232,7 @@ def test_demo_plans_cost_what_the_evaluation_cost_model_says(session):
     costs = robot_cost.scene_costs(filt.objects, robot_cost.RobotCostConfig(planning_time_s=0.05),
                                    execution_of={target})
     for req in res.requests:
-        for a in req.attempts:
+        for a in req.previews:
             c = costs[a.object_id]
             assert (a.duration_s, a.ee_path_length_m, a.joint_path_length_rad) == pytest.approx(
                 (c.duration_s, c.ee_path_length_m, c.joint_path_length_rad), rel=1e-9)
@@ -258,8 +268,9 @@ def faults(small, tmp_path_factory):
 
     out = tmp_path_factory.mktemp("faults")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(loop_session, "plan_home", failing_home)  # the name the session calls
-        res = run_session(ds, pid, filt, out, requests=None, config=SessionConfig(**SMALL), model="bf")
+        mp.setattr(interactive_robot, "plan_home", failing_home)  # the name the robot calls
+        res = run_session(ds, pid, filt, out, requests=None, config=RenderConfig(**SMALL), loop=LOOP, model="bf",
+                          cache=False)
     js, md = write_summary(res, {o["object_id"]: o for o in filt.objects})
     return dict(res=res, target=target, twin=twin, target2=target2, home_calls=home_calls,
                 doc=json.loads(js.read_text()), md=md.read_text())
@@ -268,20 +279,20 @@ def faults(small, tmp_path_factory):
 def test_a_guess_that_cannot_be_planned_is_recorded_counted_and_disambiguation_goes_on(faults):
     req = faults["res"].requests[0]
     twin, target = faults["twin"], faults["target"]
-    first = req.attempts[0]
+    first = req.previews[0]
     assert first.object_id == twin and not first.correct and first.row == 0
     assert first.plan_error.startswith("unreachable: ") and twin in first.plan_error
     assert first.planner == "" and first.plan_npz == ""
     assert (first.duration_s, first.ee_path_length_m, first.joint_path_length_rad) == (0.0, 0.0, 0.0)
-    # The attempt costs its planning time, and the participant answers after it.
-    assert first.planning_time_s == SMALL["planning_time_s"]
-    assert first.answer_t == pytest.approx(first.t + SMALL["planning_time_s"])
+    # The attempt costs its planning time; the participant answers at once, the robot is free after it.
+    assert first.planning_time_s == PLANNING_S
+    assert first.answer_t == first.t and first.end == pytest.approx(first.t + PLANNING_S)
     assert Path(first.preview_png).is_file() and Path(first.overview_png).is_file()
     # Counted, excluded, and the filter goes on to the target.
-    assert req.n_wrong == 1 and len(req.attempts) == 2
-    second = req.attempts[1]
+    assert req.n_wrong == 1 and len(req.previews) == 2
+    second = req.previews[1]
     assert second.object_id == target and second.correct and not second.plan_error
-    assert second.t >= first.answer_t and Path(second.plan_npz).is_file()
+    assert second.t >= first.end and Path(second.plan_npz).is_file()
     assert req.outcome == "handed_over" and req.execution["success"]
 
 
@@ -291,16 +302,16 @@ def test_a_failed_way_home_is_reported_and_the_session_goes_on(faults):
     # plan_home was asked once, from where the handover left the arm (not from home).
     (start,) = faults["home_calls"]
     assert np.abs(start - panda.HOME).max() > 0.1
-    assert req2.attempts, "the next request still runs"
+    assert req2.previews, "the next request still runs"
 
 
 def test_a_right_guess_that_cannot_be_planned_is_pick_failed(faults):
     req2 = faults["res"].requests[1]
-    (a,) = req2.attempts
+    (a,) = req2.previews
     assert a.object_id == faults["target2"] and a.correct and a.plan_error.startswith("unreachable: ")
     assert req2.outcome == "pick_failed"
     assert req2.execution is None and req2.return_home is None and req2.clip == ""
-    assert req2.robot_time_s == pytest.approx(SMALL["planning_time_s"])
+    assert req2.robot_time_s == pytest.approx(PLANNING_S)
 
 
 def test_the_summary_says_what_went_wrong(faults):
@@ -429,9 +440,9 @@ def test_mrfetch_demo_cli(small, tmp_path, capsys):
 
 def test_session_config_validation():
     with pytest.raises(ValueError, match="clip"):
-        SessionConfig(clip="some")
+        RenderConfig(clip="some")
     with pytest.raises(ValueError, match="threshold"):
-        SessionConfig(threshold=1.5)
+        ThresholdPolicy(1.5)
     with pytest.raises(ValueError, match="planning_time_s"):
         robot_cost.RobotCostConfig(planning_time_s=-1.0)
     assert math.isnan(robot_cost.PickCost("o", 0.1, 0.0, 0.0, 0.0, math.nan, "unreachable").execution_s)
@@ -466,17 +477,22 @@ def test_online_adaptation_in_the_session_equals_the_evaluation(tmp_path, model,
     batch = batches[model]
     assert filt.temporal.model.gmms_, "some event type must be scored for this test to mean anything"
     assert not np.array_equal(batch.disc, batches["bf+tp"].disc), "the adaptation must change the evidence"
-    cfg = SessionConfig(size=(160, 120), planning_time_s=0.05, overview=False, clip="none", execute=False)
-    res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, model=model)
+    cfg = RenderConfig(size=(160, 120), overview=False, clip="none", execute=False)
+    res = run_session(ds, pid, filt, tmp_path, requests=None, config=cfg, loop=LOOP, model=model, cache=False)
     adapted = [n for n, g in filt.temporal.current.items() if g is not filt.temporal.model.gmms_[n]]
     assert adapted or not filt.temporal.adapt, "the priors must have been adapted after the requests"
     ids = list(prepared.parts[0].object_ids)
-    busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.attempts}
+    busy = {(r, a.object_id): a.robot_time_s for r, req in enumerate(res.requests) for a in req.previews}
     out = replay(batch, filt.config.threshold, busy_time=lambda r, s: busy[(r, ids[s])])
+    # The evaluation's OA learns from every request's target, the loop's from the block the
+    # person confirmed: they agree up to the first request without a right guess.
+    confirmed = [bool(req.previews) and req.previews[-1].correct for req in res.requests]
+    upto = confirmed.index(False) if False in confirmed else len(confirmed) - 1
+    assert upto >= 3, "the comparison must cover several adapted requests"
     got = sorted((r, a.t, a.object_id, a.voluntary, a.belief) for r, req in enumerate(res.requests)
-                 for a in req.attempts)
+                 for a in req.previews if r <= upto)
     want = sorted((int(r), float(t), ids[s], bool(v), float(b)) for r, t, s, v, b in
-                  zip(*(out.attempts[k] for k in ("request", "t", "slot", "voluntary", "belief"))))
+                  zip(*(out.attempts[k] for k in ("request", "t", "slot", "voluntary", "belief"))) if r <= upto)
     assert [g[:4] for g in got] == [w[:4] for w in want]
     np.testing.assert_allclose([g[4] for g in got], [w[4] for w in want], atol=1e-9)
 

@@ -11,9 +11,10 @@ import pytest
 
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock, ThresholdPolicy
 from demo.loop.interactive import InteractConfig, ParticipantError, run_request
-from demo.loop.interactive_robot import CostedRobot, ScenePicks
-from demo.loop.interactive_session import fit_interactive, make_person, run_person
-from demo.loop.session import live_filter
+from demo.loop.interactive_robot import Robot, ScenePicks
+from demo.loop.interactive_session import make_person, run_person
+from demo.loop.fitting import fit_interactive
+from demo.loop.fitting import live_filter
 from demo.participants.replay import ReplayParticipant
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
@@ -52,7 +53,7 @@ def picks(table, tmp_path_factory):
 
 def _run(person, fitted, picks, model, target, policy=None, **config):
     filt = live_filter(person.objects_checked, fitted[model], Calibration().fit(None, person.participant_id), model)
-    return run_request(person, filt, CostedRobot(picks), policy or ThresholdPolicy(0.85), request_id=0,
+    return run_request(person, filt, Robot(picks), policy or ThresholdPolicy(0.85), request_id=0,
                        target_id=target, config=InteractConfig(planning_time_s=PLANNING, **config))
 
 

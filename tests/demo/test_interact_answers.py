@@ -18,9 +18,10 @@ from demo.cli.main import main
 from demo.loop.answer import AnswerListener, explicit_answer
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig, ParticipantError, run_request
-from demo.loop.interactive_robot import CostedRobot, ScenePicks
-from demo.loop.interactive_session import fit_interactive, run_person
-from demo.loop.session import live_filter
+from demo.loop.interactive_robot import Robot, ScenePicks
+from demo.loop.interactive_session import run_person
+from demo.loop.fitting import fit_interactive
+from demo.loop.fitting import live_filter
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SimulationConfig
 from fusion.data.reader import read_dataset
@@ -155,7 +156,7 @@ def _run(person, fitted, table, target, vocabulary=None):
         cal = Calibration().fit(None, person.participant_id)
     filt = live_filter(person.objects_checked, fitted["bf"], cal, "bf", vocabulary=vocabulary or DEFAULT_VOCABULARY)
     with ScenePicks(person.objects_checked, seed=0, planning_time_s=PLANNING, cache=False) as picks:
-        return run_request(person, filt, CostedRobot(picks), ThresholdPolicy(0.85), request_id=0, target_id=target,
+        return run_request(person, filt, Robot(picks), ThresholdPolicy(0.85), request_id=0, target_id=target,
                            config=InteractConfig(planning_time_s=PLANNING), vocabulary=vocabulary)
 
 

@@ -12,8 +12,9 @@ import pytest
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.cost_policy import fit_cost_policies_out_of_sample
 from demo.loop.interactive import InteractConfig
-from demo.loop.interactive_session import PerPerson, fit_out_of_sample, run_people, trained_on
-from demo.loop.session import fit_models
+from demo.loop.interactive_session import run_people
+from demo.loop.fitting import PerPerson, fit_out_of_sample, trained_on
+from demo.loop.fitting import fit_models
 from demo.participants.reactive import ReactivePerson
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import LIVE_REACTION, SimulationConfig, SpeechConfig

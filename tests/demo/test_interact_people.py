@@ -8,7 +8,8 @@ import pytest
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig
 from demo.loop.interactive_report import model_tests, per_model
-from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_interactive, run_people
+from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, run_people
+from demo.loop.fitting import fit_interactive
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
 from tests.demo.scripted_people import untimed

@@ -28,9 +28,9 @@ from demo.live.session import connect, run_session  # noqa: E402
 from demo.loop.answer import EXPLICIT  # noqa: E402
 from demo.loop.commit_policy import ThresholdPolicy  # noqa: E402
 from demo.loop.interactive import InteractConfig, person_calibration, run_request  # noqa: E402
-from demo.loop.interactive_robot import CostedRobot, ScenePicks  # noqa: E402
-from demo.loop.interactive_session import fit_interactive  # noqa: E402
-from demo.loop.session import live_filter  # noqa: E402
+from demo.loop.interactive_robot import Robot, ScenePicks  # noqa: E402
+from demo.loop.fitting import fit_interactive  # noqa: E402
+from demo.loop.fitting import live_filter  # noqa: E402
 from demo.participants.protocol_checks import person_objects  # noqa: E402
 from demo.view.live import SessionView  # noqa: E402  (viser: the live extra has it, for --view)
 from demo.participants.simulate import simulate  # noqa: E402
@@ -186,7 +186,7 @@ def test_a_live_session_gets_interact_s_outcomes_events_and_recording(small, fit
     ref_person = QuickPerson(table, "lv1")
     with ScenePicks(lp.objects, 0, PLANNING, cache=False) as picks:
         filt = live_filter(lp.objects, fitted, person_calibration(ref_person), "bf")
-        ref = [run_request(ref_person, filt, CostedRobot(picks), ThresholdPolicy(0.85), request_id=r, target_id=t,
+        ref = [run_request(ref_person, filt, Robot(picks), ThresholdPolicy(0.85), request_id=r, target_id=t,
                            config=CONFIG) for r, t in enumerate(targets)]
     for live, want in zip(result.outcomes, ref):
         assert live.outcome == want.outcome

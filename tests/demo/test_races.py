@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from demo.loop.session import fit_filter
+from demo.loop.fitting import fit_filter
 from demo.participants.simulate import read_truth, simulate
 from demo.participants.simulation_config import SimulationConfig
 from fusion.data.atomic import parse_temporary
@@ -216,7 +216,7 @@ def test_damaged_model_cache_file_is_rebuilt_with_a_warning(tmp_path, monkeypatc
     # seeded garbage: os.urandom made the unpickling error, and so the warning's text, vary by run
     garbage = np.random.default_rng(0).bytes(len(good))
     path.write_bytes(good[: len(good) // 2] if damage == "truncated" else garbage)
-    with pytest.warns(UserWarning, match=r"ignoring the cached model .*; refitting"):
+    with pytest.warns(UserWarning, match=r"ignoring the cached entry .*; computing it again"):
         rebuilt = fit_filter(dataset, pid, "bf", cache=True)
     assert path.read_bytes() == good  # rewritten whole
     np.testing.assert_array_equal(rebuilt.model.precision_["head"], fresh.model.precision_["head"])

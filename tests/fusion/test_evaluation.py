@@ -450,7 +450,7 @@ def test_every_entry_point_checks_model_lists_with_the_one_rule(models, message)
 
     from demo.cli.args import models_arg
     from demo.loop.robot_cost import evaluate_with_robot
-    from demo.loop.session import fit_filter
+    from demo.loop.fitting import fit_filter
     from fusion.config import check_models
 
     checks = [lambda: check_models(models), lambda: run_folds(None, models),

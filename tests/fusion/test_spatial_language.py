@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from demo.loop.session import live_filter
+from demo.loop.fitting import live_filter
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig, SpeechConfig
 from demo.participants.utterances import true_relations
