@@ -18,6 +18,8 @@ run in tests/planner), which is what lets 1800 live requests run in a minute.
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
 from dataclasses import asdict, dataclass, replace
@@ -27,7 +29,7 @@ import numpy as np
 
 import planner
 import robot_assets
-from demo.cache import entry, key, read_json, source_hash, write_json
+from demo.cache import entry, read_json, source_hash, write_json
 from demo.loop.robot_cost import PickCost
 from fusion.data import atomic
 from fusion.data.head_pose import head_pose_from_row
@@ -47,7 +49,10 @@ def scene_key(objects, seed: int) -> str:
     planner seed and the planner's and the assets' source."""
     blocks = sorted((str(o["object_id"]), *(round(float(o[k]), 9) for k in ("x", "y", "z")), _yaw(o),
                      str(o["colour"]), str(o["shape"]), str(o["size"])) for o in objects)
-    return key(blocks=blocks, seed=int(seed), code=source_hash(planner, robot_assets))
+    # Named as before demo/cache.py (its own JSON, 20 digits), so that the pick costs and
+    # planning times measured then stay valid and the figures made with them reproduce.
+    text = json.dumps({"blocks": blocks, "seed": int(seed), "code": source_hash(planner, robot_assets)})
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
 class ScenePicks:
