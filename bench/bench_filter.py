@@ -1,7 +1,8 @@
 """Filter throughput: the batched replay (compiled where numba is installed, and its
-numpy loop) against a per-row reference built on filterpy.discrete_bayes.update, on
-the default simulated dataset (16 objects, all modalities), plus the latency of the
-live BeliefFilter.step against the step as it was (four log-space pure functions).
+numpy loop) against a per-row reference built on filterpy.discrete_bayes.update
+(tests/fusion/filter_reference.py), on the default simulated dataset (16 objects,
+all modalities), plus the latency of the live BeliefFilter.step against the same
+filter stepping with the reference's per-row step.
 
     PYTHONPATH=. python bench/bench_filter.py [DATASET] [--hz60]
 
@@ -31,17 +32,16 @@ from fusion.filter import replay_kernel
 from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration
-from fusion.filter.reference import reference_replay
 from fusion.filter.replay import replay
-from fusion.filter.replay import step as log_space_step
+from tests.fusion.filter_reference import reference_replay, reference_step
 
 
-class LogSpaceStepFilter(BeliefFilter):
-    """The baseline: BeliefFilter's step as it was before it kept probabilities
-    (fusion.filter.replay.step: predict, update, predict, update on log-beliefs)."""
+class ReferenceStepFilter(BeliefFilter):
+    """The baseline: BeliefFilter with the reference's per-row step (a dense
+    transition matrix and filterpy.discrete_bayes.update) in place of its own."""
 
     def _advance(self, dt, cont, disc):
-        return np.exp(log_space_step(self.log_belief_, dt, cont, disc, self.rate_, self.active_))
+        return reference_step(self.belief, dt, self.rate_, self.active_, cont, disc)
 
 
 def _best(fn, repeat: int = 5) -> tuple[float, float]:
@@ -102,7 +102,7 @@ def main(argv=None) -> None:
         objs = [ds.objects_of(pid).row(i) for i in range(prep.parts[0].n_objects)]
         calibration = Calibration().fit(ds.calibration_of(pid), pid)
         filters = {"BeliefFilter.step": BeliefFilter(objs, model, calibration),
-                   "baseline (log-space step)": LogSpaceStepFilter(objs, model, calibration)}
+                   "baseline (reference step)": ReferenceStepFilter(objs, model, calibration)}
         requests = [ds.request_rows(k) for k in ds.requests.of_participant(pid)[:5]]
         requests = [[rows.row(i) for i in range(len(rows))] for rows in requests]
         lat = {name: ([], []) for name in filters}

@@ -1,12 +1,23 @@
-"""The discrete Bayes filter as small pure functions on log-beliefs.
+"""The discrete Bayes filter's predict and update, as small pure functions.
 
-Arrays may carry leading batch dimensions (..., N).  An excluded or padded object
-has log-belief -inf and stays there: predict never moves mass onto it and update
-never revives it.
+Beliefs are probabilities over a scene's objects, arrays (..., N) with any leading
+batch dimensions (the requests of a replay; none for the live filter).  An excluded
+or padded object (``active`` False) has belief 0 and keeps it.  Evidence comes as
+log-likelihoods; :func:`scaled` turns them into likelihoods relative to each row's
+best (the scaled forward recursion, Rabiner 1989), so nothing under- or overflows.
+
+One step of the continuous-time filter over dt (Strang splitting, docs/model.md)::
+
+    decay, jump = chain(decay_rate(rate, n_active), n_active, dt / 2)  # shaped (..., 1)
+    p = step(p, decay, jump, active, cont, scaled(cont), disc, scaled(disc))
+
+:mod:`fusion.filter.replay` runs it on all requests at once, and
+:class:`fusion.filter.belief_filter.BeliefFilter` on one row.
 """
 from __future__ import annotations
 
 import numpy as np
+from scipy.special import logsumexp
 
 NEG_INF = -np.inf
 
@@ -30,85 +41,102 @@ def switch_rate(stay_prob: float, n_objects: int, period_s: float = 1.0) -> floa
     return float(beta * (n_objects - 1) / n_objects)
 
 
-def transition_matrix(dt: float, rate: float, active: np.ndarray) -> np.ndarray:
-    """Column-stochastic P(x_t | x_{t-dt}) over the active objects (the dense form
-    of :func:`predict`, for references and tests)."""
-    active = np.asarray(active, dtype=bool)
-    n = active.size
-    na = int(active.sum())
-    m = np.zeros((n, n))
-    if na == 0:
-        return m
-    if na == 1 or rate == 0.0 or dt == 0.0:
-        m[np.ix_(active, active)] = np.eye(na)
-        return m
-    decay = np.exp(-rate * na / (na - 1) * dt)
-    block = np.full((na, na), (1.0 - decay) / na) + decay * np.eye(na)
-    m[np.ix_(active, active)] = block
-    return m
+def decay_rate(rate, n_active):
+    """The chain's decay rate lambda N_a / (N_a - 1) for ``n_active`` candidates (0
+    with one or none: nothing to jump to)."""
+    return np.where(n_active > 1, rate * n_active / np.maximum(n_active - 1, 1), 0.0)
 
 
-def log(x: np.ndarray) -> np.ndarray:
-    """log with log(0) = -inf and no floating-point warning (no errstate context,
-    which costs more than the arithmetic on arrays this small)."""
-    return np.log(x, out=np.full(np.shape(x), NEG_INF), where=x > 0)
+def chain(beta, n_active, dt):
+    """(decay, jump) of the chain over dt seconds: the predicted belief is
+    decay * b + jump on the active objects.  ``beta`` is :func:`decay_rate`'s; all
+    three are scalars or arrays shaped (..., 1), to broadcast against the beliefs."""
+    decay = np.exp(-beta * dt)
+    return decay, (1.0 - decay) / np.maximum(n_active, 1)
 
 
-def predict(log_belief: np.ndarray, dt, rate: float, active: np.ndarray) -> np.ndarray:
-    """Time update over dt seconds: b_i <- decay b_i + (1 - decay) / N_active on the
-    active objects, decay = exp(-rate N_a / (N_a - 1) dt).
+def predict(p: np.ndarray, decay, jump, active: np.ndarray) -> np.ndarray:
+    """Time update: b_i <- decay b_i + jump on the active objects, 0 elsewhere
+    (:func:`chain` gives decay and jump)."""
+    return (decay * p + jump) * active
 
-    ``dt`` and ``rate`` may be scalars or arrays broadcasting against the batch
-    dimensions.  ``log_belief`` must be normalised over the active objects (as
-    every function here returns it), so exp(log_belief) <= 1 and the mixing is done
-    on probabilities.  Without any jump (dt = 0, rate 0, one active object) the
-    belief is returned exactly.
+
+def scaled(log_lik: np.ndarray, real: np.ndarray | None = None) -> np.ndarray:
+    """exp(log_lik - the row's best): likelihoods in (0, 1], each row's best at 1;
+    a row whose likelihoods are all zero gives zeros.  ``real`` marks the objects
+    that count for the best (None: all)."""
+    if real is None:
+        if log_lik.ndim == 1:  # one row (the live filter): fewer numpy calls
+            top = log_lik.max()
+            return np.exp(log_lik - top) if -np.inf < top < np.inf else np.exp(log_lik)
+        top = np.max(log_lik, axis=-1, keepdims=True)
+        top[~np.isfinite(top)] = 0.0
+        return np.exp(log_lik - top)
+    top = np.max(np.where(real, log_lik, NEG_INF), axis=-1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    return np.exp(np.where(real, log_lik - top, NEG_INF))
+
+
+def update(p: np.ndarray, lik: np.ndarray, log_lik: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Observation update: normalise(p * lik), with ``lik = scaled(log_lik)``.
+
+    Where that product vanishes (every likelihood zero, or below the smallest
+    double) the update is redone in log space (:func:`log_update`), so the result
+    is exact; an observation with zero likelihood everywhere leaves the belief as
+    it is.  Excluded objects stay 0.
     """
-    active = np.asarray(active, dtype=bool)
-    na = active.sum(axis=-1)
-    beta = np.where(na > 1, np.asarray(rate, dtype=float) * na / np.maximum(na - 1, 1), 0.0)
-    decay = np.exp(-beta * np.asarray(dt, dtype=float))
-    jump = (1.0 - decay) / np.maximum(na, 1)
-    mixed = log(np.where(active, decay[..., None] * np.exp(log_belief) + jump[..., None], 0.0))
-    still = jump == 0.0
-    if np.any(still):
-        mixed = np.where(still[..., None], np.where(active, log_belief, NEG_INF), mixed)
-    return mixed
+    q = p * lik
+    if q.ndim == 1:  # one row (the live filter): fewer numpy calls
+        s = q.sum()
+        if s > 1e-300:
+            q /= s
+            return q
+        s = np.array([s])
+    else:
+        s = q.sum(axis=-1, keepdims=True)
+    ok = s > 1e-300
+    out = np.where(ok, q / np.where(ok, s, 1.0), p)
+    bad = ~ok[..., 0]
+    if bad.any():
+        out[bad] = np.exp(log_update(log(p[bad]), np.where(active[bad], log_lik[bad], NEG_INF)))
+    return out
 
 
-def update(log_belief: np.ndarray, log_likelihood: np.ndarray) -> np.ndarray:
-    """Observation update: normalise(belief * likelihood), in log space.
+def step(p, decay, jump, active, cont, lik_cont, disc, lik_disc) -> np.ndarray:
+    """One filter step: predict(dt/2); update(held continuous evidence ``cont``);
+    predict(dt/2); update(discrete evidence ``disc``).  ``lik_*`` are
+    ``scaled(cont)`` and ``scaled(disc)``; decay and jump the chain's over dt/2."""
+    p = update(predict(p, decay, jump, active), lik_cont, cont, active)
+    return update(predict(p, decay, jump, active), lik_disc, disc, active)
 
-    Log-likelihoods are finite or -inf (a likelihood of zero).  If the likelihood
-    is zero for every object that still has belief (all -inf), the observation
-    carries no usable information and the belief is returned unchanged (it is
-    never NaN).  Excluded objects (-inf belief) stay excluded.
-    """
-    post = log_belief + log_likelihood
-    top = np.max(post, axis=-1, keepdims=True)
-    dead = top == NEG_INF
-    if np.any(dead):
-        keep = np.array(np.broadcast_to(log_belief, post.shape), dtype=float)
-        if post.ndim == 1:
-            return keep
-        ok = ~dead[..., 0]
-        keep[ok] = update(keep[ok], np.broadcast_to(log_likelihood, post.shape)[ok])
-        return keep
-    normed = post - top
-    # log-sum-exp by hand, not scipy.special.logsumexp: on one scene's (16,) beliefs
-    # scipy's costs ~57 us a call against ~3 us, and the live filter updates twice a row.
-    return normed - np.log(np.exp(normed).sum(axis=-1, keepdims=True))
+
+def renormalise(p: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """The belief restricted to the active objects, normalised (zeros where no
+    active object has any belief)."""
+    q = p * active
+    s = q.sum(axis=-1, keepdims=True)
+    return q / np.where(s > 0, s, 1.0)
 
 
 def uniform(active: np.ndarray) -> np.ndarray:
-    """Log of the uniform belief over the active objects."""
-    active = np.asarray(active, dtype=bool)
-    na = np.maximum(active.sum(axis=-1, keepdims=True), 1)
-    return np.where(active, -np.log(na), NEG_INF)
+    """The uniform belief over the active objects."""
+    return renormalise(np.ones(np.shape(active)), active)
 
 
-def exclude(log_belief: np.ndarray, index) -> np.ndarray:
-    """Belief with object ``index`` removed (set to 0) and the rest renormalised."""
-    out = np.array(log_belief, dtype=float, copy=True)
-    out[..., index] = NEG_INF
-    return update(out, np.zeros_like(out))
+def log(x: np.ndarray) -> np.ndarray:
+    """log with log(0) = -inf and no floating-point warning."""
+    return np.log(x, out=np.full(np.shape(x), NEG_INF), where=x > 0)
+
+
+def log_update(log_belief: np.ndarray, log_likelihood: np.ndarray) -> np.ndarray:
+    """:func:`update` on log-beliefs, exact however small the likelihoods.  Where the
+    likelihood is zero for every object that still has belief, the belief is
+    returned unchanged (never NaN)."""
+    post = log_belief + log_likelihood
+    dead = np.max(post, axis=-1) == NEG_INF
+    if dead.any():
+        keep = np.array(np.broadcast_to(log_belief, post.shape), dtype=float)
+        ok = ~dead
+        keep[ok] = log_update(keep[ok], np.broadcast_to(log_likelihood, post.shape)[ok])
+        return keep
+    return post - logsumexp(post, axis=-1, keepdims=True)

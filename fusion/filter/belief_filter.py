@@ -18,7 +18,7 @@ import numpy as np
 
 from fusion.config import FilterConfig
 from fusion.data.schema import MISSING_BOOL, SENSOR_COLUMNS, row_flag, row_value
-from fusion.filter import bayes
+from fusion.filter import bayes, decision
 from fusion.filter.bf_model import BFModel, spatial_evidence
 from fusion.filter.calibration import Calibration
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
@@ -104,7 +104,8 @@ class BeliefFilter:
         n = len(objs)
         self.active_ = np.ones(n, bool)
         self.rate_ = bayes.switch_rate(self.config.stay_prob, n, self.config.stay_period_s)
-        self._p = np.exp(bayes.uniform(self.active_))
+        self._p = bayes.uniform(self.active_)
+        self._chain()
         self._t = None
         self._held = np.zeros(n)
         self._scored: Counter = Counter()
@@ -167,31 +168,9 @@ class BeliefFilter:
         return self.belief
 
     def _advance(self, dt: float, cont: np.ndarray, disc: np.ndarray) -> np.ndarray:
-        """predict(dt/2); update(cont); predict(dt/2); update(disc), as
-        fusion.filter.replay does it for one request."""
-        act = self.active_
-        na = int(act.sum())
-        beta = self.rate_ * na / max(na - 1, 1) if na > 1 else 0.0
-        decay = math.exp(-beta * (0.5 * dt))
-        jump = (1.0 - decay) / max(na, 1)
-        p = self._p
-        for ll in (cont, disc):
-            p = p * decay  # in place from here: a few numpy calls on 16 numbers
-            p += jump
-            p *= act
-            top = ll.max()  # the scaled likelihoods of the replay: the row's best at 1
-            if top > -math.inf:
-                lik = ll - top
-                q = p * np.exp(lik, out=lik)
-                s = q.sum()
-            else:
-                s = 0.0
-            if s > 1e-300:
-                q /= s
-                p = q
-            else:  # the scaled product vanished: the log-space update, as the replay
-                p = np.exp(bayes.update(bayes.log(p), np.where(act, ll, -np.inf)))
-        return p
+        """The batched replay's step (fusion.filter.bayes.step) on this one row."""
+        decay, jump = bayes.chain(self._beta, self._na, 0.5 * dt)
+        return bayes.step(self._p, decay, jump, self.active_, cont, bayes.scaled(cont), disc, bayes.scaled(disc))
 
     def _speech(self, text: str) -> np.ndarray:
         if text == self._text:
@@ -210,16 +189,19 @@ class BeliefFilter:
         return disc
 
     def exclude(self, object_id: str) -> np.ndarray:
-        """Remove a wrongly guessed object: its belief stays 0 from now on."""
-        i = self.object_ids_.index(object_id)
-        self.active_[i] = False
-        p = self._p * self.active_  # as the replay renormalises after a wrong guess
-        self._p = p / p.sum() if p.sum() > 0 else p
+        """Remove a wrongly guessed object: its belief stays 0 from now on
+        (fusion.filter.decision.exclude)."""
+        self._p, self.active_ = decision.exclude(self._p, self.active_, self.object_ids_.index(object_id))
+        self._chain()
         return self.belief
 
+    def _chain(self) -> None:
+        """The chain's candidates and decay rate, which change only when one is excluded."""
+        self._na = int(self.active_.sum())
+        self._beta = float(bayes.decay_rate(self.rate_, self._na))
+
     def decision(self, threshold: float | None = None) -> tuple[str, float] | None:
-        """(object_id, belief) if an object's belief has reached the threshold."""
-        th = self.config.threshold if threshold is None else threshold
-        b = self.belief
-        i = int(np.argmax(b))
-        return (self.object_ids_[i], float(b[i])) if b[i] >= th else None
+        """(object_id, belief) if the robot commits now (fusion.filter.decision.commit:
+        the most believed object, once its belief has reached the threshold)."""
+        slot, belief, voluntary = decision.commit(self._p, self.config.threshold if threshold is None else threshold)
+        return (self.object_ids_[slot], float(belief)) if voluntary else None

@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from fusion.config import DEFAULT_THRESHOLD
-from fusion.filter import bayes, replay_kernel
+from fusion.filter import bayes, decision, replay_kernel
 
 
 @dataclass
@@ -79,28 +79,6 @@ class ReplayResult:
     final_belief: np.ndarray  # (R, N) probabilities at the end of each request
 
 
-def step(log_b, dt, cont, disc, rate, active):
-    """One filter step for a batch (the pure-function composition used everywhere)."""
-    half = 0.5 * dt
-    log_b = bayes.predict(log_b, half, rate, active)
-    log_b = bayes.update(log_b, cont)
-    log_b = bayes.predict(log_b, half, rate, active)
-    return bayes.update(log_b, disc)
-
-
-def _scaled(ll: np.ndarray, real: np.ndarray | None) -> np.ndarray:
-    """exp(ll - max over the row's real objects): likelihoods in (0, 1], the row's
-    best at 1.  A row whose likelihoods are all zero gives all zeros.  ``real`` None:
-    every object of every row is real (the masks would change nothing)."""
-    if real is None:
-        top = np.max(ll, axis=1, keepdims=True)
-        top[~np.isfinite(top)] = 0.0
-        return np.exp(ll - top)
-    top = np.max(np.where(real, ll, -np.inf), axis=1, keepdims=True)
-    top = np.where(np.isfinite(top), top, 0.0)
-    return np.exp(np.where(real, ll - top, -np.inf))
-
-
 def replay(
     batch: ReplayBatch,
     threshold: float = DEFAULT_THRESHOLD,
@@ -153,18 +131,18 @@ def _replay(batch: ReplayBatch, thresholds: list[float], busy_time, record_belie
     target = batch.target[order]
     rate = np.asarray(batch.rate, dtype=float)[order]
     real_rows = None if batch.active.all() else np.repeat(batch.active, lengths, axis=0)
-    Lc = _scaled(batch.cont, real_rows)
-    Ld = _scaled(batch.disc, real_rows)
+    Lc = bayes.scaled(batch.cont, real_rows)
+    Ld = bayes.scaled(batch.disc, real_rows)
     V = len(order)
     p_all = active / np.maximum(active.sum(axis=1, keepdims=True), 1)
     done = L == 0
     blocked_until = np.full(V, -np.inf)
     na = active.sum(axis=1)
-    beta = np.where(na > 1, rate * na / np.maximum(na - 1, 1), 0.0)
+    beta = bayes.decay_rate(rate, na)
     beliefs = np.zeros((len(batch.t), N)) if record_beliefs else None
     if busy_time is None and replay_kernel.available():
         position, *log = replay_kernel.run(starts, L, threshold, target, rate, Lc, Ld, batch.cont, batch.disc,
-                                           batch.t, batch.dt, p_all, active, na, beta, beliefs, bayes.update)
+                                           batch.t, batch.dt, p_all, active, na, beta, beliefs)
     else:
         position, *log = _numpy_loop(batch, starts, L, threshold, target, rate, Lc, Ld, p_all, active, na, beta,
                                      done, blocked_until, order, busy_time, beliefs)
@@ -182,10 +160,11 @@ def _replay(batch: ReplayBatch, thresholds: list[float], busy_time, record_belie
 
 def _numpy_loop(batch, starts, L, threshold, target, rate, Lc, Ld, p_all, active, na, beta, done, blocked_until,
                 order, busy_time, beliefs):
-    """The replay loop in numpy: all requests advance one row per step.  Returns the
-    attempt log (position, t, slot, belief, voluntary, correct) in time order."""
+    """The replay loop in numpy: all requests advance one row per step
+    (:func:`fusion.filter.bayes.step`, then :mod:`fusion.filter.decision`).
+    Returns the attempt log (position, t, slot, belief, voluntary, correct) in time
+    order."""
     att = {k: [] for k in ("request", "t", "slot", "belief", "voluntary", "correct")}
-    record_beliefs = beliefs is not None
     max_len = int(L.max()) if len(L) else 0
     n_live = np.searchsorted(-L, -np.arange(max_len), side="left")  # requests with length > k
     for k in range(max_len):
@@ -195,29 +174,14 @@ def _numpy_loop(batch, starts, L, threshold, target, rate, Lc, Ld, p_all, active
         if not live.any():
             continue
         act = active[:m]
-        p = p_all[:m]
-        decay = np.exp(-beta[:m] * (0.5 * batch.dt[rows]))[:, None]
-        jump = (1.0 - decay) / np.maximum(na[:m], 1)[:, None]
-        for lik, ll in ((Lc, batch.cont), (Ld, batch.disc)):
-            p = (decay * p + jump) * act
-            q = p * lik[rows]
-            s = q.sum(axis=1, keepdims=True)
-            ok = s[:, 0] > 1e-300
-            p = np.where(ok[:, None], q / np.where(ok, s[:, 0], 1.0)[:, None], p)
-            bad = np.flatnonzero(~ok & live)
-            if bad.size:  # exactness where the scaled product vanished
-                with np.errstate(divide="ignore"):
-                    lp = np.log(p[bad])
-                p[bad] = np.exp(bayes.update(lp, np.where(act[bad], ll[rows[bad]], -np.inf)))
+        decay, jump = bayes.chain(beta[:m, None], na[:m, None], 0.5 * batch.dt[rows][:, None])
+        p = bayes.step(p_all[:m], decay, jump, act, batch.cont[rows], Lc[rows], batch.disc[rows], Ld[rows])
         p_all[:m] = np.where(live[:, None], p, p_all[:m])
         p = p_all[:m]
-        if record_beliefs:
+        if beliefs is not None:
             beliefs[rows[live]] = p[live]
-        best = np.argmax(p, axis=1)
-        pbest = p[np.arange(m), best]
         t_now = batch.t[rows]
-        is_last = L[:m] == k + 1
-        vol = live & (pbest >= threshold[:m]) & (t_now >= blocked_until[:m])
+        best, pbest, vol = decision.commit(p, threshold[:m], live & (t_now >= blocked_until[:m]))
         if vol.any():
             j = np.flatnonzero(vol)
             ok = best[j] == target[j]
@@ -225,21 +189,17 @@ def _numpy_loop(batch, starts, L, threshold, target, rate, Lc, Ld, p_all, active
             done[j[ok]] = True
             wrong = j[~ok]
             if wrong.size:
-                active[wrong, best[wrong]] = False
-                pw = p_all[wrong] * active[wrong]
-                p_all[wrong] = pw / pw.sum(axis=1, keepdims=True)
+                p_all[wrong], active[wrong] = decision.exclude(p_all[wrong], active[wrong], best[wrong])
                 na[wrong] -= 1
-                beta[wrong] = np.where(na[wrong] > 1, rate[wrong] * na[wrong] / np.maximum(na[wrong] - 1, 1), 0.0)
+                beta[wrong] = bayes.decay_rate(rate[wrong], na[wrong])
                 if busy_time is not None:
                     for r in wrong:
                         blocked_until[r] = t_now[r] + float(busy_time(int(order[r]), int(best[r])))
-        forced = np.flatnonzero(live & is_last & ~done[:m])
+        forced = np.flatnonzero(live & (L[:m] == k + 1) & ~done[:m])
         if forced.size:
-            has = active[forced].any(axis=1)
+            slot, pf, has = decision.force(p_all[forced], active[forced])
             f = forced[has]
-            pf = np.where(active[f], p_all[f], -1.0)
-            slot = np.argmax(pf, axis=1)
-            _log(att, f, t_now[f], slot, pf[np.arange(f.size), slot], False, slot == target[f])
+            _log(att, f, t_now[f], slot[has], pf[has], False, slot[has] == target[f])
             done[forced] = True
     return (np.asarray(att["request"], dtype=np.int64), np.asarray(att["t"], dtype=float),
             np.asarray(att["slot"], dtype=np.int64), np.asarray(att["belief"], dtype=float),

@@ -26,6 +26,8 @@ import os
 
 import numpy as np
 
+from fusion.filter import bayes
+
 RUNNING, NEED_LOG, NEED_DECAY = 0, 1, 2
 # optional (mrfetch[numba]); MRFETCH_NUMBA=0 turns the compiled loop off
 _NUMBA = importlib.util.find_spec("numba") is not None and os.environ.get("MRFETCH_NUMBA", "1") != "0"
@@ -124,6 +126,8 @@ def _kernel(starts, L, thr, target, rate, Lc, Ld, t, dec, dec_base, p_all, activ
                     for i in range(N):
                         q[i] = p[i] * (1.0 if act[i] else 0.0)
                     s = _row_sum(q, N)
+                    if not s > 0:
+                        s = 1.0
                     for i in range(N):
                         p[i] = q[i] / s
                     na[j] -= 1
@@ -166,13 +170,11 @@ def _compile():
     return _compiled
 
 
-def run(starts, L, threshold, target, rate, Lc, Ld, cont, disc, t, dt, p_all, active, na, beta,
-        beliefs=None, log_update=None):
+def run(starts, L, threshold, target, rate, Lc, Ld, cont, disc, t, dt, p_all, active, na, beta, beliefs=None):
     """The replay loop over requests in sorted order (the arrays of
     fusion.filter.replay's numpy loop, modified in place: ``p_all``, ``active``,
     ``na``, ``beta``); returns the attempt log (position, t, slot, belief, voluntary,
-    correct) in the numpy loop's order.  ``log_update(log_p, log_lik)`` is the
-    log-space update (fusion.filter.bayes.update)."""
+    correct) in the numpy loop's order."""
     V, N = p_all.shape
     L = np.ascontiguousarray(L, np.int64)
     starts = np.ascontiguousarray(starts, np.int64)
@@ -198,12 +200,11 @@ def run(starts, L, threshold, target, rate, Lc, Ld, cont, disc, t, dt, p_all, ac
         decays = np.flatnonzero(status == NEED_DECAY)
         if not (logs.size or decays.size):
             break
-        if logs.size:  # the numpy loop's exactness step where the scaled product vanished
+        if logs.size:  # bayes.update where the scaled product vanished: its exact log-space step
             rows = starts[logs] + pos[logs]
-            ll = np.where((phase[logs] == 0)[:, None], cont[rows], disc[rows])
-            with np.errstate(divide="ignore"):
-                lp = np.log(p_all[logs])
-            p_all[logs] = np.exp(log_update(lp, np.where(active[logs], ll, -np.inf)))
+            first = (phase[logs] == 0)[:, None]
+            p_all[logs] = bayes.update(p_all[logs], np.where(first, Lc[rows], Ld[rows]),
+                                       np.where(first, cont[rows], disc[rows]), active[logs])
             phase[logs] += 1
         if decays.size:  # the rest of each such request, at its new rate
             lens = L[decays] - pos[decays]

@@ -1,5 +1,6 @@
-"""The pure filter functions and the batched replay against independent references:
-dense transition matrices and filterpy.discrete_bayes.update, per row."""
+"""The pure filter functions, the decision rule and the batched replay against
+independent references: dense transition matrices and filterpy.discrete_bayes.update,
+per row (tests/fusion/filter_reference.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,13 +8,20 @@ import pytest
 from filterpy.discrete_bayes import update as fp_update
 
 from fusion.config import FilterConfig
-from fusion.filter import bayes
-from fusion.filter.reference import reference_replay
+from fusion.filter import bayes, decision
 from fusion.filter.replay import ReplayBatch, replay, replay_thresholds
+from tests.fusion.filter_reference import reference_replay, transition_matrix
 
 
-def _dense_predict(b, dt, rate, active):
-    return bayes.transition_matrix(dt, rate, active) @ b
+def _predict(b, dt, rate, active):
+    na = active.sum(axis=-1)
+    return bayes.predict(b, *bayes.chain(bayes.decay_rate(rate, na), na, dt), active)
+
+
+def _update(b, lik, active=None):
+    with np.errstate(divide="ignore"):
+        ll = np.log(lik)
+    return bayes.update(b, bayes.scaled(ll), ll, np.ones(b.shape, bool) if active is None else active)
 
 
 def test_predict_matches_dense_transition_and_stays_normalised(rng):
@@ -24,10 +32,8 @@ def test_predict_matches_dense_transition_and_stays_normalised(rng):
     b /= b.sum()
     rate = bayes.switch_rate(0.9, n)
     for dt in (0.0, 0.017, 0.5, 3.0):
-        with np.errstate(divide="ignore"):
-            got = np.exp(bayes.predict(np.log(b), dt, rate, active))
-        want = _dense_predict(b, dt, rate, active)
-        np.testing.assert_allclose(got, want, atol=1e-12)
+        got = _predict(b, dt, rate, active)
+        np.testing.assert_allclose(got, transition_matrix(dt, rate, active) @ b, atol=1e-12)
         assert got[~active].max() == 0.0
         assert got.sum() == pytest.approx(1.0, abs=1e-12)
 
@@ -37,17 +43,16 @@ def test_transition_is_a_semigroup_so_row_spacing_does_not_matter(rng):
     active = np.ones(16, bool)
     rate = bayes.switch_rate(0.95, 16)
     b = rng.dirichlet(np.ones(16))
-    many = np.log(b)
+    many = b
     for _ in range(60):
-        many = bayes.predict(many, 1 / 60, rate, active)
-    once = bayes.predict(np.log(b), 1.0, rate, active)
-    np.testing.assert_allclose(np.exp(many), np.exp(once), atol=1e-12)
+        many = _predict(many, 1 / 60, rate, active)
+    np.testing.assert_allclose(many, _predict(b, 1.0, rate, active), atol=1e-12)
 
 
 def test_stay_probability_over_one_period_is_c():
     n = 16
     rate = bayes.switch_rate(0.8, n, period_s=1.0)
-    P = bayes.transition_matrix(1.0, rate, np.ones(n, bool))
+    P = np.stack([_predict(e, 1.0, rate, np.ones(n, bool)) for e in np.eye(n)], axis=1)  # column j: from j
     np.testing.assert_allclose(np.diag(P), 0.8)
     np.testing.assert_allclose(P.sum(axis=0), 1.0)
     off = P[~np.eye(n, dtype=bool)]
@@ -59,49 +64,66 @@ def test_stay_prob_at_or_below_uniform_is_refused():
         bayes.switch_rate(0.05, 16)
 
 
-def test_update_matches_filterpy(rng):
+def test_update_matches_filterpy_on_a_row_and_a_batch(rng):
     for _ in range(20):
         n = rng.integers(1, 20)
-        prior = rng.dirichlet(np.ones(n))
-        lik = rng.random(n) * 3
-        got = np.exp(bayes.update(np.log(prior), np.log(lik)))
-        np.testing.assert_allclose(got, fp_update(lik, prior.copy()), atol=1e-12)
+        prior = rng.dirichlet(np.ones(n), size=3)
+        lik = rng.random((3, n)) * 3
+        got = _update(prior, lik)
+        for row, want in zip(got, (fp_update(lik[i], prior[i].copy()) for i in range(3))):
+            np.testing.assert_allclose(row, want, atol=1e-12)
+        np.testing.assert_array_equal(_update(prior[2], lik[2]), got[2])
+
+
+def test_update_is_exact_where_the_scaled_product_vanishes():
+    # All the likelihood where the belief is below the smallest normal double: the log-space step.
+    prior = np.array([1e-310, 2e-310, 1.0 - 3e-310, 0.0])
+    ll = np.array([0.0, 0.0, -800.0, 0.0])
+    got = bayes.update(prior, bayes.scaled(ll), ll, np.array([True, True, True, False]))
+    np.testing.assert_allclose(got, [1 / 3, 2 / 3, 0.0, 0.0], atol=1e-12)
 
 
 def test_all_zero_likelihood_leaves_belief_unchanged_and_never_nan():
-    prior = np.log(np.array([0.2, 0.3, 0.5]))
-    out = bayes.update(prior, np.full(3, -np.inf))
-    assert not np.isnan(out).any()
+    prior = np.array([0.2, 0.3, 0.5])
+    out = _update(prior, np.zeros(3))
     np.testing.assert_array_equal(out, prior)
     # Zero likelihood only where the belief is already zero: also no information.
-    with np.errstate(divide="ignore"):
-        prior2 = np.log(np.array([0.0, 0.4, 0.6]))
-        out2 = bayes.update(prior2, np.log(np.array([1.0, 0.0, 0.0])))
-    assert np.all(np.isfinite(out2[1:])) and not np.isnan(out2).any()
-    np.testing.assert_allclose(np.exp(out2), [0.0, 0.4, 0.6])
+    out2 = _update(np.array([0.0, 0.4, 0.6]), np.array([1.0, 0.0, 0.0]))
+    assert not np.isnan(out2).any()
+    np.testing.assert_allclose(out2, [0.0, 0.4, 0.6])
 
 
 def test_excluded_object_stays_zero_through_predict_and_update(rng):
-    b = np.log(rng.dirichlet(np.ones(5)))
-    b = bayes.exclude(b, 3)
-    active = np.isfinite(b)
+    b, active = decision.exclude(rng.dirichlet(np.ones(5)), np.ones(5, bool), 3)
     rate = bayes.switch_rate(0.9, 5)
     for _ in range(10):
-        b = bayes.predict(b, 0.7, rate, active)
-        b = bayes.update(b, rng.normal(size=5) * 5)
-        assert np.exp(b[3]) == 0.0
-        assert np.exp(b).sum() == pytest.approx(1.0)
+        b = _update(_predict(b, 0.7, rate, active), np.exp(rng.normal(size=5) * 5), active)
+        assert b[3] == 0.0
+        assert b.sum() == pytest.approx(1.0)
 
 
 def test_one_object_and_all_but_one_excluded():
-    one = bayes.uniform(np.array([True]))
-    assert np.exp(bayes.predict(one, 2.0, bayes.switch_rate(0.9, 1), np.array([True])))[0] == 1.0
-    b = np.log(np.full(4, 0.25))
+    one = np.array([True])
+    assert _predict(bayes.uniform(one), 2.0, bayes.switch_rate(0.9, 1), one)[0] == 1.0
+    b, active = np.full(4, 0.25), np.ones(4, bool)
     for i in (0, 1, 2):
-        b = bayes.exclude(b, i)
-    active = np.isfinite(b)
-    b = bayes.predict(b, 5.0, bayes.switch_rate(0.9, 4), active)
-    np.testing.assert_allclose(np.exp(b), [0, 0, 0, 1])
+        b, active = decision.exclude(b, active, i)
+    np.testing.assert_allclose(_predict(b, 5.0, bayes.switch_rate(0.9, 4), active), [0, 0, 0, 1])
+
+
+def test_decision_rule_on_a_row_and_a_batch():
+    p = np.array([[0.1, 0.7, 0.2], [0.5, 0.1, 0.4], [0.0, 0.0, 1.0]])
+    slot, belief, vol = decision.commit(p, 0.6, np.array([True, True, False]))
+    assert slot.tolist() == [1, 0, 2] and belief.tolist() == [0.7, 0.5, 1.0] and vol.tolist() == [True, False, False]
+    assert decision.commit(p[0], 0.7) == (1, 0.7, True) and not decision.commit(p[0], 0.71)[2]
+    active = np.array([[True, False, True], [False, True, True], [False, False, False]])
+    slot, belief, possible = decision.force(p, active)
+    assert slot[:2].tolist() == [2, 2] and belief[:2].tolist() == [0.2, 0.4] and possible.tolist() == [1, 1, 0]
+    b, act = decision.exclude(p[1], np.ones(3, bool), 0)
+    np.testing.assert_allclose(b, [0.0, 0.2, 0.8])
+    assert act.tolist() == [False, True, True]
+    b, act = decision.exclude(p[2], np.array([False, False, True]), 2)  # the last candidate: no belief left
+    assert not act.any() and (b == 0).all()
 
 
 def _random_batch(rng, R=6, N=5, max_len=30, zero_rows=True):
@@ -128,15 +150,12 @@ def _random_batch(rng, R=6, N=5, max_len=30, zero_rows=True):
     )
 
 
-_reference_replay = reference_replay
-
-
 def test_batched_replay_agrees_with_filterpy_reference(rng):
     for trial in range(5):
         batch = _random_batch(rng)
         for threshold in (0.85, 0.6):
             res, beliefs = replay(batch, threshold=threshold, record_beliefs=True)
-            ref_b, ref_att = _reference_replay(batch, threshold)
+            ref_b, ref_att = reference_replay(batch, threshold)
             order = np.argsort(res.attempts["request"], kind="stable")  # replay logs in time order
             got_att = [(int(res.attempts["request"][j]), int(res.attempts["slot"][j]),
                         bool(res.attempts["voluntary"][j]), bool(res.attempts["correct"][j])) for j in order]

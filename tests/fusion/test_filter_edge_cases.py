@@ -14,6 +14,7 @@ from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationFallbackWarning
 from fusion.filter.keywords import UnigramModel
+from tests.fusion.filter_reference import transition_matrix
 
 OBJECTS = [
     {"object_id": "a", "x": 0.0, "y": 0.1, "z": 0.015, "colour": "red", "shape": "brick", "size": "small"},
@@ -58,7 +59,7 @@ def test_tracking_loss_and_all_modalities_missing_only_apply_the_transition():
     assert b1[0] > b1[1]
     rate = bayes.switch_rate(f.config.stay_prob, 3)
     b2 = f.step(_row(2.0))  # row 1 held nothing: a pure time update
-    want = np.exp(bayes.predict(np.log(b1), 1.0, rate, np.ones(3, bool)))
+    want = transition_matrix(1.0, rate, np.ones(3, bool)) @ b1
     np.testing.assert_allclose(b2, want, atol=1e-12)
     assert np.isfinite(b0).all()
 

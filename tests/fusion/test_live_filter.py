@@ -16,7 +16,7 @@ from fusion.evaluation.folds import prepare
 from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
-from fusion.filter.reference import reference_replay
+from tests.fusion.filter_reference import reference_replay
 from fusion.filter.replay import replay
 from fusion.temporal.features import EVENT_TYPES
 from fusion.temporal.live_scorer import LiveTemporalScorer

@@ -18,7 +18,7 @@ from fusion.filter import replay_kernel
 from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
-from fusion.filter.reference import reference_replay
+from tests.fusion.filter_reference import reference_replay
 from fusion.filter.replay import replay
 from fusion.filter.spatial_language import RELATIONS, SpatialLanguageModel, phrase_bins, phrase_table
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
