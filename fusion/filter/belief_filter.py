@@ -1,23 +1,22 @@
 """Live filter: one datapoint row at a time, for sensors streaming in.
 
-``BeliefFilter.step(row)`` performs exactly the batched replay's step (the same
-scaled forward recursion, evidence weighting and exactness fallback), so a
-recording replayed row by row here and in :func:`fusion.filter.replay.replay`
-gives the same beliefs (tested to 1e-9).  The belief is kept as probabilities and
-the step is written for one scene's few objects: a handful of numpy calls a half
-step (numpy's fixed cost per call, not the arithmetic, is what a 16-object step
-pays).
+``BeliefFilter.step(row)`` checks the row with the reader's
+:func:`fusion.data.reader.parse_row` and runs the batched replay's step
+(:func:`fusion.filter.bayes.step`) on it, so a recording replayed row by row here
+and in :func:`fusion.filter.replay.replay` gives the same beliefs (tested to 1e-9).
+:meth:`BeliefFilter.decision` and :meth:`BeliefFilter.exclude` are the decision
+rule of :mod:`fusion.filter.decision`.
 """
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Mapping
 
 import numpy as np
 
 from fusion.config import FilterConfig
-from fusion.data.schema import MISSING_BOOL, SENSOR_COLUMNS, row_flag, row_value
+from fusion.data.reader import RowError, parse_row
+from fusion.data.schema import SENSOR_COLUMNS
 from fusion.filter import bayes, decision
 from fusion.filter.bf_model import BFModel, spatial_evidence
 from fusion.filter.calibration import Calibration
@@ -25,45 +24,22 @@ from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.filter.spatial_language import phrase_bins, phrase_table
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
-_NUMBERS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "float")
-_FLAGS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "bool") + ("speaking",)
-_FLAG_VALUES = {0.0, 1.0, float(MISSING_BOOL)}
 _MAX = np.finfo(float).max
+# What a row may leave out: the filter needs no ids, and a sensor the row lacks is
+# unobserved (None: an empty field, as parse_row reads it).
+_UNOBSERVED = {"participant_id": "live", "request_id": 0, "speech_text": None,
+               **{column: None for column, _ in SENSOR_COLUMNS}, "speaking": None}
 
 
-def _field(row: Mapping, column: str) -> float:
+def _parsed(row: Mapping) -> dict:
+    """A datapoints row the filter can fuse, checked and converted by the reader's
+    :func:`fusion.data.reader.parse_row` (a live row: no target needed), with the
+    columns it lacks unobserved; ``t`` is required.  ValueError naming the column
+    otherwise."""
     try:
-        return row_value(row.get(column))
-    except ValueError:
-        raise ValueError(f"BeliefFilter.step: {column} must be a number or empty, found {row.get(column)!r}") from None
-
-
-def check_row(row: Mapping) -> float:
-    """The ``t`` of a datapoints row the filter can fuse; a ValueError naming the
-    column otherwise.  ``t`` must be a finite number; a sensor value a number, NaN
-    or empty (not tracked), never infinite; a flag 0, 1, empty or MISSING_BOOL;
-    ``speech_text`` text or empty.  Columns the row lacks are unobserved."""
-    if row.get("t") is None or row.get("t") == "":
-        raise ValueError("BeliefFilter.step: the row has no t (seconds since the request started)")
-    t = _field(row, "t")
-    if not math.isfinite(t):
-        raise ValueError(f"BeliefFilter.step: t must be a finite number, found {row.get('t')!r}")
-    for column in _NUMBERS:
-        v = row.get(column)
-        if math.isinf(v if v.__class__ is float else _field(row, column)):  # a float, as Table.row gives: fast
-            raise ValueError(f"BeliefFilter.step: {column} must be finite (NaN or empty when not tracked), "
-                             f"found {row.get(column)!r}")
-    for column in _FLAGS:
-        v = row.get(column)
-        if v.__class__ is int and v in _FLAG_VALUES:  # as Table.row gives them: fast
-            continue
-        v = _field(row, column)
-        if not (v in _FLAG_VALUES or math.isnan(v)):
-            raise ValueError(f"BeliefFilter.step: {column} must be 0, 1 or empty, found {row.get(column)!r}")
-    text = row.get("speech_text")
-    if text is not None and not isinstance(text, str):
-        raise ValueError(f"BeliefFilter.step: speech_text must be text, found {type(text).__name__} {text!r}")
-    return t
+        return parse_row({**_UNOBSERVED, **row}, "datapoints", live=True)
+    except RowError as e:
+        raise ValueError(f"BeliefFilter.step: {e}") from None
 
 
 class BeliefFilter:
@@ -130,16 +106,19 @@ class BeliefFilter:
         pts = {"head": self.calibration.point_of("head", row)}
         for hand in ("left", "right"):
             # a hand that is not pointing is a null gesture
-            on = row_flag(row.get(f"{hand}_pointing"))
+            on = row[f"{hand}_pointing"] == 1
             pts[hand] = self.calibration.point_of(hand, row) if on else np.array([np.nan, np.nan])
         return pts
 
     def step(self, row: Mapping) -> np.ndarray:
         """Fuse one datapoint row (a mapping of datapoints.csv columns; empty or
         missing fields are unobserved) and return the belief (N,).  A row that
-        :func:`check_row` refuses, or whose t is before the previous row's, raises
-        ValueError and leaves the filter as it was."""
-        t = check_row(row)
+        the reader's :func:`~fusion.data.reader.parse_row` refuses (a live row:
+        no target needed; ``t`` is required, other columns it lacks are
+        unobserved), or whose t is before the previous row's, raises ValueError
+        naming the column and leaves the filter as it was."""
+        row = _parsed(row)
+        t = row["t"]
         if not hasattr(self, "_p"):
             self.reset()
         dt = 0.0 if self._t is None else t - self._t
@@ -156,10 +135,10 @@ class BeliefFilter:
             w = min(dt / self.config.evidence_time_s, _MAX)
             cont = self._held * w if w > 0 else np.zeros_like(self._held)
             pts = self._points(row)
-            fixation = np.array([row_flag(row.get("head_fixation"))])
+            fixation = np.array([row["head_fixation"] == 1])
             ll = spatial_evidence({m: p[None] for m, p in pts.items()}, fixation, self.xy_,
                                   self.model.precision_, self.config)[0]
-        disc = self._speech(str(row.get("speech_text") or ""))
+        disc = self._speech(row["speech_text"])
         if self.temporal is not None:
             disc = disc + self.temporal.observe(t, row, pts)
         self._p = self._advance(dt, cont, disc)

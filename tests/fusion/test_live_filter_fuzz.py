@@ -3,8 +3,8 @@ replaced by NaN, inf, 1e308, empty, junk text, flags other than 0/1, revised or
 non-text speech, missing columns, and times that repeat or go backwards; objects
 excluded on the way.  After every step the belief is finite, non-negative and sums
 to 1 over the candidates (0 on the excluded), or the row is one the filter must
-refuse and it raised a ValueError naming a bad column and left its belief as it
-was.  Examples per run: the hypothesis profile's (tests/conftest.py)."""
+refuse by the reader's rules and it raised a ValueError naming a bad column and
+left its belief as it was.  Examples per run: the hypothesis profile's (tests/conftest.py)."""
 from __future__ import annotations
 
 import math
@@ -96,27 +96,42 @@ def requests(draw, base_rows):
 
 
 def _number(v):
-    try:
-        return float(v)
-    except (TypeError, ValueError):
+    """A field's value as the reader reads a number: a non-bool number, or text
+    written as a plain number (no spaces); None otherwise."""
+    if isinstance(v, bool):
         return None
+    if isinstance(v, (int, float)):
+        return float(v)
+    if isinstance(v, str) and v == v.strip() and "_" not in v:
+        try:
+            return float(v)
+        except ValueError:
+            return None
+    return None
+
+
+def _empty(v) -> bool:
+    return v is None or v == "" or (isinstance(v, float) and math.isnan(v))
 
 
 def bad_columns(row, prev_t) -> set[str]:
-    """Columns that make ``row`` one the filter must refuse (independent of its code)."""
+    """Columns that make ``row`` one the filter must refuse, by the reader's rules
+    (written here independently of its code): t present, a finite number and not
+    before the previous row's; a sensor value empty, NaN or a finite number; a flag
+    empty, 0, 1 or MISSING_BOOL (-1); speech text or empty."""
     bad = set()
-    t = _number(row.get("t")) if row.get("t") not in (None, "") else None
+    t = _number(row.get("t"))
     if t is None or not math.isfinite(t) or (prev_t is not None and t < prev_t):
         bad.add("t")
     for c in NUMBERS:
-        if row.get(c) not in (None, "") and (_number(row[c]) is None or math.isinf(_number(row[c]))):
+        if not _empty(row.get(c)) and (_number(row[c]) is None or math.isinf(_number(row[c]))):
             bad.add(c)
     for c in FLAGS:
-        if row.get(c) not in (None, ""):
-            x = _number(row[c])
-            if x is None or not (x in (0.0, 1.0, -1.0) or math.isnan(x)):
-                bad.add(c)
-    if not (row.get("speech_text") is None or isinstance(row["speech_text"], str)):
+        v = row.get(c)
+        if not (_empty(v) or v in ("0", "1") or (not isinstance(v, str) and _number(v) in (0.0, 1.0, -1.0))
+                or v is True or v is False):
+            bad.add(c)
+    if not (_empty(row.get("speech_text")) or isinstance(row["speech_text"], str)):
         bad.add("speech_text")
     return bad
 
