@@ -67,7 +67,7 @@ def scaled(log_lik: np.ndarray, real: np.ndarray | None = None) -> np.ndarray:
     that count for the best (None: all)."""
     if real is None:
         if log_lik.ndim == 1:  # one row (the live filter): fewer numpy calls
-            top = log_lik.max()
+            top = np.maximum.reduce(log_lik)
             return np.exp(log_lik - top) if -np.inf < top < np.inf else np.exp(log_lik)
         top = np.max(log_lik, axis=-1, keepdims=True)
         top[~np.isfinite(top)] = 0.0
@@ -87,7 +87,7 @@ def update(p: np.ndarray, lik: np.ndarray, log_lik: np.ndarray, active: np.ndarr
     """
     q = p * lik
     if q.ndim == 1:  # one row (the live filter): fewer numpy calls
-        s = q.sum()
+        s = np.add.reduce(q)
         if s > 1e-300:
             q /= s
             return q

@@ -1,18 +1,17 @@
 """Batched replay: many requests through the filter at once, with decisions.
 
 Requests are stacked along a batch axis (R, N) and advanced one row per step; a
-request that has ended or been resolved simply stops changing.  Per step k the
-filter does, for every live request (Strang splitting of the continuous-time
-filter, docs/model.md):
-
-    predict(dt/2); update(held continuous evidence); predict(dt/2);
-    update(discrete evidence of row k); decide.
-
-Decisions (the paper's protocol): voluntary when max belief >= threshold, forced
-at the last row of a request.  A wrong guess excludes that object (its belief
-stays 0), the belief is renormalised and replay goes on from the next row.  The
+request that has ended or been resolved simply stops changing.  Per step k every
+live request takes :func:`fusion.filter.bayes.step` (predict(dt/2); update(held
+continuous evidence); predict(dt/2); update(discrete evidence of row k)) and then
+the decision rule of :mod:`fusion.filter.decision`: a voluntary guess at the
+threshold, a wrong guess excluded, a forced guess at the request's last row.  The
 first attempt of this multiple-attempt replay is exactly the first-attempt
-protocol, so one replay serves both.
+protocol, so one replay serves both.  Where numba is installed the loop runs
+compiled (:mod:`fusion.filter.replay_kernel`, bit for bit the same results).
+
+    result = replay(batch, threshold=0.85)
+    result.first_correct, result.multi_time, result.attempts["slot"]
 """
 from __future__ import annotations
 
@@ -92,13 +91,9 @@ def replay(
     decision is taken before it has passed, though evidence keeps being fused.
     With ``record_beliefs`` the (n_rows, N) beliefs after each row are returned too.
 
-    The recursion is :func:`step`'s, computed as the scaled forward recursion
-    (Rabiner 1989): the likelihoods of every row are exponentiated once, relative
-    to the row's maximum, and the belief is renormalised after every update, so
-    nothing under- or overflows and each step needs no exp or log.  A row whose
-    scaled product vanishes (all likelihoods zero, or below the smallest double)
-    is redone with the log-space :func:`fusion.filter.bayes.update`, so the result
-    equals the log-space filter (tested against it and against filterpy).
+    The likelihoods of every row are scaled once (:func:`fusion.filter.bayes.scaled`),
+    so each step needs no exp or log; the results equal the per-row filterpy
+    reference (tests/fusion/filter_reference.py) to 1e-9.
     """
     results, beliefs = _replay(batch, [float(threshold)], busy_time, record_beliefs)
     return (results[0], beliefs) if record_beliefs else results[0]

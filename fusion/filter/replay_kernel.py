@@ -1,23 +1,22 @@
 """The batched replay's inner loop compiled with numba, where numba is installed
 (``pip install 'mrfetch[numba]'``); :mod:`fusion.filter.replay` uses it when it can
-and its numpy loop otherwise.
+and its numpy loop otherwise (``MRFETCH_NUMBA=0`` in the environment forces the
+numpy loop).
 
-Bit for bit the numpy loop's arithmetic: the same operations in the same order on
-each request's row, with numpy's pairwise summation of a row written out
-(:func:`_row_sum`).  Only the exponentials and logarithms stay with numpy (numpy's
-own exp and log, which on AVX-512 machines differ from the C library's in the last
-bit for some inputs): the chain's decay factors are computed by numpy for whole
-requests, and the rare steps that need exp or log (a wrong guess changes the decay
-of the rest of its request; a row whose scaled likelihood product vanishes takes the
-log-space update) pause the request, numpy does that step, and the kernel resumes.
-A request runs row after row by itself here; the numpy loop advances all requests
-one row per step, so the attempt log is put back into its order at the end.
+The kernel is the numpy loop's arithmetic written per request, bit for bit
+(tests/fusion/test_filter_core.py checks it): the same operations in the same order
+on each request's row, with numpy's pairwise summation of a row written out
+(:func:`_row_sum`).  Exponentials and logarithms stay with numpy, whose exp and log
+can differ from the C library's in the last bit: the chain's decay factors are
+computed by numpy for whole requests, and the rare steps that need exp or log (a
+wrong guess changes the decay of the rest of its request; a row whose scaled
+likelihood product vanishes takes :func:`fusion.filter.bayes.update`'s log-space
+step) pause the request, numpy does that step, and the kernel resumes.  The attempt
+log is put back into the numpy loop's order at the end.
 
 numba compiles the kernel once and caches it on disk (``cache=True``): the first
-replay after installing (or changing this file) pays the compilation (seconds),
-later processes load it from the cache (docs/benchmarks.md has the figures).  With
-``MRFETCH_NUMBA=0`` in the environment the numpy loop runs even where numba is
-installed (the same results).
+replay after installing (or changing this file) pays the compilation, later
+processes load it (docs/benchmarks.md).
 """
 from __future__ import annotations
 
