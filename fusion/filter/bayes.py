@@ -77,15 +77,16 @@ def scaled(log_lik: np.ndarray, real: np.ndarray | None = None) -> np.ndarray:
     return np.exp(np.where(real, log_lik - top, NEG_INF))
 
 
-def update(p: np.ndarray, lik: np.ndarray, log_lik: np.ndarray, active: np.ndarray) -> np.ndarray:
+def update(p: np.ndarray, lik: np.ndarray, log_lik: np.ndarray, active: np.ndarray, rows=None) -> np.ndarray:
     """Observation update: normalise(p * lik), with ``lik = scaled(log_lik)``.
 
     Where that product vanishes (every likelihood zero, or below the smallest
     double) the update is redone in log space (:func:`log_update`), so the result
     is exact; an observation with zero likelihood everywhere leaves the belief as
-    it is.  Excluded objects stay 0.
+    it is.  Excluded objects stay 0.  With ``rows``, ``lik`` and ``log_lik`` hold
+    many rows and p's are ``lik[rows]`` (the replay reads log_lik only where needed).
     """
-    q = p * lik
+    q = p * (lik if rows is None else lik[rows])
     if q.ndim == 1:  # one row (the live filter): fewer numpy calls
         s = np.add.reduce(q)
         if s > 1e-300:
@@ -95,19 +96,23 @@ def update(p: np.ndarray, lik: np.ndarray, log_lik: np.ndarray, active: np.ndarr
     else:
         s = q.sum(axis=-1, keepdims=True)
     ok = s > 1e-300
+    if ok.all():
+        q /= s
+        return q
     out = np.where(ok, q / np.where(ok, s, 1.0), p)
     bad = ~ok[..., 0]
-    if bad.any():
-        out[bad] = np.exp(log_update(log(p[bad]), np.where(active[bad], log_lik[bad], NEG_INF)))
+    ll = log_lik[bad] if rows is None else log_lik[rows[bad]]
+    out[bad] = np.exp(log_update(log(p[bad]), np.where(active[bad], ll, NEG_INF)))
     return out
 
 
-def step(p, decay, jump, active, cont, lik_cont, disc, lik_disc) -> np.ndarray:
+def step(p, decay, jump, active, cont, lik_cont, disc, lik_disc, rows=None) -> np.ndarray:
     """One filter step: predict(dt/2); update(held continuous evidence ``cont``);
     predict(dt/2); update(discrete evidence ``disc``).  ``lik_*`` are
-    ``scaled(cont)`` and ``scaled(disc)``; decay and jump the chain's over dt/2."""
-    p = update(predict(p, decay, jump, active), lik_cont, cont, active)
-    return update(predict(p, decay, jump, active), lik_disc, disc, active)
+    ``scaled(cont)`` and ``scaled(disc)``; decay and jump the chain's over dt/2;
+    ``rows`` as for :func:`update`."""
+    p = update(predict(p, decay, jump, active), lik_cont, cont, active, rows)
+    return update(predict(p, decay, jump, active), lik_disc, disc, active, rows)
 
 
 def renormalise(p: np.ndarray, active: np.ndarray) -> np.ndarray:

@@ -170,7 +170,7 @@ def _numpy_loop(batch, starts, L, threshold, target, rate, Lc, Ld, p_all, active
             continue
         act = active[:m]
         decay, jump = bayes.chain(beta[:m, None], na[:m, None], 0.5 * batch.dt[rows][:, None])
-        p = bayes.step(p_all[:m], decay, jump, act, batch.cont[rows], Lc[rows], batch.disc[rows], Ld[rows])
+        p = bayes.step(p_all[:m], decay, jump, act, batch.cont, Lc, batch.disc, Ld, rows)
         p_all[:m] = np.where(live[:, None], p, p_all[:m])
         p = p_all[:m]
         if beliefs is not None:
