@@ -184,3 +184,10 @@ class BeliefFilter:
         the most believed object, once its belief has reached the threshold)."""
         slot, belief, voluntary = decision.commit(self._p, self.config.threshold if threshold is None else threshold)
         return (self.object_ids_[slot], float(belief)) if voluntary else None
+
+    def forced(self) -> tuple[str, float] | None:
+        """(object_id, belief) of the forced guess at a request's end
+        (fusion.filter.decision.force: the most believed object still a
+        candidate); None when every object has been excluded."""
+        slot, belief, possible = decision.force(self._p, self.active_)
+        return (self.object_ids_[slot], float(belief)) if possible else None

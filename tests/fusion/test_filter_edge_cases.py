@@ -68,7 +68,7 @@ def test_one_object_is_certain_from_the_start():
     f = BeliefFilter(OBJECTS[:1], _model(), _calibration()).reset()
     assert f.step(_row(0.0))[0] == 1.0
     assert f.step(_row(3.0, "red", **_look_at(0.5, 0.5)))[0] == 1.0
-    assert f.decision() == ("a", 1.0)
+    assert f.decision() == ("a", 1.0) and f.decision(threshold=1.0) == ("a", 1.0)
 
 
 def test_all_but_one_excluded_leaves_certainty_on_the_last():
@@ -79,6 +79,9 @@ def test_all_but_one_excluded_leaves_certainty_on_the_last():
     for t in (1.0, 2.0, 3.0):
         b = f.step(_row(t, "red", **_look_at(0.0, 0.1)))
         np.testing.assert_array_equal(b, [0.0, 1.0, 0.0])
+    assert f.forced() == ("b", 1.0)
+    f.exclude("b")  # no candidate left: no forced guess, and no belief
+    assert f.forced() is None and f.decision() is None and (f.belief == 0).all()
 
 
 def test_revised_hypothesis_retracts_the_word():
