@@ -52,6 +52,15 @@ class BeliefFilter:
     ``vocabulary`` classifies the words (the one the model's data were prepared with).
     With ``language`` the hypotheses' spatial phrases are scored too (BF+TP+SL:
     the model's ``language_``, fusion.filter.spatial_language).
+
+    Use, per request::
+
+        filt.reset(previous_target)
+        for row in rows:
+            belief = filt.step(row)
+            guess = filt.decision(threshold)  # (object_id, belief) or None
+            ...                               # a wrong guess: filt.exclude(object_id)
+        last = filt.forced()                  # the forced guess, if the request ends unresolved
     """
 
     def __init__(self, objects, model: BFModel, calibration: Calibration, config: FilterConfig | None = None,
