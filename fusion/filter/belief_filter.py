@@ -1,69 +1,45 @@
 """Live filter: one datapoint row at a time, for sensors streaming in.
 
-``BeliefFilter.step(row)`` performs exactly the batched replay's step (the same
-scaled forward recursion, evidence weighting and exactness fallback), so a
-recording replayed row by row here and in :func:`fusion.filter.replay.replay`
-gives the same beliefs (tested to 1e-9).  The belief is kept as probabilities and
-the step is written for one scene's few objects: a handful of numpy calls a half
-step (numpy's fixed cost per call, not the arithmetic, is what a 16-object step
-pays).
+``BeliefFilter.step(row)`` checks the row with the reader's
+:func:`fusion.data.reader.parse_row` and runs the batched replay's step
+(:func:`fusion.filter.bayes.step`) on it, so a recording replayed row by row here
+and in :func:`fusion.filter.replay.replay` gives the same beliefs (tested to 1e-9).
+:meth:`BeliefFilter.decision` and :meth:`BeliefFilter.exclude` are the decision
+rule of :mod:`fusion.filter.decision`.
 """
 from __future__ import annotations
 
-import math
 from collections import Counter
 from collections.abc import Mapping
 
 import numpy as np
 
 from fusion.config import FilterConfig
-from fusion.data.schema import MISSING_BOOL, SENSOR_COLUMNS, row_flag, row_value
-from fusion.filter import bayes
+from fusion.data.reader import RowError, parse_row
+from fusion.data.schema import SENSOR_COLUMNS
+from fusion.filter import bayes, decision
 from fusion.filter.bf_model import BFModel, spatial_evidence
 from fusion.filter.calibration import Calibration
 from fusion.filter.keywords import ATTRIBUTE_KINDS, KeywordClassifier
 from fusion.filter.spatial_language import phrase_bins, phrase_table
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 
-_NUMBERS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "float")
-_FLAGS = tuple(c for c, kind in SENSOR_COLUMNS if kind == "bool") + ("speaking",)
-_FLAG_VALUES = {0.0, 1.0, float(MISSING_BOOL)}
 _MAX = np.finfo(float).max
+# What a row may leave out: the filter needs no ids, and a sensor the row lacks is
+# unobserved (None: an empty field, as parse_row reads it).
+_UNOBSERVED = {"participant_id": "live", "request_id": 0, "speech_text": None,
+               **{column: None for column, _ in SENSOR_COLUMNS}, "speaking": None}
 
 
-def _field(row: Mapping, column: str) -> float:
+def _parsed(row: Mapping) -> dict:
+    """A datapoints row the filter can fuse, checked and converted by the reader's
+    :func:`fusion.data.reader.parse_row` (a live row: no target needed), with the
+    columns it lacks unobserved; ``t`` is required.  ValueError naming the column
+    otherwise."""
     try:
-        return row_value(row.get(column))
-    except ValueError:
-        raise ValueError(f"BeliefFilter.step: {column} must be a number or empty, found {row.get(column)!r}") from None
-
-
-def check_row(row: Mapping) -> float:
-    """The ``t`` of a datapoints row the filter can fuse; a ValueError naming the
-    column otherwise.  ``t`` must be a finite number; a sensor value a number, NaN
-    or empty (not tracked), never infinite; a flag 0, 1, empty or MISSING_BOOL;
-    ``speech_text`` text or empty.  Columns the row lacks are unobserved."""
-    if row.get("t") is None or row.get("t") == "":
-        raise ValueError("BeliefFilter.step: the row has no t (seconds since the request started)")
-    t = _field(row, "t")
-    if not math.isfinite(t):
-        raise ValueError(f"BeliefFilter.step: t must be a finite number, found {row.get('t')!r}")
-    for column in _NUMBERS:
-        v = row.get(column)
-        if math.isinf(v if v.__class__ is float else _field(row, column)):  # a float, as Table.row gives: fast
-            raise ValueError(f"BeliefFilter.step: {column} must be finite (NaN or empty when not tracked), "
-                             f"found {row.get(column)!r}")
-    for column in _FLAGS:
-        v = row.get(column)
-        if v.__class__ is int and v in _FLAG_VALUES:  # as Table.row gives them: fast
-            continue
-        v = _field(row, column)
-        if not (v in _FLAG_VALUES or math.isnan(v)):
-            raise ValueError(f"BeliefFilter.step: {column} must be 0, 1 or empty, found {row.get(column)!r}")
-    text = row.get("speech_text")
-    if text is not None and not isinstance(text, str):
-        raise ValueError(f"BeliefFilter.step: speech_text must be text, found {type(text).__name__} {text!r}")
-    return t
+        return parse_row({**_UNOBSERVED, **row}, "datapoints", live=True)
+    except RowError as e:
+        raise ValueError(f"BeliefFilter.step: {e}") from None
 
 
 class BeliefFilter:
@@ -76,6 +52,15 @@ class BeliefFilter:
     ``vocabulary`` classifies the words (the one the model's data were prepared with).
     With ``language`` the hypotheses' spatial phrases are scored too (BF+TP+SL:
     the model's ``language_``, fusion.filter.spatial_language).
+
+    Use, per request::
+
+        filt.reset(previous_target)
+        for row in rows:
+            belief = filt.step(row)
+            guess = filt.decision(threshold)  # (object_id, belief) or None
+            ...                               # a wrong guess: filt.exclude(object_id)
+        last = filt.forced()                  # the forced guess, if the request ends unresolved
     """
 
     def __init__(self, objects, model: BFModel, calibration: Calibration, config: FilterConfig | None = None,
@@ -104,7 +89,8 @@ class BeliefFilter:
         n = len(objs)
         self.active_ = np.ones(n, bool)
         self.rate_ = bayes.switch_rate(self.config.stay_prob, n, self.config.stay_period_s)
-        self._p = np.exp(bayes.uniform(self.active_))
+        self._p = bayes.uniform(self.active_)
+        self._chain()
         self._t = None
         self._held = np.zeros(n)
         self._scored: Counter = Counter()
@@ -129,16 +115,19 @@ class BeliefFilter:
         pts = {"head": self.calibration.point_of("head", row)}
         for hand in ("left", "right"):
             # a hand that is not pointing is a null gesture
-            on = row_flag(row.get(f"{hand}_pointing"))
+            on = row[f"{hand}_pointing"] == 1
             pts[hand] = self.calibration.point_of(hand, row) if on else np.array([np.nan, np.nan])
         return pts
 
     def step(self, row: Mapping) -> np.ndarray:
         """Fuse one datapoint row (a mapping of datapoints.csv columns; empty or
         missing fields are unobserved) and return the belief (N,).  A row that
-        :func:`check_row` refuses, or whose t is before the previous row's, raises
-        ValueError and leaves the filter as it was."""
-        t = check_row(row)
+        the reader's :func:`~fusion.data.reader.parse_row` refuses (a live row:
+        no target needed; ``t`` is required, other columns it lacks are
+        unobserved), or whose t is before the previous row's, raises ValueError
+        naming the column and leaves the filter as it was."""
+        row = _parsed(row)
+        t = row["t"]
         if not hasattr(self, "_p"):
             self.reset()
         dt = 0.0 if self._t is None else t - self._t
@@ -155,10 +144,10 @@ class BeliefFilter:
             w = min(dt / self.config.evidence_time_s, _MAX)
             cont = self._held * w if w > 0 else np.zeros_like(self._held)
             pts = self._points(row)
-            fixation = np.array([row_flag(row.get("head_fixation"))])
+            fixation = np.array([row["head_fixation"] == 1])
             ll = spatial_evidence({m: p[None] for m, p in pts.items()}, fixation, self.xy_,
                                   self.model.precision_, self.config)[0]
-        disc = self._speech(str(row.get("speech_text") or ""))
+        disc = self._speech(row["speech_text"])
         if self.temporal is not None:
             disc = disc + self.temporal.observe(t, row, pts)
         self._p = self._advance(dt, cont, disc)
@@ -167,31 +156,9 @@ class BeliefFilter:
         return self.belief
 
     def _advance(self, dt: float, cont: np.ndarray, disc: np.ndarray) -> np.ndarray:
-        """predict(dt/2); update(cont); predict(dt/2); update(disc), as
-        fusion.filter.replay does it for one request."""
-        act = self.active_
-        na = int(act.sum())
-        beta = self.rate_ * na / max(na - 1, 1) if na > 1 else 0.0
-        decay = math.exp(-beta * (0.5 * dt))
-        jump = (1.0 - decay) / max(na, 1)
-        p = self._p
-        for ll in (cont, disc):
-            p = p * decay  # in place from here: a few numpy calls on 16 numbers
-            p += jump
-            p *= act
-            top = ll.max()  # the scaled likelihoods of the replay: the row's best at 1
-            if top > -math.inf:
-                lik = ll - top
-                q = p * np.exp(lik, out=lik)
-                s = q.sum()
-            else:
-                s = 0.0
-            if s > 1e-300:
-                q /= s
-                p = q
-            else:  # the scaled product vanished: the log-space update, as the replay
-                p = np.exp(bayes.update(bayes.log(p), np.where(act, ll, -np.inf)))
-        return p
+        """The batched replay's step (fusion.filter.bayes.step) on this one row."""
+        decay, jump = bayes.chain(self._beta, self._na, 0.5 * dt)
+        return bayes.step(self._p, decay, jump, self.active_, cont, bayes.scaled(cont), disc, bayes.scaled(disc))
 
     def _speech(self, text: str) -> np.ndarray:
         if text == self._text:
@@ -210,16 +177,26 @@ class BeliefFilter:
         return disc
 
     def exclude(self, object_id: str) -> np.ndarray:
-        """Remove a wrongly guessed object: its belief stays 0 from now on."""
-        i = self.object_ids_.index(object_id)
-        self.active_[i] = False
-        p = self._p * self.active_  # as the replay renormalises after a wrong guess
-        self._p = p / p.sum() if p.sum() > 0 else p
+        """Remove a wrongly guessed object: its belief stays 0 from now on
+        (fusion.filter.decision.exclude)."""
+        self._p, self.active_ = decision.exclude(self._p, self.active_, self.object_ids_.index(object_id))
+        self._chain()
         return self.belief
 
+    def _chain(self) -> None:
+        """The chain's candidates and decay rate, which change only when one is excluded."""
+        self._na = int(self.active_.sum())
+        self._beta = float(bayes.decay_rate(self.rate_, self._na))
+
     def decision(self, threshold: float | None = None) -> tuple[str, float] | None:
-        """(object_id, belief) if an object's belief has reached the threshold."""
-        th = self.config.threshold if threshold is None else threshold
-        b = self.belief
-        i = int(np.argmax(b))
-        return (self.object_ids_[i], float(b[i])) if b[i] >= th else None
+        """(object_id, belief) if the robot commits now (fusion.filter.decision.commit:
+        the most believed object, once its belief has reached the threshold)."""
+        slot, belief, voluntary = decision.commit(self._p, self.config.threshold if threshold is None else threshold)
+        return (self.object_ids_[slot], float(belief)) if voluntary else None
+
+    def forced(self) -> tuple[str, float] | None:
+        """(object_id, belief) of the forced guess at a request's end
+        (fusion.filter.decision.force: the most believed object still a
+        candidate); None when every object has been excluded."""
+        slot, belief, possible = decision.force(self._p, self.active_)
+        return (self.object_ids_[slot], float(belief)) if possible else None

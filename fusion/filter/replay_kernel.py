@@ -1,23 +1,22 @@
 """The batched replay's inner loop compiled with numba, where numba is installed
 (``pip install 'mrfetch[numba]'``); :mod:`fusion.filter.replay` uses it when it can
-and its numpy loop otherwise.
+and its numpy loop otherwise (``MRFETCH_NUMBA=0`` in the environment forces the
+numpy loop).
 
-Bit for bit the numpy loop's arithmetic: the same operations in the same order on
-each request's row, with numpy's pairwise summation of a row written out
-(:func:`_row_sum`).  Only the exponentials and logarithms stay with numpy (numpy's
-own exp and log, which on AVX-512 machines differ from the C library's in the last
-bit for some inputs): the chain's decay factors are computed by numpy for whole
-requests, and the rare steps that need exp or log (a wrong guess changes the decay
-of the rest of its request; a row whose scaled likelihood product vanishes takes the
-log-space update) pause the request, numpy does that step, and the kernel resumes.
-A request runs row after row by itself here; the numpy loop advances all requests
-one row per step, so the attempt log is put back into its order at the end.
+The kernel is the numpy loop's arithmetic written per request, bit for bit
+(tests/fusion/test_filter_core.py checks it): the same operations in the same order
+on each request's row, with numpy's pairwise summation of a row written out
+(:func:`_row_sum`).  Exponentials and logarithms stay with numpy, whose exp and log
+can differ from the C library's in the last bit: the chain's decay factors are
+computed by numpy for whole requests, and the rare steps that need exp or log (a
+wrong guess changes the decay of the rest of its request; a row whose scaled
+likelihood product vanishes takes :func:`fusion.filter.bayes.update`'s log-space
+step) pause the request, numpy does that step, and the kernel resumes.  The attempt
+log is put back into the numpy loop's order at the end.
 
 numba compiles the kernel once and caches it on disk (``cache=True``): the first
-replay after installing (or changing this file) pays the compilation (seconds),
-later processes load it from the cache (docs/benchmarks.md has the figures).  With
-``MRFETCH_NUMBA=0`` in the environment the numpy loop runs even where numba is
-installed (the same results).
+replay after installing (or changing this file) pays the compilation, later
+processes load it (docs/benchmarks.md).
 """
 from __future__ import annotations
 
@@ -25,6 +24,8 @@ import importlib.util
 import os
 
 import numpy as np
+
+from fusion.filter import bayes
 
 RUNNING, NEED_LOG, NEED_DECAY = 0, 1, 2
 # optional (mrfetch[numba]); MRFETCH_NUMBA=0 turns the compiled loop off
@@ -124,6 +125,8 @@ def _kernel(starts, L, thr, target, rate, Lc, Ld, t, dec, dec_base, p_all, activ
                     for i in range(N):
                         q[i] = p[i] * (1.0 if act[i] else 0.0)
                     s = _row_sum(q, N)
+                    if not s > 0:
+                        s = 1.0
                     for i in range(N):
                         p[i] = q[i] / s
                     na[j] -= 1
@@ -166,13 +169,11 @@ def _compile():
     return _compiled
 
 
-def run(starts, L, threshold, target, rate, Lc, Ld, cont, disc, t, dt, p_all, active, na, beta,
-        beliefs=None, log_update=None):
+def run(starts, L, threshold, target, rate, Lc, Ld, cont, disc, t, dt, p_all, active, na, beta, beliefs=None):
     """The replay loop over requests in sorted order (the arrays of
     fusion.filter.replay's numpy loop, modified in place: ``p_all``, ``active``,
     ``na``, ``beta``); returns the attempt log (position, t, slot, belief, voluntary,
-    correct) in the numpy loop's order.  ``log_update(log_p, log_lik)`` is the
-    log-space update (fusion.filter.bayes.update)."""
+    correct) in the numpy loop's order."""
     V, N = p_all.shape
     L = np.ascontiguousarray(L, np.int64)
     starts = np.ascontiguousarray(starts, np.int64)
@@ -198,12 +199,11 @@ def run(starts, L, threshold, target, rate, Lc, Ld, cont, disc, t, dt, p_all, ac
         decays = np.flatnonzero(status == NEED_DECAY)
         if not (logs.size or decays.size):
             break
-        if logs.size:  # the numpy loop's exactness step where the scaled product vanished
+        if logs.size:  # bayes.update where the scaled product vanished: its exact log-space step
             rows = starts[logs] + pos[logs]
-            ll = np.where((phase[logs] == 0)[:, None], cont[rows], disc[rows])
-            with np.errstate(divide="ignore"):
-                lp = np.log(p_all[logs])
-            p_all[logs] = np.exp(log_update(lp, np.where(active[logs], ll, -np.inf)))
+            first = (phase[logs] == 0)[:, None]
+            p_all[logs] = bayes.update(p_all[logs], np.where(first, Lc[rows], Ld[rows]),
+                                       np.where(first, cont[rows], disc[rows]), active[logs])
             phase[logs] += 1
         if decays.size:  # the rest of each such request, at its new rate
             lens = L[decays] - pos[decays]

@@ -14,6 +14,7 @@ from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationFallbackWarning
 from fusion.filter.keywords import UnigramModel
+from tests.fusion.filter_reference import transition_matrix
 
 OBJECTS = [
     {"object_id": "a", "x": 0.0, "y": 0.1, "z": 0.015, "colour": "red", "shape": "brick", "size": "small"},
@@ -58,7 +59,7 @@ def test_tracking_loss_and_all_modalities_missing_only_apply_the_transition():
     assert b1[0] > b1[1]
     rate = bayes.switch_rate(f.config.stay_prob, 3)
     b2 = f.step(_row(2.0))  # row 1 held nothing: a pure time update
-    want = np.exp(bayes.predict(np.log(b1), 1.0, rate, np.ones(3, bool)))
+    want = transition_matrix(1.0, rate, np.ones(3, bool)) @ b1
     np.testing.assert_allclose(b2, want, atol=1e-12)
     assert np.isfinite(b0).all()
 
@@ -67,7 +68,7 @@ def test_one_object_is_certain_from_the_start():
     f = BeliefFilter(OBJECTS[:1], _model(), _calibration()).reset()
     assert f.step(_row(0.0))[0] == 1.0
     assert f.step(_row(3.0, "red", **_look_at(0.5, 0.5)))[0] == 1.0
-    assert f.decision() == ("a", 1.0)
+    assert f.decision() == ("a", 1.0) and f.decision(threshold=1.0) == ("a", 1.0)
 
 
 def test_all_but_one_excluded_leaves_certainty_on_the_last():
@@ -78,6 +79,9 @@ def test_all_but_one_excluded_leaves_certainty_on_the_last():
     for t in (1.0, 2.0, 3.0):
         b = f.step(_row(t, "red", **_look_at(0.0, 0.1)))
         np.testing.assert_array_equal(b, [0.0, 1.0, 0.0])
+    assert f.forced() == ("b", 1.0)
+    f.exclude("b")  # no candidate left: no forced guess, and no belief
+    assert f.forced() is None and f.decision() is None and (f.belief == 0).all()
 
 
 def test_revised_hypothesis_retracts_the_word():
