@@ -7,8 +7,11 @@ events, until ``session_end``; prints a line per event and writes a JSON summary
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
+from multiprocessing import resource_tracker
 from pathlib import Path
 
 from demo.cli.args import (
@@ -75,7 +78,32 @@ def _error(msg: str) -> int:
     return 2
 
 
+@contextlib.contextmanager
+def _workers_spared_ctrl_c():
+    """Worker processes started meanwhile (joblib's, calibrating for the fit) start with
+    SIGINT blocked, a mask they keep: a Ctrl-C at the terminal reaches the whole process
+    group, and would otherwise stop each of them mid-import with a traceback of its own.
+    This process still gets it (another of its threads takes the signal, Python raises
+    KeyboardInterrupt here as ever) and joblib ends the workers when the fit is abandoned."""
+    # multiprocessing's resource tracker, which joblib starts before its first worker, unblocks
+    # SIGINT once it is up (Python < 3.14): up first, it leaves the mask alone
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except KeyboardInterrupt:  # outside the session (it handles its own): while connecting, fitting, planning
+        print("mrfetch live: interrupted (Ctrl-C); no session, no summary written", file=sys.stderr)
+        return 130
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         lsl.check_participant_id(args.participant)
     except ValueError as exc:
@@ -102,46 +130,47 @@ def run(args: argparse.Namespace) -> int:
     # the scene's picks are planned while the model is fitted (the planner's thread)
     worker = PickWorker(objects, args.seed, args.planning_time, cache=not args.no_cache, renders=args.renders,
                         threshold=args.threshold)
-    dataset = read_dataset_arg(args.dataset, "live")
-    if dataset is None:
-        worker.close()
-        person.close()
-        return 2
-    exclude = pid if pid in dataset.participants else None
-    fconfig = FilterConfig(threshold=args.threshold)
-    say(f"fitting {args.model} on {dataset.source or 'the default data'}"
-        + (f" without {pid}'s recordings" if exclude else ""))
-    fitted = fit_models(dataset, model_kind(args.model), exclude=exclude, config=fconfig, seed=args.seed,
-                        cache=not args.no_cache, progress=say, vocabulary=args.vocabulary)
-    if args.policy == "cost":
-        train = dataset.subset([p for p in dataset.participants if p != pid])
-        policy = fit_cost_policies(train, {args.model: fitted}, fconfig, cache=not args.no_cache,
-                                   vocabulary=args.vocabulary)[args.model]
-    else:
-        policy = ThresholdPolicy(args.threshold)
-    config = InteractConfig(forced_after_s=args.forced_after, seed=args.seed, planning_time_s=args.planning_time)
-    filt = live_filter(objects, fitted, calibration, args.model, fconfig, vocabulary=args.vocabulary)
-    if not worker.wait_warm(0):
-        say("planning the scene's picks ...")
-        worker.wait_warm()  # a commit then finds its plan ready
     view = None
-    if args.view:
-        if args.view_host not in ("127.0.0.1", "localhost", "::1"):
-            print(f"mrfetch live: warning: --view-host {args.view_host}: the page is served beyond this machine",
-                  file=sys.stderr)
-        view = SessionView(host=args.view_host, port=args.view_port, waypoints=worker.publish_guess, say=say)
-    events = RobotEvents(pid, say=say)
-    for m in errors:  # errors before the robot stream existed
-        events.error(m)
-    person.on_error = events.error
-    say(f"connected to {pid}: {len(objects)} objects, {len(person.calibration)} calibration rows; robot stream up")
     try:
-        result = run_session(person, filt, policy, events, worker, model=args.model, config=config,
-                             record=args.record, say=say, observers=[view] if view is not None else ())
-    except ParticipantError as exc:
-        return _error(str(exc))
+        dataset = read_dataset_arg(args.dataset, "live")
+        if dataset is None:
+            return 2
+        exclude = pid if pid in dataset.participants else None
+        fconfig = FilterConfig(threshold=args.threshold)
+        say(f"fitting {args.model} on {dataset.source or 'the default data'}"
+            + (f" without {pid}'s recordings" if exclude else ""))
+        with _workers_spared_ctrl_c():
+            fitted = fit_models(dataset, model_kind(args.model), exclude=exclude, config=fconfig, seed=args.seed,
+                                cache=not args.no_cache, progress=say, vocabulary=args.vocabulary)
+            if args.policy == "cost":
+                train = dataset.subset([p for p in dataset.participants if p != pid])
+                policy = fit_cost_policies(train, {args.model: fitted}, fconfig, cache=not args.no_cache,
+                                           vocabulary=args.vocabulary)[args.model]
+            else:
+                policy = ThresholdPolicy(args.threshold)
+        config = InteractConfig(forced_after_s=args.forced_after, seed=args.seed, planning_time_s=args.planning_time)
+        filt = live_filter(objects, fitted, calibration, args.model, fconfig, vocabulary=args.vocabulary)
+        if not worker.wait_warm(0):
+            say("planning the scene's picks ...")
+            worker.wait_warm()  # a commit then finds its plan ready
+        if args.view:
+            if args.view_host not in ("127.0.0.1", "localhost", "::1"):
+                print(f"mrfetch live: warning: --view-host {args.view_host}: the page is served beyond this machine",
+                      file=sys.stderr)
+            view = SessionView(host=args.view_host, port=args.view_port, waypoints=worker.publish_guess, say=say)
+        events = RobotEvents(pid, say=say)
+        for m in errors:  # errors before the robot stream existed
+            events.error(m)
+        person.on_error = events.error
+        say(f"connected to {pid}: {len(objects)} objects, {len(person.calibration)} calibration rows; "
+            "robot stream up")
+        try:
+            result = run_session(person, filt, policy, events, worker, model=args.model, config=config,
+                                 record=args.record, say=say, observers=[view] if view is not None else ())
+        except ParticipantError as exc:
+            return _error(str(exc))
     finally:
-        worker.close()
+        worker.close(cancel=True)  # what is still queued (a Ctrl-C while planning the scene) is dropped
         person.close()
         if view is not None:
             view.close()

@@ -79,6 +79,7 @@ class Headset:
         self.say = say or print
         self.robot = None
         self.events: list[dict] = []
+        self._answered = 0
         self.stopped = threading.Event()  # stop(): the person leaves, mid-request if need be
 
     def wait_for_robot(self, wait_s: float = 30.0, settle_s: float = SETTLE_S) -> bool:
@@ -120,19 +121,31 @@ class Headset:
                             seen.guesses.append((doc["object_id"], start, end))
                         except ValueError as exc:
                             seen.refused.append(str(exc))
-                        answer = getattr(self.person, "answer", None)
-                        if callable(answer) and answer() in ("yes", "no"):
-                            self._session({"event": "feedback", "answer": answer()})
+                        self._feedback(seen)
                     elif doc.get("event") == "handover":
                         seen.handed_over = doc.get("object_id", "")
             if lsl.local_clock() >= until:
                 return
+
+    def _feedback(self, seen: SeenRequest) -> None:
+        """The person's explicit answer (``answer()``, where they have one) to the guess
+        shown last, sent once as a ``feedback`` sample as soon as it is known: at once
+        (a button pressed on seeing it) or at a later row (a replayed person answers
+        from the first row at or after the preview's start)."""
+        answer = getattr(self.person, "answer", None)
+        if not callable(answer) or self._answered >= len(seen.guesses):
+            return
+        said = answer()
+        if said in ("yes", "no"):
+            self._session({"event": "feedback", "answer": said})
+            self._answered = len(seen.guesses)
 
     def request(self, request_id: int, target_id: str) -> SeenRequest:
         """One request, in real time; returns what the person saw."""
         person = self.person
         person.start(request_id, target_id)
         seen = SeenRequest(int(request_id), target_id)
+        self._answered = 0  # guesses of this request answered with feedback
         t0 = lsl.local_clock()
         self._session({"event": "request_start", "request_id": int(request_id), "target_id": target_id}, t0)
         next_time = getattr(person, "next_time", None)
@@ -155,6 +168,7 @@ class Headset:
                 if s in self.outlets:
                     self.outlets[s].push_sample(samples[s], ts)
             last_t = t
+            self._feedback(seen)
         outcome = getattr(person, "outcome", None)
         if outcome not in ("confirmed", "gave_up"):
             outcome = "confirmed" if seen.guesses and seen.guesses[-1][0] == target_id else "gave_up"

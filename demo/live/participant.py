@@ -2,8 +2,9 @@
 from the person's LSL streams (``mrfetch-live/1``), merged as the spec says.
 
 One reader thread per inlet pulls samples (with the clock correction of the
-stream's host added: streams from one machine share one correction, so samples
-that one headset stamped together stay together) into one queue; ``next_row``
+stream's host added, :mod:`demo.live.clock`: streams from one machine share one
+correction, refreshed while the session runs, so samples that one headset
+stamped together stay together) into one queue; ``next_row``
 orders them by timestamp and makes a row per distinct timestamp
 (:class:`~fusion.data.live_streams.RowMerger`).  A row is made once every stream
 stamped with the previous two rows' times (and still there) has reached its timestamp,
@@ -29,6 +30,7 @@ import time
 from collections.abc import Callable
 
 from demo.live import lsl
+from demo.live.clock import ClockKeeper, HostClock
 from fusion.data.live_streams import (
     SENSOR_STREAMS,
     SESSION,
@@ -48,9 +50,9 @@ _PRIO = {"request_start": 0, "feedback": 1, "request_end": 2, "session_end": 2}
 class _Reader(threading.Thread):
     """Pulls one inlet's samples into the shared queue as (timestamp, stream, values, arrival)."""
 
-    def __init__(self, stream: str, inlet, correction: float, out: queue.Queue):
+    def __init__(self, stream: str, inlet, clock: HostClock, out: queue.Queue):
         super().__init__(name=f"lsl-{stream}", daemon=True)
-        self.stream, self.inlet, self.correction, self.out = stream, inlet, correction, out
+        self.stream, self.inlet, self.clock, self.out = stream, inlet, clock, out
         self.stop = threading.Event()
 
     def run(self) -> None:
@@ -69,12 +71,14 @@ class _Reader(threading.Thread):
             if chunk:
                 arrival = time.perf_counter()
                 for values, ts in zip(chunk, stamps):
-                    self.out.put((ts + self.correction, self.stream, values, arrival))
+                    self.out.put((self.clock.correct(ts), self.stream, values, arrival))
 
 
 class LiveParticipant:
     """The person behind ``inlets`` ({stream type: pylsl inlet}, all five of the
-    person's streams), with their table and calibration from ``desc``.
+    person's streams), with their table and calibration from ``desc``; ``clocks``
+    their hosts' clock corrections (a :class:`~demo.live.clock.ClockKeeper`, refreshed
+    from its own thread while the participant is open; None: no correction).
 
     Protocol: ``participant_id``, ``objects``, ``calibration``, ``start``,
     ``next_row``, ``show``, and the optional ``answer``.  Beside it:
@@ -84,7 +88,7 @@ class LiveParticipant:
     (the LSL time of the current request's start)."""
 
     def __init__(self, participant_id: str, objects: list[dict], calibration: list[dict], inlets: dict, *,
-                 corrections: dict | None = None, hold_s: float = HOLD_S,
+                 clocks: ClockKeeper | None = None, hold_s: float = HOLD_S,
                  on_error: Callable[[str], None] | None = None):
         self.participant_id = participant_id
         self.objects = objects
@@ -111,10 +115,13 @@ class LiveParticipant:
         self._answer: str | None = None
         self.shown: tuple | None = None
         self.last_arrival = math.nan
-        corrections = corrections or {}
-        self._readers = [_Reader(s, inlet, corrections.get(s, 0.0), self._queue) for s, inlet in inlets.items()]
+        self.clocks = clocks or ClockKeeper({s: HostClock("", 0.0) for s in inlets}, inlets)
+        self._readers = [_Reader(s, inlet, self.clocks.clock_of(s), self._queue) for s, inlet in inlets.items()]
         for r in self._readers:
             r.start()
+        if clocks is not None:
+            clocks.on_error = clocks.on_error or (lambda msg: self.on_error(msg))
+            clocks.start()
 
     # -------------------------------------------------------------- the queue, in timestamp order
     def _push(self, ts: float, stream: str, values, arrival: float) -> None:
@@ -284,6 +291,7 @@ class LiveParticipant:
         return self._answer
 
     def close(self) -> None:
+        self.clocks.close()
         for r in self._readers:
             r.stop.set()
         for r in self._readers:

@@ -207,7 +207,20 @@ class PickWorker:
         snapshot = SimpleNamespace(object_ids_=list(ids), belief=np.array(belief, float))
         self._jobs.put(("render", preview.object_id, (preview, dict(row), snapshot, target_id, stem)))
 
-    def close(self) -> None:
+    def close(self, cancel: bool = False) -> None:
+        """Stops the planner's thread once it has done what is queued, or, with
+        ``cancel``, once the job it is doing ends (the rest dropped: a Ctrl-C while the
+        scene is planned ahead); the pick costs planned are written back either way."""
+        if cancel:
+            while True:
+                try:
+                    kind, _, arg = self._jobs.get_nowait()
+                except queue.Empty:
+                    break
+                if kind in ("cost", "warm") and arg is not None:
+                    arg.set()  # (nobody waits at a close; released all the same)
+                elif kind == "execution":
+                    arg[0].set()
         if self._thread.is_alive():
             self._jobs.put(("stop", "", None))
             self._thread.join()

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from demo.live import lsl
+from demo.live.clock import ClockKeeper
 from demo.live.participant import HOLD_S, LiveParticipant
 from demo.live.robot import LiveRobot, PickWorker, RobotEvents
 from demo.loop.interactive import InteractConfig, RequestObserver, RequestOutcome, run_request
@@ -37,6 +38,7 @@ from fusion.data.live_streams import (
 from fusion.data.writer import write_dataset
 
 LIVE_OUTCOMES = ("handed_over", "gave_up", "pick_failed", "interrupted", "skipped")
+OBSERVERS_DRAIN_S = 60.0  # at the session's end, the longest it waits for its observers to catch up
 
 
 class MissingStreams(LookupError):
@@ -51,7 +53,8 @@ class MissingStreams(LookupError):
 def connect(participant_id: str, wait_s: float = 10.0, hold_s: float = HOLD_S,
             on_error: Callable[[str], None] | None = None) -> LiveParticipant:
     """The live participant ``participant_id``: its streams resolved (MissingStreams
-    after ``wait_s``), inlets open, clock corrections taken (one per source host),
+    after ``wait_s``), inlets open, clock corrections taken (one per source host,
+    refreshed every ``demo.live.clock.REFRESH_S`` while the participant is open),
     the scene and calibration read from the session stream's desc (ValueError when
     they are not the spec's JSON)."""
     found, missing = lsl.resolve(participant_id, PERSON_STREAMS, wait_s)
@@ -64,14 +67,8 @@ def connect(participant_id: str, wait_s: float = 10.0, hold_s: float = HOLD_S,
         raise ValueError(f"the session stream of {participant_id} has no desc/scene (the table's objects)")
     rows = parse_desc_rows(lsl.desc_text(full, "calibration"), "desc/calibration of the session stream")
     calibration = [{"participant_id": participant_id, **r} for r in rows]
-    host_correction: dict[str, float] = {}
-    corrections = {}
-    for s, inlet in inlets.items():
-        host = found[s].hostname()
-        if host not in host_correction:
-            host_correction[host] = inlet.time_correction(lsl.CONNECT_TIMEOUT_S)
-        corrections[s] = host_correction[host]
-    person = LiveParticipant(participant_id, objects, calibration, inlets, corrections=corrections, hold_s=hold_s,
+    clocks = ClockKeeper.connect(found, inlets)
+    person = LiveParticipant(participant_id, objects, calibration, inlets, clocks=clocks, hold_s=hold_s,
                              on_error=on_error)
     person.head_rate = lsl.nominal_rate(found[HEAD])
     return person
@@ -106,10 +103,12 @@ class LiveObserver:
 
 
 class _Dispatcher:
-    """Calls the observers from one thread of its own: the loop only enqueues."""
+    """Calls the observers from one thread of its own: the loop only enqueues.  An
+    observer that raises is reported once (``on_error``) and called no more."""
 
     def __init__(self, observers: Sequence[LiveObserver]):
         self.observers = list(observers)
+        self.on_error: Callable[[str], None] = lambda message: None
         self._q: queue.Queue = queue.Queue()
         self._thread = None
         if self.observers:
@@ -125,16 +124,23 @@ class _Dispatcher:
             name, args = self._q.get()
             if name is None:
                 return
-            for o in self.observers:
+            for o in list(self.observers):
                 try:
                     getattr(o, name)(*args)
-                except Exception:  # noqa: BLE001 - a viewer's fault never stops the robot
-                    pass
+                except Exception as exc:  # noqa: BLE001 - a viewer's fault never stops the robot
+                    self.observers.remove(o)
+                    self.on_error(f"observer {type(o).__name__} dropped: its {name}() raised "
+                                  f"{type(exc).__name__}: {exc}")
 
-    def close(self) -> None:
+    def close(self, timeout: float = OBSERVERS_DRAIN_S) -> None:
+        """Waits (at most ``timeout``) for the observers to take everything queued: a
+        viewer that starts slowly (a fresh interpreter on a busy machine) still gets the
+        whole session."""
         if self._thread is not None:
             self._q.put((None, ()))
-            self._thread.join(timeout=2.0)
+            self._thread.join(timeout=timeout)
+            if self._thread.is_alive():
+                self.on_error(f"observers still busy {timeout:g} s after the session: left behind")
 
 
 class _LoopObserver(RequestObserver):
@@ -186,13 +192,15 @@ class LiveResult:
     recorded_requests: int = 0
     ended: str = "session_end"  # or "lost" (the session stream), "interrupt" (Ctrl-C)
     wall_s: float = 0.0
+    clock: dict = field(default_factory=dict)  # per source host: the clock correction and its refreshes
 
     def summary(self) -> dict:
         return {"participant_id": self.participant_id, "model": self.model, "ended": self.ended,
                 "requests": len(self.outcomes), "per_request": [o.record() for o in self.outcomes],
                 "outcomes": {k: sum(o.outcome == k for o in self.outcomes) for k in LIVE_OUTCOMES},
                 "errors": self.errors, "malformed_session_samples": self.malformed, "events_sent": self.events,
-                "recording": self.recording, "recorded_requests": self.recorded_requests, "wall_s": self.wall_s}
+                "recording": self.recording, "recorded_requests": self.recorded_requests, "wall_s": self.wall_s,
+                "clock": self.clock}
 
 
 class Recording:
@@ -247,6 +255,7 @@ def run_session(person: LiveParticipant, filt, policy, events: RobotEvents, work
     dispatch = _Dispatcher(observers)
     dispatch("session", person.participant_id, person.objects)
     events.on_error = lambda message: dispatch("error", message)
+    dispatch.on_error = events.error
     filt.reset()
     loop_obs = _LoopObserver(events, worker, list(filt.object_ids_), dispatch)
     loop_obs.on_row = probe
@@ -316,4 +325,5 @@ def run_session(person: LiveParticipant, filt, policy, events: RobotEvents, work
             result.recording = str(recording.folder) if recording.requests else ""
             result.recorded_requests = recording.requests
         result.wall_s = time.perf_counter() - t0
+        result.clock = person.clocks.summary()
     return result

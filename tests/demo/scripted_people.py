@@ -182,6 +182,29 @@ def untimed(index: int, seed: int) -> UntimedPerson:
     return UntimedPerson(ReactivePerson(index, seed, SimulationConfig(timing_link=False)), seed)
 
 
+class PointingPerson(ScriptedPerson):
+    """A ScriptedPerson who points at the target with the right hand from the start:
+    the robot commits soon after "give me that one" begins (a short request)."""
+
+    def start(self, request_id: int, target_id: str) -> None:
+        super().start(request_id, target_id)
+        self.pointing_from = 0.0
+
+
+# The participant_id a factory's person takes where this is set: LSL finds streams
+# machine-wide, so a test gives its person an id no other run on the machine uses.
+PERSON_ID_ENV = "MRFETCH_TEST_PERSON_ID"
+
+
+def pointing(index: int, seed: int) -> PointingPerson:
+    """A PointingPerson at the table of participant ``index`` of $MRFETCH_TEST_REPLAY,
+    named $MRFETCH_TEST_PERSON_ID where set."""
+    ds = _recorded(os.environ[REPLAY_ENV])
+    pid = ds.participants[index]
+    tab = ds.objects_of(pid)
+    return PointingPerson([tab.row(i) for i in range(len(tab))], participant_id=os.environ.get(PERSON_ID_ENV, pid))
+
+
 def scripted(index: int, seed: int) -> ScriptedPerson:
     """A ScriptedPerson at the table of participant ``index`` of $MRFETCH_TEST_REPLAY."""
     ds = _recorded(os.environ[REPLAY_ENV])

@@ -43,6 +43,13 @@ PLANNING = 0.05
 CONFIG = InteractConfig(planning_time_s=PLANNING, forced_after_s=2.0)
 
 
+def _pid(name: str) -> str:
+    """A participant id no other test, and no other process on this machine (an xdist
+    worker, another engineer's run), uses: LSL resolves streams machine-wide, by
+    ``desc/participant``, so two sessions with one id would connect to each other's streams."""
+    return f"{name}-{os.getpid()}"
+
+
 @pytest.fixture(scope="module", autouse=True)
 def loopback(tmp_path_factory):
     """LSL discovery on loopback only: an lsl_api.cfg naming 127.0.0.1 and nothing else."""
@@ -155,14 +162,16 @@ def _run(fitted, person, targets, *, record=None, robot_pid=None, extra_people=(
     pid = robot_pid or person.participant_id
     lp = connect(pid, 15, hold_s=0.25)  # the shared test machine may be busy: wait longer for a stream
     lines = []
-    events = RobotEvents(pid, say=lines.append)
-    lp.on_error = events.error
     lp.objects = person_objects(lp)
     filt = live_filter(lp.objects, fitted, person_calibration(lp), "bf")
     try:
         # the blocks asked for planned first, as a session plans its scene while it starts
         with PickWorker(lp.objects, 0, PLANNING, cache=False, warm=targets) as worker:
             worker.wait_warm(60)
+            # the robot's stream only now, as mrfetch live creates it: the person's side starts
+            # the session when it appears, and a busy machine may take seconds to plan
+            events = RobotEvents(pid, say=lines.append)
+            lp.on_error = events.error
             for o in observers:
                 if hasattr(o, "waypoints"):  # a SessionView takes the worker's planned waypoints
                     o.waypoints = worker.publish_guess
@@ -178,12 +187,12 @@ def _run(fitted, person, targets, *, record=None, robot_pid=None, extra_people=(
 def test_a_live_session_gets_interact_s_outcomes_events_and_recording(small, fitted, tmp_path):
     table = _table(small)
     targets = [table[3]["object_id"], table[5]["object_id"]]
-    person = QuickPerson(table, "lv1")
+    person = QuickPerson(table, _pid("lv1"))
     result, seen, headset, lp = _run(fitted, person, targets, record=tmp_path / "rec")
     assert result.ended == "session_end" and result.errors == [] and result.malformed == 0
     assert [o.outcome for o in result.outcomes] == ["handed_over", "handed_over"]
     # the same person through interact's loop, with the same table and planner seed
-    ref_person = QuickPerson(table, "lv1")
+    ref_person = QuickPerson(table, _pid("lv1"))
     with ScenePicks(lp.objects, 0, PLANNING, cache=False) as picks:
         filt = live_filter(lp.objects, fitted, person_calibration(ref_person), "bf")
         ref = [run_request(ref_person, filt, CostedRobot(picks), ThresholdPolicy(0.85), request_id=r, target_id=t,
@@ -225,8 +234,9 @@ def test_live_view_follows_the_session_off_the_loop(small, fitted):
     targets = [table[3]["object_id"]]
     view = SessionView(port=0, say=lambda s: None)
     try:
-        result, seen, headset, lp = _run(fitted, QuickPerson(table, "lv7"), targets, observers=[view])
+        result, seen, headset, lp = _run(fitted, QuickPerson(table, _pid("lv7")), targets, observers=[view])
         assert [o.outcome for o in result.outcomes] == ["handed_over"]
+        assert result.errors == []  # none from the view either (an observer that raises is reported)
         state = view.view.wait_idle(60)
         assert state is not None and state["rejected"] == 0
         assert state["applied"] >= result.outcomes[0].n_rows + 2  # every row, the guess and its answer
@@ -241,7 +251,7 @@ def test_a_feedback_answer_decides_where_the_person_says_nothing(small, fitted):
     """The spec's explicit answer: a ``feedback`` sample, the person silent after the preview."""
     table = _table(small)
     targets = [table[3]["object_id"]]
-    result, seen, headset, lp = _run(fitted, ButtonPerson(table, "lv8"), targets)
+    result, seen, headset, lp = _run(fitted, ButtonPerson(table, _pid("lv8")), targets)
     (outcome,) = result.outcomes
     assert outcome.outcome == "handed_over" and outcome.handed_over_id == targets[0]
     shown = outcome.previews[-1]
@@ -256,7 +266,7 @@ def test_a_stream_that_vanishes_is_a_tracking_loss_with_an_error_and_the_session
             del headset_of[0].outlets[LEFT]
 
     table = _table(small)
-    person = QuickPerson(table, "lv2", fault=fault, left=True)
+    person = QuickPerson(table, _pid("lv2"), fault=fault, left=True)
     with _headsets(headset_of):
         result, _, _, _ = _run(fitted, person, [table[3]["object_id"], table[5]["object_id"]],
                                record=tmp_path / "rec")
@@ -278,7 +288,7 @@ def test_a_lost_session_stream_interrupts_the_request_and_keeps_the_recording(sm
             del headset_of[0].outlets[SESSION]
 
     table = _table(small)
-    person = QuickPerson(table, "lv4", fault=fault)
+    person = QuickPerson(table, _pid("lv4"), fault=fault)
     with _headsets(headset_of):
         result, _, _, _ = _run(fitted, person, [table[3]["object_id"], table[5]["object_id"]],
                                record=tmp_path / "rec")
@@ -302,7 +312,7 @@ def test_a_malformed_session_sample_is_an_error_event_counted_and_skipped(small,
             sent.append(t)
 
     table = _table(small)
-    person = QuickPerson(table, "lv5", fault=fault)
+    person = QuickPerson(table, _pid("lv5"), fault=fault)
     with _headsets(headset_of):
         result, _, _, _ = _run(fitted, person, [table[3]["object_id"]])
     assert result.malformed == 2
@@ -312,14 +322,14 @@ def test_a_malformed_session_sample_is_an_error_event_counted_and_skipped(small,
 
 def test_two_participants_on_one_machine_are_kept_apart_by_desc_participant(small, fitted):
     mine, other = _table(small, 1), _table(small, 0)
-    person = QuickPerson(mine, "lv6b")
+    person = QuickPerson(mine, _pid("lv6b"))
     # another person's streams, newer than this one's, on the same machine
-    stranger = Headset(QuickPerson(other, "lv6a"), say=lambda s: None)
+    stranger = Headset(QuickPerson(other, _pid("lv6a")), say=lambda s: None)
     result, _, _, lp = _run(fitted, person, [mine[2]["object_id"]])
     del stranger
     assert [o["object_id"] for o in lp.objects] == [o["object_id"] for o in mine]
     assert [(o.participant_id, o.outcome, o.handed_over_id) for o in result.outcomes] == \
-        [("lv6b", "handed_over", mine[2]["object_id"])]
+        [(_pid("lv6b"), "handed_over", mine[2]["object_id"])]
 
 
 def test_ctrl_c_ends_the_session_cleanly_keeping_the_recording(small, fitted, tmp_path):
@@ -330,7 +340,7 @@ def test_ctrl_c_ends_the_session_cleanly_keeping_the_recording(small, fitted, tm
 
     fired = []
     table = _table(small)
-    person = QuickPerson(table, "lv7", fault=fault)
+    person = QuickPerson(table, _pid("lv9"), fault=fault)
     result, _, _, _ = _run(fitted, person, [table[3]["object_id"]], record=tmp_path / "rec")
     assert result.ended == "interrupt"
     assert [o.outcome for o in result.outcomes] == ["interrupted"]
