@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import signal
 import sys
 from multiprocessing import resource_tracker
@@ -36,6 +37,7 @@ from fusion.config import DEFAULT_THRESHOLD, MODELS, FilterConfig
 from fusion.data import atomic
 
 POLICIES = ("threshold", "cost")
+_LOKY_TRACKER_QUIET = "ignore::UserWarning:joblib.externals.loky.backend.resource_tracker"
 DEFAULT_MODEL = "bf+tp+oa"
 
 
@@ -88,11 +90,19 @@ def _workers_spared_ctrl_c():
     # multiprocessing's resource tracker, which joblib starts before its first worker, unblocks
     # SIGINT once it is up (Python < 3.14): up first, it leaves the mask alone
     resource_tracker.ensure_running()
+    # loky's resource tracker (a process joblib starts now) warns at exit about the semaphore of
+    # a pool that the Ctrl-C abandoned, then removes it: nothing the operator can act on
+    warnings_before = os.environ.get("PYTHONWARNINGS")
+    os.environ["PYTHONWARNINGS"] = ",".join(w for w in (warnings_before, _LOKY_TRACKER_QUIET) if w)
     old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if warnings_before is None:
+            os.environ.pop("PYTHONWARNINGS", None)
+        else:
+            os.environ["PYTHONWARNINGS"] = warnings_before
 
 
 def run(args: argparse.Namespace) -> int:
@@ -169,8 +179,11 @@ def _run(args: argparse.Namespace) -> int:
                                  record=args.record, say=say, observers=[view] if view is not None else ())
         except ParticipantError as exc:
             return _error(str(exc))
+    except KeyboardInterrupt:
+        worker.close(cancel=True)  # what is still queued (the scene's plans) is dropped
+        raise
     finally:
-        worker.close(cancel=True)  # what is still queued (a Ctrl-C while planning the scene) is dropped
+        worker.close()  # after the session: once the renders asked for are written
         person.close()
         if view is not None:
             view.close()

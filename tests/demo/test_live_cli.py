@@ -24,6 +24,7 @@ pytest.importorskip("pylsl")
 
 from demo.cli.main import main  # noqa: E402  (after the importorskip: these need pylsl)
 from demo.live import lsl  # noqa: E402
+from demo.live.headset import Headset  # noqa: E402
 from demo.loop.commit_policy import ThresholdPolicy  # noqa: E402
 from demo.loop.cost_policy import fit_cost_policies  # noqa: E402
 from demo.loop.interactive import InteractConfig, person_calibration, run_request  # noqa: E402
@@ -246,7 +247,7 @@ def test_ctrl_c_while_the_model_is_fitted_ends_with_one_line_and_130(env, tmp_pa
     pid = _pid("cc")
     ds = env["dataset"]
     tab = ds.objects_of(ds.participants[0])
-    from demo.live.headset import Headset  # noqa: PLC0415  (the person's streams only: the robot never starts)
+    # the person's streams only: the robot never starts
     person = Headset(PointingPerson([tab.row(i) for i in range(len(tab))], participant_id=pid), say=lambda s: None)
     cache = tmp_path / "cache"
     live = subprocess.Popen(

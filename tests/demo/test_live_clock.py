@@ -127,12 +127,12 @@ def test_rows_of_two_hosts_stay_aligned_after_one_host_s_clock_moves():
     assert keeper.summary()["headset"]["taken"] == 1 and keeper.summary()["pc"]["correction_s"] == 0.0
 
 
-def test_a_live_participant_refreshes_its_real_inlets_corrections(tmp_path):
+def test_a_live_participant_refreshes_its_real_inlets_corrections(tmp_path, monkeypatch):
     """On real LSL inlets (loopback): ``connect`` takes each host's correction and the
     participant's clock thread asks liblsl again every REFRESH_S seconds."""
     cfg = tmp_path / "lsl_api.cfg"
     cfg.write_text("[lab]\nKnownPeers = {127.0.0.1}\n")
-    os.environ.setdefault("LSLAPICFG", str(cfg))  # (liblsl reads it once, at its first use in this process)
+    monkeypatch.setenv("LSLAPICFG", str(cfg))  # (liblsl reads it once, at its first use in this process)
     pid = f"clk-{os.getpid()}"
     headset = Headset(ScriptedPerson([dict(o) for o in OBJECTS], participant_id=pid), say=lambda s: None)
     person = connect(pid, 15)
