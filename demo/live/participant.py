@@ -111,6 +111,7 @@ class LiveParticipant:
         self.target_id = ""
         self.request_ts = math.nan
         self._in_request = False
+        self._session_ts = -math.inf  # the newest session sample's timestamp
         self._last_t = 0.0
         self._answer: str | None = None
         self.shown: tuple | None = None
@@ -138,6 +139,7 @@ class LiveParticipant:
                 return
             prio = _PRIO[doc["event"]]
             values = doc
+            self._session_ts = max(self._session_ts, ts)
             # a start comes before, an end after, the samples stamped with it (within SAME_TIME_S)
             doc["_ts"] = ts
             ts += SAME_TIME_S * (prio - 1)
@@ -176,7 +178,11 @@ class LiveParticipant:
         now = time.perf_counter()
         ts = ts - SAME_TIME_S
         awaited = self._lockstep & self._lockstep_before
-        if all(self._last_ts[s] >= ts for s in awaited if s in self.alive):
+        # between requests a row also waits for the session stream: its request_start, stamped
+        # with the first row, may come after the row's samples (another connection, another
+        # reader thread), and a row taken before it would be the person's state, not a row
+        session_due = not self._in_request and SESSION in self.alive and self._session_ts < ts
+        if not session_due and all(self._last_ts[s] >= ts for s in awaited if s in self.alive):
             return 0.0
         return max(0.0, seen + self.hold_s - now)
 

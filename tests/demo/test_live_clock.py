@@ -144,3 +144,36 @@ def test_a_live_participant_refreshes_its_real_inlets_corrections(tmp_path, monk
     finally:
         person.close()
         headset.close()
+
+
+def test_a_request_start_later_than_its_first_row_s_samples_still_gets_that_row():
+    """The request_start and the first row are stamped together but come over separate
+    connections: where the row's samples come first (a busy machine), the row still
+    waits for the session stream (at most the hold) and is the request's first row,
+    not the person's state before it."""
+    times = [0.0, 0.25, 0.5]
+    head = [(t, [t, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]) for t in times]
+    hands = [(t, [math.nan] * 7) for t in times]
+    speech = [(t, ["1", f"w{k}"]) for k, t in enumerate(times)]
+    session = [(0.0, [json.dumps({"event": "request_start", "request_id": 0, "target_id": "o01"})]),
+               (0.5, [json.dumps({"event": "request_end", "reason": "confirmed"})])]
+    inlets = {HEAD: FakeInlet(head, lambda: 0.0), LEFT: FakeInlet(hands, lambda: 0.0),
+              RIGHT: FakeInlet(list(hands), lambda: 0.0), SPEECH: FakeInlet(speech, lambda: 0.0),
+              SESSION: FakeInlet(session, lambda: 0.0)}
+    person = LiveParticipant("late", OBJECTS, [], inlets, hold_s=1.0)
+    try:
+        for s in (HEAD, LEFT, RIGHT, SPEECH):
+            inlets[s].released = math.inf
+        got = {}
+        waiter = threading.Thread(target=lambda: got.update(start=person.wait_request(5.0)))
+        waiter.start()
+        time.sleep(0.3)  # the row's samples are in; the session stream's reader is behind
+        inlets[SESSION].released = math.inf
+        waiter.join(5.0)
+        assert got["start"]["request_id"] == 0
+        rows = []
+        while (row := person.next_row()) is not None:
+            rows.append(row)
+    finally:
+        person.close()
+    assert [(r["t"], r["speech_text"]) for r in rows] == [(0.0, "w0"), (0.25, "w1"), (0.5, "w2")]
