@@ -406,11 +406,9 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
 
     if row is None:
         raise ParticipantError(f"{where(person, request_id)}: the request ended before its first row")
-    if (config.forced_at_end and confirmed is None and not refused and filt.active_.any()
-            and (listener is None or listener.answer is not None)):
-        b = np.where(filt.active_, filt.belief, -1.0)
-        top = int(np.argmax(b))
-        commit(row["t"], row, top, float(b[top]), False, max(row["t"], free_at))
+    forced = filt.forced() if config.forced_at_end and confirmed is None and not refused else None
+    if forced is not None and (listener is None or listener.answer is not None):
+        commit(row["t"], row, ids.index(forced[0]), forced[1], False, max(row["t"], free_at))
     if previews:
         _close(previews[-1], person, listener, text)
     end_t = row["t"]
