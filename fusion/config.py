@@ -16,6 +16,19 @@ LANGUAGE_PARAMETERS = ("sl_prior_strength", "sl_prior_position_ratio", "sl_prior
 PAPER_MODELS = MODELS[:3]
 # The voluntary decision threshold of the paper; every default threshold is this one.
 DEFAULT_THRESHOLD = 0.85
+
+
+def check_threshold(value, where: str = "threshold") -> float:
+    """A decision threshold as a float, checked: a number in (0, 1].  The one home of
+    the threshold's range; ``where`` names it in the ValueError, e.g.
+    ``"FilterConfig.threshold"``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a number in (0, 1], got {value!r}") from None
+    if not 0.0 < v <= 1.0:  # NaN fails too
+        raise ValueError(f"{where} must be in (0, 1], got {value!r}")
+    return v
 # The parameters of a temporal-prior GMM that online adaptation may change.
 ADAPTED_GMM_PARAMETERS = ("means", "weights", "covariances")
 
@@ -115,8 +128,7 @@ class FilterConfig:
                 raise ValueError(f"FilterConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         if not 0.0 < self.stay_prob <= 1.0:
             raise ValueError(f"FilterConfig.stay_prob must be in (0, 1], got {self.stay_prob!r}")
-        if not 0.0 < self.threshold <= 1.0:
-            raise ValueError(f"FilterConfig.threshold must be in (0, 1], got {self.threshold!r}")
+        check_threshold(self.threshold, "FilterConfig.threshold")
         bad = set(self.adapt) - set(ADAPTED_GMM_PARAMETERS)
         if bad or "means" not in self.adapt:
             raise ValueError(

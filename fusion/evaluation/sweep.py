@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fusion.config import check_threshold
 from fusion.data import atomic
 from fusion.evaluation.metrics import PROTOCOLS, evaluate_results
 from fusion.evaluation.report import MODEL_NAMES
@@ -26,8 +27,9 @@ STYLES: dict[str, dict] = {
 
 def sweep_thresholds(start: float = SWEEP_START, stop: float = SWEEP_STOP, step: float = SWEEP_STEP) -> list[float]:
     """start, start+step, ..., stop (stop always included), rounded to 6 decimals."""
-    if not 0.0 < start <= stop <= 1.0 or step <= 0:
-        raise ValueError(f"need 0 < start <= stop <= 1 and step > 0, got {start}, {stop}, {step}")
+    start, stop = check_threshold(start, "the sweep's start"), check_threshold(stop, "the sweep's stop")
+    if start > stop or not step > 0:
+        raise ValueError(f"need start <= stop and step > 0, got {start}, {stop}, {step}")
     n = int(np.floor((stop - start) / step + 1e-9))
     out = [round(start + k * step, 6) for k in range(n + 1)]
     if out[-1] < stop - 1e-9:
