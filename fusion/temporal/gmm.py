@@ -1,24 +1,12 @@
-"""Full-covariance Gaussian mixture over time lags, with missing entries (NaN).
+"""Full-covariance Gaussian mixtures over time lags with missing entries (NaN): the
+temporal priors' densities.
 
-A temporal prior is a density over x = (dT_h, dT_l, dT_r) (seconds, dT = T_speech -
-T_modality) for one speech-event type.  Rows often miss entries (no left-hand pointing
-near that speech event), so everything here works on the OBSERVED sub-vector of each row:
-
-* Fitting.  Without missing values, scikit-learn's ``GaussianMixture``
-  (``covariance_type="full"``, EM) is used as is.  With missing values, EM for Gaussian
-  mixtures under missing-at-random data (Ghahramani & Jordan 1994): the E-step uses the
-  marginal density of each row's observed sub-vector for the responsibilities and the
-  conditional mean of the missing entries given the observed ones; the M-step adds the
-  conditional covariance of the missing block to the scatter.  It starts from a
-  ``GaussianMixture`` fit on mean-imputed data and follows sklearn's loop exactly
-  (E-step, M-step, stop when the mean log-likelihood changes by less than ``tol``), so on
-  complete data it reproduces sklearn from the same initialisation.
-* Model order by BIC, computed with the observed-data log-likelihood.
-* Scoring marginalises the missing dimensions analytically (sub-vector of the means,
-  sub-matrix of the covariances), vectorised per missingness pattern (at most 2^d).
-
-Rows with every entry missing carry no information: ``fit`` drops them (counted in
-``n_rows_dropped_``) and ``score_samples`` gives them log density 0.0 (log 1).
+``TemporalGMM().fit(X)`` chooses the number of components by BIC; ``score_samples``
+and ``predict_proba`` marginalise each row's missing entries.  On complete data the fit
+is scikit-learn's ``GaussianMixture``; with missing entries it is the missing-data EM
+of :func:`fit_gmm_missing` (Ghahramani & Jordan 1994), started from a
+``GaussianMixture`` fit on mean-imputed data.  Rows with every entry missing carry no
+information: ``fit`` drops them and ``score_samples`` gives them 0.0 (log 1).
 """
 from __future__ import annotations
 
@@ -26,7 +14,7 @@ import math
 import numbers
 import warnings
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from sklearn.base import BaseEstimator, DensityMixin
@@ -35,9 +23,6 @@ from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 LOG_2PI = math.log(2.0 * math.pi)
-
-FORMAT = "mrfetch.temporal_gmm"
-FORMAT_VERSION = 1
 
 # Values accepted by GaussianMixture(init_params=...): passed through to the sklearn fit
 # (complete data) or to the sklearn fit that initialises the missing-data EM.
@@ -154,13 +139,9 @@ def _marginal(weights: np.ndarray, means: np.ndarray, covariances: np.ndarray, o
 
 
 def _logsumexp_cols(a: np.ndarray) -> np.ndarray:
-    """logsumexp over axis 0 of a (k, n) array (k <= 4 components).
-
-    Not scipy.special.logsumexp, on purpose: it is 8-15x slower on these shapes
-    (70-90 us a call on (3, 20)-(3, 500), against 5-7 us), and the missing-data EM
-    calls this ~1700 times a fold; with scipy's (even one call per EM iteration) the
-    30 folds of ``mrfetch evaluate`` took 18.4-19.5 s instead of 14.3-16.1 s, for the
-    same results.  The tests score against scipy's."""
+    """logsumexp over axis 0 of a (k, n) array (k <= 4 components).  Not
+    scipy.special.logsumexp, which is several times slower on these small shapes
+    (docs/benchmarks.md, "logsumexp in the temporal GMM"); the tests score against scipy's."""
     if a.shape[0] == 1:
         return a[0].copy()
     top = a.max(axis=0)
@@ -174,15 +155,6 @@ def _unsort(values: np.ndarray, order: np.ndarray | None) -> np.ndarray:
     out = np.empty_like(values)
     out[order] = values
     return out
-
-
-def check_format(data: Mapping[str, Any], fmt: str, version: int, where: str) -> None:
-    """Raises ValueError unless the JSON document ``data`` is ``fmt`` at ``version``."""
-    if data.get("format") != fmt or data.get("version") != version:
-        raise ValueError(
-            f"{where}: expected format {fmt!r} version {version}, got "
-            f"{data.get('format')!r} version {data.get('version')!r}"
-        )
 
 
 def n_free_parameters(n_components: int, n_features: int) -> int:
@@ -224,7 +196,7 @@ def _check_mixture_params(weights, means, covariances, where: str):
 class MissingEMResult:
     """Outcome of :func:`fit_gmm_missing`.  ``mean_log_likelihood`` is the observed-data
     log-likelihood per row of the parameters BEFORE the last M-step (sklearn's
-    ``lower_bound_`` convention); the history has one entry per iteration."""
+    ``lower_bound_`` convention)."""
 
     weights: np.ndarray
     means: np.ndarray
@@ -232,7 +204,6 @@ class MissingEMResult:
     mean_log_likelihood: float
     n_iter: int
     converged: bool
-    mean_log_likelihood_history: tuple[float, ...]
 
 
 def _pattern_blocks(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -300,7 +271,6 @@ def fit_gmm_missing(
     eps10 = 10 * np.finfo(float).eps  # sklearn's guard against empty components
 
     lower_bound = -np.inf
-    history: list[float] = []
     converged = False
     n_iter = 0
     y = np.empty((n, k * d))
@@ -318,7 +288,6 @@ def fit_gmm_missing(
         wlp = -0.5 * np.square(y).reshape(n, k, d).sum(axis=2).T + const[pattern].T  # (k, n)
         log_norm = _logsumexp_cols(wlp)
         lower_bound = log_norm.sum() / n
-        history.append(lower_bound)
         resp = np.exp(wlp - log_norm).T  # (n, k)
         x_hat = np.broadcast_to(X0, (k, n, d))
         cond_cov_sum = np.zeros((k, d, d))
@@ -352,37 +321,10 @@ def fit_gmm_missing(
         mean_log_likelihood=float(lower_bound),
         n_iter=n_iter,
         converged=converged,
-        mean_log_likelihood_history=tuple(history),
     )
 
 
 # ----------------------------------------------------------------------- the model
-
-
-@dataclass(frozen=True)
-class DenseRegion:
-    """One mixture component seen as a temporal pattern (for the "patterns" report).
-
-    ``peak_density`` is the component's Gaussian density at its mean,
-    (2 pi)^(-d/2) det(Sigma)^(-1/2); ``score = weight * peak_density`` is the mixture's
-    contribution at that mean, which orders the regions."""
-
-    component: int
-    weight: float
-    mean: tuple[float, ...]
-    std: tuple[float, ...]
-    peak_density: float
-    score: float
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "component": self.component,
-            "weight": self.weight,
-            "mean": list(self.mean),
-            "std": list(self.std),
-            "peak_density": self.peak_density,
-            "score": self.score,
-        }
 
 
 class TemporalGMM(DensityMixin, BaseEstimator):
@@ -409,8 +351,7 @@ class TemporalGMM(DensityMixin, BaseEstimator):
     min_samples_per_component : int or None, default None (= n_features + 1)
         A candidate with k components is tried only if the number of usable rows is at
         least ``k * min_samples_per_component`` (d + 1 points determine a full d-dim
-        covariance).  Candidates left out are listed in ``skipped_n_components_``; when
-        none is left ``fit`` raises ValueError.
+        covariance); when none is left ``fit`` raises ValueError.
 
     Attributes (after ``fit`` or ``from_params``)
     ----------
@@ -418,13 +359,6 @@ class TemporalGMM(DensityMixin, BaseEstimator):
     weights_ (k,), means_ (k, d), covariances_ (k, d, d) : ndarray
     bic_ : dict[int, float]
         BIC (observed-data log-likelihood) of each candidate fitted; {} from from_params.
-    log_likelihood_ : float
-        Total observed-data log-likelihood of the chosen model on the fit rows.
-    n_iter_ : int, converged_ : bool
-    n_samples_fit_ : int    rows used (with at least one observed entry)
-    n_rows_dropped_ : int   rows with every entry missing, dropped
-    skipped_n_components_ : tuple[int, ...]
-    used_missing_em_ : bool  whether the missing-data EM was needed
     """
 
     def __init__(
@@ -505,7 +439,7 @@ class TemporalGMM(DensityMixin, BaseEstimator):
     def _fit_one(self, X: np.ndarray, k: int, has_missing: bool):
         if not has_missing:
             gm = self._sklearn_gmm(k).fit(X)  # its ConvergenceWarning is real news: let it out
-            return gm.weights_, gm.means_, gm.covariances_, gm.n_iter_, gm.converged_
+            return gm.weights_, gm.means_, gm.covariances_
         # Initialise from sklearn on mean-imputed data; only a starting point, so its own
         # convergence does not matter.
         imputed = np.where(np.isnan(X), np.nanmean(X, axis=0), X)
@@ -523,7 +457,7 @@ class TemporalGMM(DensityMixin, BaseEstimator):
                 ConvergenceWarning,
                 stacklevel=3,
             )
-        return res.weights, res.means, res.covariances, res.n_iter, res.converged
+        return res.weights, res.means, res.covariances
 
     def fit(self, X, y=None) -> "TemporalGMM":
         """Fit on X (n, d), NaN = missing.  Rows with every entry missing are dropped.
@@ -540,7 +474,6 @@ class TemporalGMM(DensityMixin, BaseEstimator):
         X = check_samples(X, "TemporalGMM.fit")
         observed = ~np.isnan(X)
         keep = observed.any(axis=1)
-        n_dropped = int((~keep).sum())
         X, observed = X[keep], observed[keep]
         n, d = X.shape
         if n == 0:
@@ -563,21 +496,12 @@ class TemporalGMM(DensityMixin, BaseEstimator):
         fits = {}
         bic = {}
         for k in feasible:
-            w, m, c, n_iter, conv = self._fit_one(X, k, has_missing)
+            fits[k] = w, m, c = self._fit_one(X, k, has_missing)
             ll = float(_weighted_log_prob_sum(X, observed, w, m, c))
-            fits[k] = (w, m, c, n_iter, conv, ll)
             bic[k] = -2.0 * ll + n_free_parameters(k, d) * math.log(n)
         best = min(feasible, key=lambda k: (bic[k], k))
-        w, m, c, n_iter, conv, ll = fits[best]
-        self._set_state(w, m, c)
+        self._set_state(*fits[best])
         self.bic_ = bic
-        self.log_likelihood_ = ll
-        self.n_iter_ = int(n_iter)
-        self.converged_ = bool(conv)
-        self.n_samples_fit_ = int(n)
-        self.n_rows_dropped_ = n_dropped
-        self.skipped_n_components_ = tuple(k for k in candidates if k not in feasible)
-        self.used_missing_em_ = bool(has_missing)
         return self
 
     def _set_state(self, weights, means, covariances) -> None:
@@ -596,13 +520,6 @@ class TemporalGMM(DensityMixin, BaseEstimator):
         model = cls(**params)
         model._set_state(weights, means, covariances)
         model.bic_ = {}
-        model.log_likelihood_ = float("nan")
-        model.n_iter_ = 0
-        model.converged_ = True
-        model.n_samples_fit_ = 0
-        model.n_rows_dropped_ = 0
-        model.skipped_n_components_ = ()
-        model.used_missing_em_ = False
         return model
 
     # ------------------------------------------------------------------ scoring
@@ -668,80 +585,6 @@ class TemporalGMM(DensityMixin, BaseEstimator):
         resp = np.exp(wlp - _logsumexp_cols(wlp)).T
         resp[~any_obs] = self.weights_
         return _unsort(resp, order)
-
-    def sample(self, n_samples: int, random_state=None) -> tuple[np.ndarray, np.ndarray]:
-        """Complete samples (n, d) and their component labels."""
-        self._check_fitted()
-        rng = np.random.default_rng(random_state)
-        labels = rng.choice(self.n_components_, size=int(n_samples), p=self.weights_)
-        chol = np.linalg.cholesky(self.covariances_)
-        z = rng.standard_normal((int(n_samples), self.n_features_in_))
-        X = self.means_[labels] + np.einsum("nij,nj->ni", chol[labels], z)
-        return X, labels
-
-    # ----------------------------------------------------------------- reports
-
-    def densest_regions(self) -> list[DenseRegion]:
-        """Components as temporal patterns, densest first (by weight * peak density)."""
-        self._check_fitted()
-        d = self.n_features_in_
-        _, logdet = np.linalg.slogdet(self.covariances_)
-        peak = np.exp(-0.5 * (d * LOG_2PI + logdet))
-        regions = [
-            DenseRegion(
-                component=i,
-                weight=float(self.weights_[i]),
-                mean=tuple(float(v) for v in self.means_[i]),
-                std=tuple(float(v) for v in np.sqrt(np.diag(self.covariances_[i]))),
-                peak_density=float(peak[i]),
-                score=float(self.weights_[i] * peak[i]),
-            )
-            for i in range(self.n_components_)
-        ]
-        return sorted(regions, key=lambda r: (-r.score, r.component))
-
-    # --------------------------------------------------------------------- JSON
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready state.  A random_state that is not an int or None is stored as None."""
-        self._check_fitted()
-        params = self.get_params()
-        params["n_components_range"] = [int(k) for k in params["n_components_range"]]
-        if not (params["random_state"] is None or isinstance(params["random_state"], numbers.Integral)):
-            params["random_state"] = None
-        return {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
-            "params": params,
-            "weights": self.weights_.tolist(),
-            "means": self.means_.tolist(),
-            "covariances": self.covariances_.tolist(),
-            "bic": {str(k): float(v) for k, v in self.bic_.items()},
-            "log_likelihood": None if math.isnan(self.log_likelihood_) else self.log_likelihood_,
-            "n_iter": self.n_iter_,
-            "converged": self.converged_,
-            "n_samples_fit": self.n_samples_fit_,
-            "n_rows_dropped": self.n_rows_dropped_,
-            "skipped_n_components": list(self.skipped_n_components_),
-            "used_missing_em": self.used_missing_em_,
-        }
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "TemporalGMM":
-        check_format(data, FORMAT, FORMAT_VERSION, "TemporalGMM.from_dict")
-        params = dict(data["params"])
-        params["n_components_range"] = tuple(params["n_components_range"])
-        model = cls.from_params(data["weights"], data["means"], data["covariances"], **params)
-        model.bic_ = {int(k): float(v) for k, v in data["bic"].items()}
-        ll = data["log_likelihood"]
-        model.log_likelihood_ = float("nan") if ll is None else float(ll)
-        model.n_iter_ = int(data["n_iter"])
-        model.converged_ = bool(data["converged"])
-        model.n_samples_fit_ = int(data["n_samples_fit"])
-        model.n_rows_dropped_ = int(data["n_rows_dropped"])
-        model.skipped_n_components_ = tuple(int(k) for k in data["skipped_n_components"])
-        model.used_missing_em_ = bool(data["used_missing_em"])
-        return model
 
 
 def _weighted_log_prob_sum(X, observed, weights, means, covs) -> float:

@@ -47,18 +47,16 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 from scipy.special import logsumexp
 
 from fusion.config import ADAPTED_GMM_PARAMETERS
-from fusion.temporal.gmm import TemporalGMM, check_format, check_samples, missingness_groups
+from fusion.temporal.gmm import TemporalGMM, check_samples, missingness_groups
 
 ADAPTABLE_PARAMETERS = ADAPTED_GMM_PARAMETERS
 
-FORMAT = "mrfetch.map_adapter"
-FORMAT_VERSION = 1
 LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -264,16 +262,13 @@ class MapAdapter:
         self._pair_first = np.zeros((k, d, d))
         self._second = np.zeros((k, d, d))
         self.n_samples_ = 0
-        self.n_rows_ignored_ = 0
         return self
 
     def accumulate(self, X) -> "MapAdapter":
         """Add samples X (n, d), NaN = missing; responsibilities against the prior."""
         X = check_samples(X, "MapAdapter.accumulate", self.prior.n_features_in_)
         observed = ~np.isnan(X)
-        keep = observed.any(axis=1)
-        self.n_rows_ignored_ += int((~keep).sum())
-        X = X[keep]
+        X = X[observed.any(axis=1)]
         if X.shape[0] == 0:
             return self
         s = grouped_statistics(self.prior, X, np.zeros(len(X), np.intp), 1)
@@ -304,42 +299,3 @@ class MapAdapter:
         w, mu, sigma = adapted_parameters(prior.weights_, prior.means_, prior.covariances_, self.statistics(),
                                           self.relevance, self.adapt, self.covariance_floor)
         return TemporalGMM.from_params(w, mu, sigma, **r_params)
-
-    # ------------------------------------------------------------------- JSON
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
-            "relevance": self.relevance if math.isfinite(self.relevance) else "inf",
-            "adapt": list(self.adapt),
-            "covariance_floor": self.covariance_floor,
-            "prior": self.prior.to_dict(),
-            "n_samples": self.n_samples_,
-            "n_rows_ignored": self.n_rows_ignored_,
-            "statistics": {
-                "zeroth": self._zeroth.tolist(),
-                "pair_counts": self._pairs.tolist(),
-                "pair_first": self._pair_first.tolist(),
-                "second": self._second.tolist(),
-            },
-        }
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "MapAdapter":
-        check_format(data, FORMAT, FORMAT_VERSION, "MapAdapter.from_dict")
-        relevance = math.inf if data["relevance"] == "inf" else float(data["relevance"])
-        adapter = cls(
-            TemporalGMM.from_dict(data["prior"]),
-            relevance=relevance,
-            adapt=tuple(data["adapt"]),
-            covariance_floor=float(data["covariance_floor"]),
-        )
-        stats = data["statistics"]
-        adapter._zeroth = np.asarray(stats["zeroth"], dtype=float)
-        adapter._pairs = np.asarray(stats["pair_counts"], dtype=float)
-        adapter._pair_first = np.asarray(stats["pair_first"], dtype=float)
-        adapter._second = np.asarray(stats["second"], dtype=float)
-        adapter.n_samples_ = int(data["n_samples"])
-        adapter.n_rows_ignored_ = int(data["n_rows_ignored"])
-        return adapter

@@ -1,7 +1,6 @@
 """MAP adaptation (Reynolds et al. 2000) against hand computations and limits."""
 from __future__ import annotations
 
-import json
 import math
 import warnings
 
@@ -152,7 +151,9 @@ def test_many_samples_approach_the_maximum_likelihood_step(rng):
     prior = TemporalGMM.from_params([0.5, 0.5], means, covs)
     shift = np.array([0.3, -0.2, 0.25])
     truth = TemporalGMM.from_params([0.35, 0.65], means + shift, covs * 1.3)
-    X, _ = truth.sample(20000, random_state=rng.integers(2**32))
+    labels = rng.random(20000) < truth.weights_[1]  # the truth's components, drawn directly
+    X = np.where(labels[:, None], rng.multivariate_normal(truth.means_[1], truth.covariances_[1], 20000),
+                 rng.multivariate_normal(truth.means_[0], truth.covariances_[0], 20000))
     got = MapAdapter(prior, relevance=16.0, adapt=ALL).accumulate(X).adapted()
     # one sklearn M-step from the prior's responsibilities = the EM-ML target
     ml = GaussianMixture(2, covariance_type="full", reg_covar=0.0, max_iter=1,
@@ -212,18 +213,15 @@ def test_adapted_covariances_stay_positive_definite(rng):
     np.testing.assert_array_equal(got.covariances_[0], got.covariances_[0].T)
 
 
-def test_reset_and_json_round_trip(prior2):
+def test_reset_forgets_the_samples(prior2):
     adapter = MapAdapter(prior2, relevance=3.0, adapt=("weights", "means"))
     assert adapter.adapt == ("means", "weights")  # canonical order
     adapter.accumulate(POINTS)
-    back = MapAdapter.from_dict(json.loads(json.dumps(adapter.to_dict())))
-    np.testing.assert_allclose(back.adapted().means_, adapter.adapted().means_, rtol=1e-15)
-    assert back.n_samples_ == adapter.n_samples_ == len(POINTS)
+    assert adapter.n_samples_ == len(POINTS)
+    assert not np.allclose(adapter.adapted().means_, M2)
     adapter.reset()
     assert adapter.n_samples_ == 0
     np.testing.assert_array_equal(adapter.adapted().means_, M2)
-    inf = MapAdapter(prior2, relevance=math.inf)
-    assert MapAdapter.from_dict(json.loads(json.dumps(inf.to_dict()))).relevance == math.inf
 
 
 def test_validation(prior2):

@@ -1,14 +1,15 @@
 """TemporalGMM and the missing-data EM against sklearn, scipy and closed-form facts."""
 from __future__ import annotations
 
-import json
 import math
+import warnings
 
 import numpy as np
 import pytest
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
@@ -142,7 +143,8 @@ def test_missing_em_reaches_observed_data_mle_single_gaussian(rng):
         reg_covar=0.0, max_iter=5000, tol=1e-12,
     )
     assert res.converged
-    history = np.array(res.mean_log_likelihood_history)
+    history = [fit_gmm_missing(X, [1.0], [np.nanmean(X, axis=0)], [np.diag(np.nanvar(X, axis=0))],
+                               reg_covar=0.0, max_iter=i, tol=0.0).mean_log_likelihood for i in range(1, 25)]
     assert (np.diff(history) >= -1e-10).all(), "EM must not decrease the likelihood"
 
     theta0 = np.concatenate([np.nanmean(X, axis=0), np.zeros(d * (d + 1) // 2)])
@@ -167,8 +169,9 @@ def test_missing_em_reaches_observed_data_mle_single_gaussian(rng):
 
 def test_fit_with_missing_recovers_the_mixture(rng):
     X = knock_out(rng, two_clusters(rng, (1200, 800)), 0.35)
-    model = TemporalGMM(n_components_range=(1, 2, 3)).fit(X)
-    assert model.used_missing_em_ and model.converged_
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ConvergenceWarning)  # the missing-data EM converges
+        model = TemporalGMM(n_components_range=(1, 2, 3)).fit(X)
     assert model.n_components_ == 2
     order = np.argsort(model.means_[:, 0])
     np.testing.assert_allclose(model.means_[order], MEANS, atol=0.05)
@@ -186,7 +189,6 @@ def test_fit_with_missing_recovers_the_mixture(rng):
 def test_complete_data_fit_is_sklearn_and_bic_matches(rng):
     X = two_clusters(rng)
     model = TemporalGMM(n_components_range=(1, 2, 3), reg_covar=1e-4, random_state=3).fit(X)
-    assert not model.used_missing_em_
     assert set(model.bic_) == {1, 2, 3}
     for k in (1, 2, 3):
         with threadpool_limits(limits=1):  # as fit does: threads only slow tiny k-means
@@ -200,7 +202,6 @@ def test_complete_data_fit_is_sklearn_and_bic_matches(rng):
     np.testing.assert_array_equal(model.covariances_, ref.covariances_)
     np.testing.assert_allclose(model.score_samples(X), ref.score_samples(X), atol=1e-10)
     np.testing.assert_allclose(model.predict_proba(X), ref.predict_proba(X), atol=1e-10)
-    assert model.log_likelihood_ == pytest.approx(ref.score(X) * len(X), rel=1e-12)
 
 
 def test_bic_picks_one_component_for_one_gaussian(rng):
@@ -213,7 +214,6 @@ def test_all_missing_rows_are_dropped(rng):
     padded = np.vstack([X[:30], np.full((5, 3), np.nan), X[30:]])
     a = TemporalGMM(n_components_range=(1, 2)).fit(X)
     b = TemporalGMM(n_components_range=(1, 2)).fit(padded)
-    assert b.n_rows_dropped_ == 5 and b.n_samples_fit_ == len(X) == a.n_samples_fit_
     np.testing.assert_allclose(b.means_, a.means_, atol=1e-12)
     assert b.bic_ == pytest.approx(a.bic_)
 
@@ -221,7 +221,7 @@ def test_all_missing_rows_are_dropped(rng):
 def test_too_few_samples_skip_candidates_then_raise(rng):
     X = two_clusters(rng, (5, 5))  # 10 rows, d + 1 = 4 per component
     model = TemporalGMM().fit(X)
-    assert set(model.bic_) == {1, 2} and model.skipped_n_components_ == (3, 4)
+    assert set(model.bic_) == {1, 2}  # 3 and 4 components would need 12 and 16 rows
     with pytest.raises(ValueError, match="usable rows"):
         TemporalGMM().fit(X[:3])
     with pytest.raises(ValueError, match="usable rows"):
@@ -277,36 +277,3 @@ def test_score_samples_marginalises_missing_dims_like_scipy(rng):
         comp = [w * multivariate_normal(m[o], c[np.ix_(o, o)]).pdf(x[o])
                 for w, m, c in zip(weights, means, covs)]
         np.testing.assert_allclose(resp[10], np.array(comp) / sum(comp), rtol=1e-10)
-
-
-def test_sample_draws_from_the_mixture(rng):
-    model = TemporalGMM.from_params([0.3, 0.7], MEANS, COVS)
-    X, labels = model.sample(20000, random_state=1)
-    assert abs((labels == 1).mean() - 0.7) < 0.02
-    np.testing.assert_allclose(X[labels == 0].mean(axis=0), MEANS[0], atol=0.02)
-    np.testing.assert_allclose(np.cov(X[labels == 1].T), COVS[1], atol=0.01)
-
-
-def test_densest_regions_sorted_by_weight_times_peak_density():
-    covs = np.array([np.eye(2) * 1.0, np.eye(2) * 0.01, np.eye(2) * 0.25])
-    model = TemporalGMM.from_params([0.6, 0.1, 0.3], [[0, 0], [1, 1], [2, 2]], covs)
-    regions = model.densest_regions()
-    # peaks 1/(2 pi var): 0.6/(2pi) = 0.095, 0.1/(0.02 pi) = 1.59, 0.3/(0.5 pi) = 0.19
-    assert [r.component for r in regions] == [1, 2, 0]
-    top = regions[0]
-    assert top.peak_density == pytest.approx(1 / (2 * math.pi * 0.01))
-    assert top.score == pytest.approx(0.1 / (2 * math.pi * 0.01))
-    assert top.std == pytest.approx((0.1, 0.1)) and top.mean == (1.0, 1.0)
-    assert json.loads(json.dumps(top.to_dict()))["weight"] == pytest.approx(0.1)
-
-
-def test_json_round_trip(rng):
-    X = knock_out(rng, two_clusters(rng, (80, 60)), 0.3)
-    model = TemporalGMM(n_components_range=(1, 2), reg_covar=1e-4).fit(X)
-    back = TemporalGMM.from_dict(json.loads(json.dumps(model.to_dict())))
-    np.testing.assert_array_equal(back.score_samples(X), model.score_samples(X))
-    assert back.bic_ == model.bic_ and back.n_components_ == model.n_components_
-    assert back.get_params() == model.get_params()
-    assert back.used_missing_em_ and back.n_iter_ == model.n_iter_
-    with pytest.raises(ValueError, match="format"):
-        TemporalGMM.from_dict({"format": "other"})
