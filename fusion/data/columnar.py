@@ -1,23 +1,13 @@
-"""The reader's fast path: a plainly valid CSV file of ``mrfetch-dataset/1`` parsed a
-whole column at a time by pyarrow's CSV reader (multithreaded C++).
+"""The reader's fast path: a plainly valid CSV file of ``mrfetch-dataset/1`` read a
+whole column at a time by pyarrow's CSV reader.
 
-It never reports a problem.  It takes a file only when every check below passes and
-otherwise returns None; the careful line-by-line parser of :mod:`fusion.data.reader`
-then reads the file and names each problem's file, line and column.  The checks are
-stricter than the format on purpose, so anything unusual (quoting, carriage returns,
-control bytes, a number that only the careful parser may accept or refuse, such as
-``inf``, ``nan`` or `` 1``) goes the careful way and gets exactly its verdict:
-
-* no ``"`` and no control byte but ``\\n`` anywhere (so a row is a line, a field is
-  what lies between two commas, and the rows' line numbers are known), no line near
-  the csv module's field limit (whose fields the careful parser may refuse), valid UTF-8,
-  the header with every required column once, every row with the header's number
-  of fields (pyarrow refuses a row with another number, and a blank line);
-* spaces only inside the schema's string columns (counted: the file's spaces equal
-  the header's plus the string cells'), as pyarrow's numbers would skip them;
-* numbers that pyarrow parses (decimal syntax; its conversion is correctly rounded,
-  the same bits as ``float()``), finite; integers within int64;
-* booleans ``0``, ``1`` or empty; no empty value where the schema requires one.
+:func:`parse_fast` never reports a problem: it returns None for any file it does not
+take, and the careful parser of :mod:`fusion.data.reader` then reads the file and names
+each problem's line.  It takes a file only when the careful parser would give exactly
+the same columns: no ``"`` and no control byte but ``\\n`` (a row is a line), no line
+near the csv module's field limit, valid UTF-8, spaces only inside string columns, the
+header's columns and every value as :mod:`fusion.data.columns` checks them, no number
+written as ``nan`` or ``inf``.
 """
 from __future__ import annotations
 
@@ -29,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.data import schema
+from fusion.data.columns import BOOL_CODES, header_columns, missing_column, refused, shared_strings
 from fusion.data.parsed import ParsedTable
 from fusion.data.schema import COLUMNS, MISSING_BOOL
 
@@ -40,18 +30,6 @@ BLOCK_BYTES = 1 << 24  # bytes scanned at a time by the byte checks, and pyarrow
 # Bytes no fast-path file holds: control bytes other than the line feed, and the quote.
 _REFUSED = bytes([*range(0, 10), *range(11, 32), ord('"')])
 _KEPT = bytes(b for b in range(256) if b not in _REFUSED)
-_BOOL_CODES = {"0": 0, "1": 1, "": MISSING_BOOL}
-
-
-def missing_column(kind: str, n: int) -> np.ndarray:
-    """The column of an optional field absent from the header: every value missing."""
-    if kind == "float":
-        return np.full(n, np.nan)
-    if kind == "int":
-        return np.zeros(n, np.int64)
-    if kind == "bool":
-        return np.full(n, MISSING_BOOL, np.int8)
-    return np.full(n, "", dtype=object)
 
 
 class _Decline(Exception):
@@ -103,17 +81,13 @@ def _scan(path: Path) -> tuple[list[str], int]:
 
 
 def _parse(path: Path, name: str, header: list[str], spaces: int) -> ParsedTable:
-    decl = {col: (kind, required) for col, kind, required in COLUMNS[name]}
-    position: dict[str, int] = {}
-    for j, col in enumerate(header):
-        if col in position and col in decl:
-            raise _Decline  # a declared column twice: the careful parser says so
-        position.setdefault(col, j)
-    if any(required and col not in position for col, (_, required) in decl.items()):
-        raise _Decline
+    position, twice, missing = header_columns(header, name)
+    if twice or missing:
+        raise _Decline  # the careful parser names them
+    decl = {col: kind for col, kind, _ in COLUMNS[name]}
     wanted = [col for col in decl if col in position]
     words = pa.dictionary(pa.int32(), pa.string())  # strings and flags: each distinct value once
-    types = {col: {"float": pa.float64(), "int": pa.int64()}.get(decl[col][0], words) for col in wanted}
+    types = {col: {"float": pa.float64(), "int": pa.int64()}.get(decl[col], words) for col in wanted}
     table = pa_csv.read_csv(
         path,
         read_options=pa_csv.ReadOptions(column_names=header, skip_rows=1, block_size=BLOCK_BYTES),
@@ -124,39 +98,42 @@ def _parse(path: Path, name: str, header: list[str], spaces: int) -> ParsedTable
     n = table.num_rows
     if n == 0:
         raise _Decline
-    non_empty = schema.NON_EMPTY[name]
     interned: dict[str, str] = {}
     columns = {}
-    for col, (kind, _) in decl.items():
+    for col, kind in decl.items():
         if col not in position:
             columns[col] = missing_column(kind, n)
             continue
         values = table.column(col)
         table = table.drop_columns([col])  # frees the Arrow copy as its numpy one is made
         if kind in ("float", "int"):
-            columns[col] = _numbers(values, kind, col in non_empty)
+            arr, empty = _numbers(values, kind)
         elif kind == "bool":
-            columns[col] = _flags(values, col in non_empty)
+            arr = _flags(values)
+            empty = arr == MISSING_BOOL
         else:
-            columns[col], spaces_in = _strings(values, col in non_empty, interned)
+            arr, empty, spaces_in = _strings(values, interned)
             spaces -= spaces_in
+        if any(mask.any() for mask in refused(arr, kind, name, col, empty)):
+            raise _Decline  # a value the careful parser names
+        columns[col] = arr
     if spaces:
         raise _Decline  # a space in a number or in an ignored column: the careful parser decides
     lines = np.arange(2, n + 2, dtype=np.int64)  # the header is line 1; no field spans lines
-    return ParsedTable(path.name, name, columns, lines, set(position) & set(decl))
+    return ParsedTable(path.name, name, columns, lines, set(position))
 
 
-def _numbers(values, kind: str, required: bool) -> np.ndarray:
+def _numbers(values, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """The column and its mask of empty fields (nulls)."""
     nulls = values.null_count
-    if nulls and (required or kind == "int"):
-        raise _Decline
-    arr = values.to_numpy()  # nulls become NaN
     if kind == "int":
-        return arr.astype(np.int64, copy=False)
-    finite = np.isfinite(arr)
-    if (~finite).sum() != nulls:  # 'nan' or 'inf' written out, or an overflow
+        empty = values.is_null().to_numpy(zero_copy_only=False) if nulls else np.zeros(len(values), bool)
+        return values.fill_null(0).to_numpy().astype(np.int64, copy=False), empty
+    arr = values.to_numpy()  # nulls become NaN
+    empty = np.isnan(arr)
+    if empty.sum() != nulls:  # 'nan' written out: the careful parser judges that text
         raise _Decline
-    return arr
+    return arr, empty
 
 
 def _chunks(values):
@@ -164,25 +141,24 @@ def _chunks(values):
         yield chunk.dictionary.to_pylist(), chunk.indices.to_numpy(zero_copy_only=False)
 
 
-def _flags(values, required: bool) -> np.ndarray:
+def _flags(values) -> np.ndarray:
     out = []
     for words, idx in _chunks(values):
-        if not set(words) <= _BOOL_CODES.keys() or (required and "" in words):
+        if not set(words) <= BOOL_CODES.keys():
             raise _Decline
-        out.append(np.array([_BOOL_CODES[w] for w in words], np.int8)[idx] if words else np.zeros(0, np.int8))
+        out.append(np.array([BOOL_CODES[w] for w in words], np.int8)[idx] if words else np.zeros(0, np.int8))
     return np.concatenate(out) if out else np.zeros(0, np.int8)
 
 
-def _strings(values, required: bool, interned: dict) -> tuple[np.ndarray, int]:
-    """Object array of str (one str object per distinct value, shared by its rows)
-    and the number of spaces in the cells."""
-    out, spaces = [], 0
+def _strings(values, interned: dict) -> tuple[np.ndarray, np.ndarray, int]:
+    """The column (:func:`~fusion.data.columns.shared_strings`), its mask of empty
+    fields and the number of spaces in its fields."""
+    out, empty, spaces = [], [], 0
     for words, idx in _chunks(values):
-        if required and "" in words:
-            raise _Decline
-        table = np.empty(len(words), dtype=object)
-        table[:] = [interned.setdefault(w, w) for w in words]
-        counts = np.bincount(idx, minlength=len(words)) if len(words) else np.zeros(0, np.int64)
-        spaces += int(np.dot(counts, [w.count(" ") for w in words])) if len(words) else 0
-        out.append(table[idx])
-    return (np.concatenate(out) if out else np.zeros(0, object)), spaces
+        if words:
+            spaces += int(np.dot(np.bincount(idx, minlength=len(words)), [w.count(" ") for w in words]))
+        out.append(shared_strings(words, idx, interned))
+        empty.append(idx == words.index("") if "" in words else np.zeros(len(idx), bool))
+    if not out:
+        return np.zeros(0, object), np.zeros(0, bool), spaces
+    return np.concatenate(out), np.concatenate(empty), spaces

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.data import schema
-from fusion.data.columnar import missing_column
+from fusion.data.columns import header_columns, missing_column, refused, shared_strings, show
 from fusion.data.dataset import Table
 from fusion.data.parsed import ParsedTable, Problems
 from fusion.data.schema import COLUMNS, MISSING_BOOL
@@ -29,11 +28,6 @@ SUFFIX = ".parquet"
 ROW_GROUP_ROWS = 1 << 17
 
 
-def _show(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 42 else text[:40] + "..."
-
-
 def read_parquet(path: Path, name: str, problems: Problems) -> ParsedTable | None:
     """Parse one Parquet table of the schema ``name``; None if it could not be read
     at all (problems say why)."""
@@ -44,100 +38,88 @@ def read_parquet(path: Path, name: str, problems: Problems) -> ParsedTable | Non
         problems.add(file, 0, "-", f"not a readable Parquet file ({e})")
         return None
     n = table.num_rows
-    decl = {col: (kind, required) for col, kind, required in COLUMNS[name]}
     names = table.column_names
-    for col in sorted({c for c in names if names.count(c) > 1} & set(decl)):
+    position, twice, missing = header_columns(names, name)
+    for col in sorted({col for col, _, _ in twice}):
         problems.add(file, 0, col, "column appears more than once")
-    for col, (_, required) in decl.items():
-        if required and col not in names:
-            problems.add(file, 0, col, "required column missing")
-    non_empty = schema.NON_EMPTY[name]
+    for col in missing:
+        problems.add(file, 0, col, "required column missing")
     lines = np.arange(1, n + 1, dtype=np.int64)
     columns: dict[str, np.ndarray] = {}
     bad: dict[str, np.ndarray] = {}
     interned: dict[str, str] = {}
-    for col, (kind, _) in decl.items():
-        if col not in names or names.count(col) > 1:
+    for col, kind, _ in COLUMNS[name]:
+        if col not in position or names.count(col) > 1:
             columns[col] = missing_column(kind, n)
             continue
-        values = table.column(col)
-        arr, b = _convert(values, kind, col in non_empty, lines, file, col, problems, interned)
+        arr, b = _convert(table.column(col), kind, name, col, lines, file, problems, interned)
         if arr is None:  # the whole column has the wrong type
             arr, b = missing_column(kind, n), np.ones(n, bool)
         columns[col] = arr
         if b.any():
             bad[col] = b
-    present = {c for c in names if c in decl}
-    return ParsedTable(file, name, columns, lines, present, bad)
+    return ParsedTable(file, name, columns, lines, set(position), bad)
 
 
-def _convert(values, kind, required, lines, file, col, problems, interned):
+def _convert(values, kind, name, col, lines, file, problems, interned):
+    """The column as numpy and its mask of bad values, each problem reported with its
+    row; (None, None) when the column's type is wrong."""
     t = values.type
     n = len(values)
     bad = np.zeros(n, bool)
     null = values.is_null().to_numpy(zero_copy_only=False) if values.null_count else np.zeros(n, bool)
-
-    def empty_required(mask):
-        if required:
-            for i in np.flatnonzero(mask).tolist():
-                problems.add(file, lines[i], col, "required value is empty")
-            bad[mask] = True
-
     if kind == "float":
         if not pa.types.is_float64(t):
             problems.add(file, 0, col, f"expected float64, found {t}")
             return None, None
         arr = values.to_numpy()  # nulls become NaN
-        empty_required(np.isnan(arr))
-        return arr, bad
-    if kind == "int":
+        null = np.isnan(arr)  # null or NaN: missing either way
+    elif kind == "int":
         if not pa.types.is_integer(t):
             problems.add(file, 0, col, f"expected an integer type, found {t}")
             return None, None
-        empty_required(null)
-        arr = values.fill_null(0).to_numpy().astype(np.int64)
+        raw = values.fill_null(0).to_numpy()
+        arr = raw.astype(np.int64)
         if pa.types.is_unsigned_integer(t) and t.bit_width == 64:
-            big = values.fill_null(0).to_numpy() > np.iinfo(np.int64).max
-            for i in np.flatnonzero(big).tolist():
-                problems.add(file, lines[i], col, f"integer out of range: {_show(int(values[i].as_py()))}")
-            bad |= big
-        return arr, bad
-    if kind == "bool":
+            bad = raw > np.iinfo(np.int64).max
+            for i in np.flatnonzero(bad).tolist():
+                problems.add(file, lines[i], col, f"integer out of range: {show(int(raw[i]))}")
+    elif kind == "bool":
         if pa.types.is_boolean(t):
             arr = values.fill_null(False).to_numpy(zero_copy_only=False).astype(np.int8)
         elif pa.types.is_integer(t):
             raw = values.fill_null(0).to_numpy()
-            wrong = ~null & (raw != 0) & (raw != 1)
-            for i in np.flatnonzero(wrong).tolist():
-                problems.add(file, lines[i], col, f"expected a boolean 0 or 1, found {_show(int(raw[i]))}")
-            bad |= wrong
-            arr = np.where(wrong, MISSING_BOOL, raw).astype(np.int8)
+            bad = ~null & (raw != 0) & (raw != 1)
+            for i in np.flatnonzero(bad).tolist():
+                problems.add(file, lines[i], col, f"expected a boolean 0 or 1, found {show(int(raw[i]))}")
+            arr = np.where(bad, MISSING_BOOL, raw).astype(np.int8)
         else:
             problems.add(file, 0, col, f"expected bool or an integer 0/1, found {t}")
             return None, None
         arr[null] = MISSING_BOOL
-        empty_required(null)
-        return arr, bad
-    # str
-    if pa.types.is_dictionary(t) and (pa.types.is_string(t.value_type) or pa.types.is_large_string(t.value_type)):
-        values = values.cast(t.value_type)
-        t = values.type
-    if not (pa.types.is_string(t) or pa.types.is_large_string(t)):
-        problems.add(file, 0, col, f"expected UTF-8 strings, found {t}")
-        return None, None
-    arr = _strings(values.fill_null(""), interned)
-    empty_required(arr == "")
-    return arr, bad
+    else:
+        if pa.types.is_dictionary(t) and (pa.types.is_string(t.value_type) or pa.types.is_large_string(t.value_type)):
+            values = values.cast(t.value_type)
+            t = values.type
+        if not (pa.types.is_string(t) or pa.types.is_large_string(t)):
+            problems.add(file, 0, col, f"expected UTF-8 strings, found {t}")
+            return None, None
+        arr = _strings(values.fill_null(""), interned)
+        null = arr == ""
+    not_finite, required_empty = refused(arr, kind, name, col, null)
+    for i in np.flatnonzero(not_finite & ~bad).tolist():
+        problems.add(file, lines[i], col, f"must be a finite number, found {show(float(arr[i]))}")
+    for i in np.flatnonzero(required_empty & ~bad).tolist():
+        problems.add(file, lines[i], col, "required value is empty")
+    return arr, bad | not_finite | required_empty
 
 
 def _strings(values, interned: dict) -> np.ndarray:
-    """Object array of str, one str object per distinct value, shared by its rows."""
+    """The column as shared strings (:func:`~fusion.data.columns.shared_strings`)."""
     out = []
     for chunk in values.chunks:
         d = chunk.dictionary_encode()
-        words = np.empty(len(d.dictionary), dtype=object)
-        words[:] = [interned.setdefault(w, w) for w in d.dictionary.to_pylist()]
-        out.append(words[d.indices.to_numpy(zero_copy_only=False)])
+        out.append(shared_strings(d.dictionary.to_pylist(), d.indices.to_numpy(zero_copy_only=False), interned))
     return np.concatenate(out) if out else np.zeros(0, object)
 
 

@@ -1,14 +1,13 @@
-"""Reader of ``mrfetch-dataset/1`` folders (docs/dataset.md).
+"""Reader of ``mrfetch-dataset/1`` folders (docs/dataset.md): :func:`read_dataset`,
+:func:`inspect_dataset`, and the rules of one row and one field (:func:`parse_row`,
+:func:`parse_cell`, which live rows use too).
 
-A plainly valid CSV file is parsed by the columnar fast path
-(:mod:`fusion.data.columnar`, whole columns at a time by pyarrow's CSV reader,
-where pyarrow is installed); any file it
-declines is parsed here with the :mod:`csv` module in chunks, converting whole
-columns with numpy; a per-value scan runs only on a chunk whose fast conversion
-failed, to name the bad value's line.  Every problem is reported as
-``FILE:LINE: COLUMN: message`` and :func:`read_dataset` raises
-:class:`~fusion.data.schema.DatasetError` carrying all of them.  The cross-row
-checks are :mod:`fusion.data.validate`'s.
+A CSV file is read by the fast path (:mod:`fusion.data.columnar`) unless it declines
+the file; then by the careful parser here: the :mod:`csv` module in chunks, a column
+converted whole by numpy where its values are plain, cell by cell (parse_cell) where
+not, so that every problem is reported as ``FILE:LINE: COLUMN: message``.  Both, and
+Parquet, check columns by :mod:`fusion.data.columns`; the cross-row checks are
+:mod:`fusion.data.validate`'s.
 """
 from __future__ import annotations
 
@@ -26,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from fusion.data import schema
-from fusion.data.columnar import missing_column, parse_fast
+from fusion.data.columnar import parse_fast
+from fusion.data.columns import BOOL_CODES, header_columns, missing_column, refused, show
 from fusion.data.dataset import Dataset, Table
 from fusion.data.parquet import PARQUET_FILES, read_parquet
 from fusion.data.parquet import SUFFIX as PARQUET_SUFFIX
@@ -39,7 +39,6 @@ CHUNK_ROWS = 65536  # rows parsed at a time: bounds memory, keeps numpy batches 
 # Characters of plain decimal numbers; a column made of only these goes straight to numpy.
 _FLOAT_DELETE = b"0123456789+-.eE,"
 _INT_DELETE = b"0123456789+-,"
-_BOOL_CODES = {"0": 0, "1": 1, "": MISSING_BOOL}
 _FLOAT_RE = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity|nan)",
                        re.ASCII | re.IGNORECASE)
 _INT_RE = re.compile(r"[+-]?[0-9]+", re.ASCII)
@@ -47,10 +46,6 @@ _INT64_MAX = np.iinfo(np.int64).max
 _INT64_MIN = np.iinfo(np.int64).min
 _UNQUOTED = re.compile(r"[^,\r\n]*")
 _ALL_COLUMNS = frozenset(col for decl in COLUMNS.values() for col, _, _ in decl)
-
-
-def _show(value: str, limit: int = 40) -> str:
-    return repr(value if len(value) <= limit else value[:limit] + "...")
 
 
 def _locate(folder: Path, name: str, required: bool, problems: Problems) -> Path | None:
@@ -170,7 +165,7 @@ def _nul_fields(flat: list, header: list[str], wanted: set[str], starts: np.ndar
             continue
         col = name if name in wanted else "-"
         for i in hits:
-            problems.add(file, starts[i], col, f"a NUL byte in field {j + 1} ({_show(flat[i * nfields + j])}); "
+            problems.add(file, starts[i], col, f"a NUL byte in field {j + 1} ({show(flat[i * nfields + j])}); "
                                                "a CSV file holds text: is it damaged or binary?")
             flat[i * nfields + j] = "0"  # converts as every kind; the mask keeps it out of the checks
         if col != "-":
@@ -225,22 +220,16 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
     if has_nul:
         for j, field in enumerate(header):
             if "\x00" in field:
-                problems.add(file, 1, "-", f"a NUL byte in header field {j + 1} ({_show(field)}); a CSV file "
+                problems.add(file, 1, "-", f"a NUL byte in header field {j + 1} ({show(field)}); a CSV file "
                                            "holds text: is it damaged or binary?")
-    decl = {col: (kind, required) for col, kind, required in COLUMNS[name]}
-    position: dict[str, int] = {}
-    for j, col in enumerate(header):
-        if col in position:
-            if col in decl:
-                problems.add(file, 1, col, f"column appears twice in the header (fields {position[col] + 1} and {j + 1})")
-        else:
-            position[col] = j
-    for col, (kind, required) in decl.items():
-        if required and col not in position:
-            problems.add(file, 1, col, "required column missing from the header")
-    wanted = [(col, position[col], decl[col][0]) for col in decl if col in position]
+    decl = {col: kind for col, kind, _ in COLUMNS[name]}
+    position, twice, missing = header_columns(header, name)
+    for col, first, j in twice:
+        problems.add(file, 1, col, f"column appears twice in the header (fields {first + 1} and {j + 1})")
+    for col in missing:
+        problems.add(file, 1, col, "required column missing from the header")
+    wanted = [(col, position[col], kind) for col, kind in decl.items() if col in position]
     nfields = len(header)
-    non_empty = schema.NON_EMPTY[name]
 
     chunks: dict[str, list[np.ndarray]] = {col: [] for col, _, _ in wanted}
     bad_chunks: dict[str, list[np.ndarray]] = {col: [] for col, _, _ in wanted}
@@ -281,7 +270,7 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
         line_chunks.append(starts)
         nul = _nul_fields(flat, header, set(decl), starts, file, problems) if has_nul else {}
         for col, j, kind in wanted:
-            arr, bad = _convert(flat[j::nfields], kind, col in non_empty, starts, file, col, problems)
+            arr, bad = _convert(flat[j::nfields], kind, name, col, starts, file, problems)
             if col in nul:
                 bad |= nul[col]
             chunks[col].append(arr)
@@ -291,7 +280,7 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
     n = len(lines)
     columns: dict[str, np.ndarray] = {}
     bad: dict[str, np.ndarray] = {}
-    for col, (kind, _) in decl.items():
+    for col, kind in decl.items():
         if col in chunks and chunks[col]:
             columns[col] = np.concatenate(chunks[col])
             b = np.concatenate(bad_chunks[col])
@@ -299,7 +288,7 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
                 bad[col] = b
         else:
             columns[col] = missing_column(kind, n)
-    return ParsedTable(file, name, columns, lines, set(position) & set(decl), bad)
+    return ParsedTable(file, name, columns, lines, set(position), bad)
 
 
 def _plain_numbers(values: list, allowed: bytes) -> bool:
@@ -325,70 +314,52 @@ def _parse_each(arr: np.ndarray, kind: str, values: list, bad: np.ndarray, lines
     return arr
 
 
-def _convert(values: list, kind: str, non_empty: bool, lines: np.ndarray, file: str, col: str,
+def _convert(values: list, kind: str, name: str, col: str, lines: np.ndarray, file: str,
              problems: Problems) -> tuple[np.ndarray, np.ndarray]:
-    """Column strings -> numpy array of the kind, plus a mask of bad values."""
+    """Column strings -> numpy array of the kind, plus a mask of bad values: whole
+    columns by numpy where every value is plain, else every cell by parse_cell."""
     n = len(values)
     bad = np.zeros(n, bool)
+    arr = None
     if kind == "str":
         arr = np.array(values, dtype=object) if n else np.zeros(0, object)
-        if non_empty and "" in values:
-            for i in np.flatnonzero(arr == "").tolist():
-                problems.add(file, lines[i], col, "required value is empty")
-                bad[i] = True
-        return arr, bad
-    if kind == "bool":
+    elif kind == "bool":
         try:
-            arr = np.fromiter(map(_BOOL_CODES.__getitem__, values), np.int8, n)
+            arr = np.fromiter(map(BOOL_CODES.__getitem__, values), np.int8, n)
         except KeyError:
-            arr = _parse_each(np.full(n, MISSING_BOOL, np.int8), "bool", values, bad, lines, file, col, problems)
-        if non_empty and "" in values:
-            for i in np.flatnonzero(arr == MISSING_BOOL).tolist():
-                if values[i] == "":
-                    problems.add(file, lines[i], col, "required value is empty")
-                    bad[i] = True
-        return arr, bad
-    if kind == "float":
-        arr = None
-        if _plain_numbers(values, _FLOAT_DELETE):
-            try:
-                if "" in values:
-                    u = np.array(values, dtype=object)
-                    given = u != ""
-                    arr = np.full(n, np.nan)
-                    arr[given] = np.fromiter(map(float, u[given].tolist()), np.float64)
-                else:
-                    arr = np.fromiter(map(float, values), np.float64, n)
-            except ValueError:  # e.g. "1e" or "+-1": find it below
-                arr = None
-        if arr is None:  # slow path: find the bad values
-            arr = _parse_each(np.full(n, np.nan), "float", values, bad, lines, file, col, problems)
-        # inf and overflow (1e999) are refused everywhere; NaN ("nan", or empty) is a
-        # missing value, refused where the column must not be empty
-        nonfinite = np.isinf(arr)
-        if non_empty:
-            nonfinite |= np.isnan(arr)
-        if nonfinite.any():
-            for i in np.flatnonzero(nonfinite & ~bad).tolist():
-                if values[i] != "":
-                    problems.add(file, lines[i], col, f"must be a finite number, found {_show(values[i])}")
-                    bad[i] = True
-        if non_empty and "" in values:
-            for i in [i for i, v in enumerate(values) if v == ""]:
-                problems.add(file, lines[i], col, "required value is empty")
-                bad[i] = True
-        return arr, bad
-    if kind == "int":
-        arr = None
-        if "" not in values and _plain_numbers(values, _INT_DELETE):
-            try:
-                arr = np.fromiter(map(int, values), np.int64, n)
-            except (ValueError, OverflowError):
-                arr = None
-        if arr is None:
-            arr = _parse_each(np.zeros(n, np.int64), "int", values, bad, lines, file, col, problems)
-        return arr, bad
-    raise ValueError(f"unknown column kind {kind!r}")  # pragma: no cover - schema is data
+            pass
+    elif kind == "float" and _plain_numbers(values, _FLOAT_DELETE):
+        try:
+            if "" in values:
+                u = np.array(values, dtype=object)
+                given = u != ""
+                floats = np.fromiter(map(float, u[given].tolist()), np.float64)
+                arr = np.full(n, np.nan)
+                arr[given] = floats
+            else:
+                arr = np.fromiter(map(float, values), np.float64, n)
+        except ValueError:  # e.g. "1e" or "+-1": found below
+            pass
+    elif kind == "int" and "" not in values and _plain_numbers(values, _INT_DELETE):
+        try:
+            arr = np.fromiter(map(int, values), np.int64, n)
+        except (ValueError, OverflowError):
+            pass
+    if arr is None:  # the careful way: every cell, each problem with its line
+        arr = _parse_each(missing_column(kind, n), kind, values, bad, lines, file, col, problems)
+    if kind == "float":  # an empty field is NaN, and so is the text "nan"
+        empty = np.isnan(arr)
+        empty[empty] = [values[i] == "" for i in np.flatnonzero(empty).tolist()]
+    elif kind == "int":
+        empty = np.zeros(n, bool)  # an empty int is a bad value already
+    else:
+        empty = arr == ("" if kind == "str" else MISSING_BOOL)
+    not_finite, required_empty = refused(arr, kind, name, col, empty)
+    for i in np.flatnonzero(not_finite & ~bad).tolist():
+        problems.add(file, lines[i], col, f"must be a finite number, found {show(values[i])}")
+    for i in np.flatnonzero(required_empty & ~bad).tolist():
+        problems.add(file, lines[i], col, "required value is empty")
+    return arr, bad | not_finite | required_empty
 
 
 def parse_cell(kind: str, text: str):
@@ -399,26 +370,26 @@ def parse_cell(kind: str, text: str):
     if kind == "str":
         return text
     if kind == "bool":
-        code = _BOOL_CODES.get(text)
+        code = BOOL_CODES.get(text)
         if code is None:
-            raise ValueError(f"expected a boolean 0 or 1, found {_show(text)}")
+            raise ValueError(f"expected a boolean 0 or 1, found {show(text)}")
         return code
     if kind == "float":
         if text == "":
             return math.nan
         if not _FLOAT_RE.fullmatch(text):
-            raise ValueError(f"expected a number, found {_show(text)}")
+            raise ValueError(f"expected a number, found {show(text)}")
         value = float(text)
         if math.isinf(value):  # inf and overflow (1e999) are refused everywhere
-            raise ValueError(f"must be a finite number, found {_show(text)}")
+            raise ValueError(f"must be a finite number, found {show(text)}")
         return value
     if kind == "int":
         if text == "":
             raise ValueError("required value is empty")
         if not _INT_RE.fullmatch(text):
-            raise ValueError(f"expected an integer, found {_show(text)}")
+            raise ValueError(f"expected an integer, found {show(text)}")
         if not _INT64_MIN <= int(text) <= _INT64_MAX:
-            raise ValueError(f"integer out of range: {_show(text)}")
+            raise ValueError(f"integer out of range: {show(text)}")
         return int(text)
     raise ValueError(f"unknown column kind {kind!r}")  # pragma: no cover - schema is data
 
@@ -445,7 +416,7 @@ def _number_cell(kind: str, value):
             return ""
         raise ValueError(f"expected text, found {value!r}")
     if not isinstance(value, (int, float, np.integer, np.floating, type(None))):
-        raise ValueError(f"expected a number, found {_show(repr(value))}")
+        raise ValueError(f"expected a number, found {show(repr(value))}")
     if kind == "float":
         value = math.nan if value is None else float(value)
         if math.isinf(value):
@@ -511,7 +482,7 @@ def parse_row(row, name: str = "datapoints", *, live: bool = False) -> dict:
             raise RowError(col, str(e)) from None
         if non_empty and (parsed == "" or (kind == "float" and math.isnan(parsed))):
             given = vt is str and value != ""  # the text "nan", as the reader says
-            raise RowError(col, f"must be a finite number, found {_show(value)}" if given
+            raise RowError(col, f"must be a finite number, found {show(value)}" if given
                            else "required value is empty")
         out[col] = parsed
     return out

@@ -84,3 +84,22 @@ def test_one_storage_per_table(tmp_path, ds):
     (tmp_path / "datapoints.csv").unlink()
     back, problems = inspect_dataset(tmp_path)
     assert problems == [] and back.equals(ds)
+
+
+def test_parquet_infinity_is_refused_as_in_a_csv_file(tmp_path, ds):
+    # the readers share one rule (fusion.data.columns.refused): inf is refused everywhere
+    write_converted(ds, tmp_path, "parquet")
+    x = ds.datapoints["head_x"].copy()
+    x[3] = -np.inf
+    _rewrite(tmp_path, "head_x", pa.array(x))
+    assert _problems(tmp_path) == ["datapoints.parquet:row 4: head_x: must be a finite number, found -inf"]
+    write_dataset(ds, tmp_path / "csv")
+    path = tmp_path / "csv" / "datapoints.csv"
+    lines = path.read_text().split("\n")
+    header = lines[0].split(",")
+    assert '"' not in lines[4]
+    cells = lines[4].split(",")
+    cells[header.index("head_x")] = "-inf"
+    lines[4] = ",".join(cells)
+    path.write_text("\n".join(lines))
+    assert _problems(tmp_path / "csv") == ["datapoints.csv:5: head_x: must be a finite number, found '-inf'"]
