@@ -16,7 +16,6 @@ import gc
 import gzip
 import io
 import json
-import math
 import re
 import zlib
 from itertools import chain, islice
@@ -26,7 +25,9 @@ import numpy as np
 
 from fusion.data import schema
 from fusion.data.columnar import parse_fast
-from fusion.data.columns import BOOL_CODES, header_columns, missing_column, refused, show
+# parse_row and RowError are this module's public API too (live rows check with them)
+from fusion.data.columns import RowError, parse_row  # noqa: F401
+from fusion.data.columns import BOOL_CODES, header_columns, missing_column, parse_cell, refused, show
 from fusion.data.dataset import Dataset, Table
 from fusion.data.parquet import PARQUET_FILES, read_parquet
 from fusion.data.parquet import SUFFIX as PARQUET_SUFFIX
@@ -39,11 +40,6 @@ CHUNK_ROWS = 65536  # rows parsed at a time: bounds memory, keeps numpy batches 
 # Characters of plain decimal numbers; a column made of only these goes straight to numpy.
 _FLOAT_DELETE = b"0123456789+-.eE,"
 _INT_DELETE = b"0123456789+-,"
-_FLOAT_RE = re.compile(r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf|infinity|nan)",
-                       re.ASCII | re.IGNORECASE)
-_INT_RE = re.compile(r"[+-]?[0-9]+", re.ASCII)
-_INT64_MAX = np.iinfo(np.int64).max
-_INT64_MIN = np.iinfo(np.int64).min
 _UNQUOTED = re.compile(r"[^,\r\n]*")
 _ALL_COLUMNS = frozenset(col for decl in COLUMNS.values() for col, _, _ in decl)
 
@@ -360,135 +356,6 @@ def _convert(values: list, kind: str, name: str, col: str, lines: np.ndarray, fi
     for i in np.flatnonzero(required_empty & ~bad).tolist():
         problems.add(file, lines[i], col, "required value is empty")
     return arr, bad | not_finite | required_empty
-
-
-def parse_cell(kind: str, text: str):
-    """One field's text converted as the reader converts it: a str, a float (NaN
-    when empty), an int, or a bool code (0, 1, MISSING_BOOL when empty).
-    ValueError with the reader's message when the text is no value of the kind
-    (the reader's slow path, which names a bad value, is this function)."""
-    if kind == "str":
-        return text
-    if kind == "bool":
-        code = BOOL_CODES.get(text)
-        if code is None:
-            raise ValueError(f"expected a boolean 0 or 1, found {show(text)}")
-        return code
-    if kind == "float":
-        if text == "":
-            return math.nan
-        if not _FLOAT_RE.fullmatch(text):
-            raise ValueError(f"expected a number, found {show(text)}")
-        value = float(text)
-        if math.isinf(value):  # inf and overflow (1e999) are refused everywhere
-            raise ValueError(f"must be a finite number, found {show(text)}")
-        return value
-    if kind == "int":
-        if text == "":
-            raise ValueError("required value is empty")
-        if not _INT_RE.fullmatch(text):
-            raise ValueError(f"expected an integer, found {show(text)}")
-        if not _INT64_MIN <= int(text) <= _INT64_MAX:
-            raise ValueError(f"integer out of range: {show(text)}")
-        return int(text)
-    raise ValueError(f"unknown column kind {kind!r}")  # pragma: no cover - schema is data
-
-
-class RowError(ValueError):
-    """A bad field of one row (:func:`parse_row`): ``column`` and ``message``."""
-
-    def __init__(self, column: str, message: str):
-        self.column, self.message = column, message
-        super().__init__(f"{column}: {message}")
-
-
-def _missing_value(value) -> bool:
-    return value is None or (isinstance(value, float) and math.isnan(value))
-
-
-def _number_cell(kind: str, value):
-    """A field given as a number (or None) rather than text, with the rules of
-    :func:`parse_cell`: NaN or None is an empty field."""
-    if isinstance(value, (bool, np.bool_)) and kind != "bool":
-        raise ValueError(f"expected {'a number' if kind == 'float' else 'an integer'}, found {value!r}")
-    if kind == "str":
-        if _missing_value(value):
-            return ""
-        raise ValueError(f"expected text, found {value!r}")
-    if not isinstance(value, (int, float, np.integer, np.floating, type(None))):
-        raise ValueError(f"expected a number, found {show(repr(value))}")
-    if kind == "float":
-        value = math.nan if value is None else float(value)
-        if math.isinf(value):
-            raise ValueError(f"must be a finite number, found {value!r}")
-        return value
-    if kind == "bool":
-        if _missing_value(value) or value == MISSING_BOOL:  # MISSING_BOOL: a Table row's empty field
-            return MISSING_BOOL
-        if value == 0 or value == 1:
-            return int(value)
-        raise ValueError(f"expected a boolean 0 or 1, found {value!r}")
-    # int
-    if _missing_value(value):
-        raise ValueError("required value is empty")
-    if not float(value).is_integer():
-        raise ValueError(f"expected an integer, found {value!r}")
-    if not _INT64_MIN <= int(value) <= _INT64_MAX:
-        raise ValueError(f"integer out of range: {value!r}")
-    return int(value)
-
-
-# per schema file: (column, kind, required, must not be empty), in schema order
-_ROW_RULES = {name: tuple((col, kind, required, col in schema.NON_EMPTY[name]) for col, kind, required in cols)
-              for name, cols in COLUMNS.items()}
-# A live person's rows: what only a recording knows (the study's target, the wizard's
-# guess) may be left out or empty; every other rule is the file's.
-RECORDING_ONLY = ("target_id", "wizard_guess_id")
-_LIVE_RULES = tuple((col, kind, required and col not in RECORDING_ONLY, non_empty and col not in RECORDING_ONLY)
-                    for col, kind, required, non_empty in _ROW_RULES["datapoints"])
-
-
-def parse_row(row, name: str = "datapoints", *, live: bool = False) -> dict:
-    """One row of the schema file ``name`` given as a mapping (``csv.DictReader``'s
-    text, or numbers: a live sensor stream), checked and converted field by field
-    with the reader's rules: the dict the reader's Table.row would give (bool
-    fields as 0, 1 or MISSING_BOOL).  Text goes through :func:`parse_cell`; a
-    number must be of the column's kind; NaN or None is an empty field (and
-    MISSING_BOOL in a bool column, as a Table row holds it).  Columns
-    the schema does not know are ignored, as the reader ignores them.  Raises
-    :class:`RowError` naming the first bad column.  ``live`` (datapoints only): a
-    live person's row, whose RECORDING_ONLY columns may be left out or empty."""
-    out = {}
-    rules = _LIVE_RULES if live and name == "datapoints" else _ROW_RULES[name]
-    for col, kind, required, non_empty in rules:
-        try:
-            value = row[col]
-        except KeyError:
-            if required:
-                raise RowError(col, "required column missing") from None
-            out[col] = _EMPTY[kind]
-            continue
-        vt = type(value)
-        # the common live cases first: a float in a float column, an int flag in a bool column
-        if vt is float and kind == "float" and -math.inf < value < math.inf:
-            out[col] = value
-            continue
-        if vt is int and kind == "bool" and (value == 0 or value == 1):
-            out[col] = value
-            continue
-        try:
-            parsed = parse_cell(kind, value) if vt is str else _number_cell(kind, value)
-        except ValueError as e:
-            raise RowError(col, str(e)) from None
-        if non_empty and (parsed == "" or (kind == "float" and math.isnan(parsed))):
-            given = vt is str and value != ""  # the text "nan", as the reader says
-            raise RowError(col, f"must be a finite number, found {show(value)}" if given
-                           else "required value is empty")
-        out[col] = parsed
-    return out
-
-
-_EMPTY = {"str": "", "float": math.nan, "int": 0, "bool": MISSING_BOOL}  # an optional column left out
 
 
 def read_meta(folder: Path, problems: Problems) -> dict | None:
