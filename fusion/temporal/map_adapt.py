@@ -53,7 +53,8 @@ import numpy as np
 from scipy.special import logsumexp
 
 from fusion.config import ADAPTED_GMM_PARAMETERS
-from fusion.temporal.gmm import TemporalGMM, check_samples, missingness_groups
+from fusion.temporal.gmm import TemporalGMM, missingness_groups
+from fusion.temporal.missing_em import check_samples
 
 ADAPTABLE_PARAMETERS = ADAPTED_GMM_PARAMETERS
 

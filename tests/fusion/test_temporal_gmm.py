@@ -13,7 +13,8 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
-from fusion.temporal.gmm import TemporalGMM, fit_gmm_missing, n_free_parameters
+from fusion.temporal.gmm import TemporalGMM, n_free_parameters
+from fusion.temporal.missing_em import fit_gmm_missing
 
 MEANS = np.array([[-0.4, 0.1, 0.3], [1.5, 1.2, -0.8]])
 COVS = np.array(
