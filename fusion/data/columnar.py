@@ -1,13 +1,13 @@
 """The reader's fast path: a plainly valid CSV file of ``mrfetch-dataset/1`` read a
-whole column at a time by pyarrow's CSV reader.
+whole column at a time by pyarrow's CSV reader, and the one conversion of a column
+(:func:`converted`) that the careful parser of :mod:`fusion.data.reader` uses too.
 
 :func:`parse_fast` never reports a problem: it returns None for any file it does not
-take, and the careful parser of :mod:`fusion.data.reader` then reads the file and names
-each problem's line.  It takes a file only when the careful parser would give exactly
-the same columns: no ``"`` and no control byte but ``\\n`` (a row is a line), no line
-near the csv module's field limit, valid UTF-8, spaces only inside string columns, the
-header's columns and every value as :mod:`fusion.data.columns` checks them, no number
-written as ``nan`` or ``inf``.
+take, and the careful parser then reads the file and names each problem's line.  It
+takes a file only when the careful parser would give exactly the same columns: no
+``"`` and no control byte but ``\\n`` (a row is a line), no line near the csv module's
+field limit, valid UTF-8, spaces only inside string columns, no number written as
+``nan``, and the header and every value as :mod:`fusion.data.columns` checks them.
 """
 from __future__ import annotations
 
@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.data.columns import BOOL_CODES, header_columns, missing_column, refused, shared_strings
+from fusion.data.columns import header_columns, missing_column, parse_cell, refused, shared_strings
 from fusion.data.parsed import ParsedTable
-from fusion.data.schema import COLUMNS, MISSING_BOOL
+from fusion.data.schema import COLUMNS
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.csv as pa_csv
 
 BLOCK_BYTES = 1 << 24  # bytes scanned at a time by the byte checks, and pyarrow's block size
@@ -32,7 +33,7 @@ _REFUSED = bytes([*range(0, 10), *range(11, 32), ord('"')])
 _KEPT = bytes(b for b in range(256) if b not in _REFUSED)
 
 
-class _Decline(Exception):
+class _Decline(ValueError):
     """The fast path does not take this file; the careful parser will."""
 
 
@@ -87,7 +88,7 @@ def _parse(path: Path, name: str, header: list[str], spaces: int) -> ParsedTable
     decl = {col: kind for col, kind, _ in COLUMNS[name]}
     wanted = [col for col in decl if col in position]
     words = pa.dictionary(pa.int32(), pa.string())  # strings and flags: each distinct value once
-    types = {col: {"float": pa.float64(), "int": pa.int64()}.get(decl[col], words) for col in wanted}
+    types = {col: pa.float64() if decl[col] == "float" else words for col in wanted}
     table = pa_csv.read_csv(
         path,
         read_options=pa_csv.ReadOptions(column_names=header, skip_rows=1, block_size=BLOCK_BYTES),
@@ -106,14 +107,8 @@ def _parse(path: Path, name: str, header: list[str], spaces: int) -> ParsedTable
             continue
         values = table.column(col)
         table = table.drop_columns([col])  # frees the Arrow copy as its numpy one is made
-        if kind in ("float", "int"):
-            arr, empty = _numbers(values, kind)
-        elif kind == "bool":
-            arr = _flags(values)
-            empty = arr == MISSING_BOOL
-        else:
-            arr, empty, spaces_in = _strings(values, interned)
-            spaces -= spaces_in
+        arr, empty, spaces_in = converted(values, kind, interned)
+        spaces -= spaces_in
         if any(mask.any() for mask in refused(arr, kind, name, col, empty)):
             raise _Decline  # a value the careful parser names
         columns[col] = arr
@@ -123,42 +118,48 @@ def _parse(path: Path, name: str, header: list[str], spaces: int) -> ParsedTable
     return ParsedTable(path.name, name, columns, lines, set(position))
 
 
-def _numbers(values, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    """The column and its mask of empty fields (nulls)."""
-    nulls = values.null_count
-    if kind == "int":
-        empty = values.is_null().to_numpy(zero_copy_only=False) if nulls else np.zeros(len(values), bool)
-        return values.fill_null(0).to_numpy().astype(np.int64, copy=False), empty
-    arr = values.to_numpy()  # nulls become NaN
-    empty = np.isnan(arr)
-    if empty.sum() != nulls:  # 'nan' written out: the careful parser judges that text
-        raise _Decline
-    return arr, empty
+_DTYPES = {"bool": np.int8, "int": np.int64}
 
 
-def _chunks(values):
-    for chunk in values.chunks:
-        yield chunk.dictionary.to_pylist(), chunk.indices.to_numpy(zero_copy_only=False)
+def texts_column(values: list[str], kind: str):
+    """A column's field texts as :func:`converted` takes them (what pyarrow's CSV reader
+    gives the fast path): float64 (an empty field null), else dictionary-encoded text.
+    Raises ValueError (pyarrow's ArrowInvalid) at a text pyarrow reads as no number."""
+    texts = pa.array(values, pa.string())
+    if kind == "float":
+        texts = pc.if_else(pc.equal(texts, ""), pa.scalar(None, pa.string()), texts).cast(pa.float64())
+    else:
+        texts = texts.dictionary_encode()
+    return pa.chunked_array([texts])
 
 
-def _flags(values) -> np.ndarray:
-    out = []
-    for words, idx in _chunks(values):
-        if not set(words) <= BOOL_CODES.keys():
-            raise _Decline
-        out.append(np.array([BOOL_CODES[w] for w in words], np.int8)[idx] if words else np.zeros(0, np.int8))
-    return np.concatenate(out) if out else np.zeros(0, np.int8)
-
-
-def _strings(values, interned: dict) -> tuple[np.ndarray, np.ndarray, int]:
-    """The column (:func:`~fusion.data.columns.shared_strings`), its mask of empty
-    fields and the number of spaces in its fields."""
+def converted(values, kind: str, interned: dict) -> tuple[np.ndarray, np.ndarray, int]:
+    """One column's conversion, for the fast path and the careful parser alike: a
+    column as pyarrow holds it (float64 for floats, dictionary-encoded text for the
+    other kinds) as ``(array, empty, spaces)``, the schema's numpy array, its mask of
+    empty fields and the number of spaces in its text fields.  Floats are pyarrow's
+    (correctly rounded: the bits of ``float()``); every distinct text of the other kinds
+    goes through :func:`~fusion.data.columns.parse_cell`, strings shared
+    (``interned``).  Raises ValueError at a value :func:`parse_cell` would not give
+    the same way (a NaN written out, a text no value of the kind): the careful parser
+    then names it."""
+    if kind == "float":
+        arr = values.to_numpy()  # nulls become NaN
+        empty = np.isnan(arr)
+        if empty.sum() != values.null_count:
+            raise _Decline  # 'nan' written out: parse_cell judges that text
+        return arr, empty, 0
     out, empty, spaces = [], [], 0
-    for words, idx in _chunks(values):
-        if words:
-            spaces += int(np.dot(np.bincount(idx, minlength=len(words)), [w.count(" ") for w in words]))
-        out.append(shared_strings(words, idx, interned))
+    for chunk in values.chunks:
+        words = chunk.dictionary.to_pylist()
+        idx = chunk.indices.to_numpy(zero_copy_only=False)
+        if kind == "str":
+            if words:
+                spaces += int(np.dot(np.bincount(idx, minlength=len(words)), [w.count(" ") for w in words]))
+            out.append(shared_strings(words, idx, interned))
+        else:
+            out.append(np.array([parse_cell(kind, w) for w in words], _DTYPES[kind])[idx])
         empty.append(idx == words.index("") if "" in words else np.zeros(len(idx), bool))
     if not out:
-        return np.zeros(0, object), np.zeros(0, bool), spaces
+        return np.zeros(0, _DTYPES.get(kind, object)), np.zeros(0, bool), spaces
     return np.concatenate(out), np.concatenate(empty), spaces

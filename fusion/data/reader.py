@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from fusion.data import schema
-from fusion.data.columnar import parse_fast
+from fusion.data.columnar import converted, parse_fast, texts_column
 # parse_row and RowError are this module's public API too (live rows check with them)
 from fusion.data.columns import RowError, parse_row  # noqa: F401
 from fusion.data.columns import BOOL_CODES, header_columns, missing_column, parse_cell, refused, show
@@ -39,7 +39,6 @@ CHUNK_ROWS = 65536  # rows parsed at a time: bounds memory, keeps numpy batches 
 
 # Characters of plain decimal numbers; a column made of only these goes straight to numpy.
 _FLOAT_DELETE = b"0123456789+-.eE,"
-_INT_DELETE = b"0123456789+-,"
 _UNQUOTED = re.compile(r"[^,\r\n]*")
 _ALL_COLUMNS = frozenset(col for decl in COLUMNS.values() for col, _, _ in decl)
 
@@ -227,6 +226,7 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
     wanted = [(col, position[col], kind) for col, kind in decl.items() if col in position]
     nfields = len(header)
 
+    interned: dict[str, str] = {}  # one str object per distinct text of the file
     chunks: dict[str, list[np.ndarray]] = {col: [] for col, _, _ in wanted}
     bad_chunks: dict[str, list[np.ndarray]] = {col: [] for col, _, _ in wanted}
     line_chunks: list[np.ndarray] = []
@@ -266,7 +266,7 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
         line_chunks.append(starts)
         nul = _nul_fields(flat, header, set(decl), starts, file, problems) if has_nul else {}
         for col, j, kind in wanted:
-            arr, bad = _convert(flat[j::nfields], kind, name, col, starts, file, problems)
+            arr, bad = _convert(flat[j::nfields], kind, name, col, starts, file, problems, interned)
             if col in nul:
                 bad |= nul[col]
             chunks[col].append(arr)
@@ -311,45 +311,25 @@ def _parse_each(arr: np.ndarray, kind: str, values: list, bad: np.ndarray, lines
 
 
 def _convert(values: list, kind: str, name: str, col: str, lines: np.ndarray, file: str,
-             problems: Problems) -> tuple[np.ndarray, np.ndarray]:
-    """Column strings -> numpy array of the kind, plus a mask of bad values: whole
-    columns by numpy where every value is plain, else every cell by parse_cell."""
+             problems: Problems, interned: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Column strings -> numpy array of the kind, plus a mask of bad values: the fast
+    path's conversion (:func:`~fusion.data.columnar.converted`) where it takes every
+    value, else every cell by parse_cell, each problem named with its line."""
     n = len(values)
     bad = np.zeros(n, bool)
-    arr = None
-    if kind == "str":
-        arr = np.array(values, dtype=object) if n else np.zeros(0, object)
-    elif kind == "bool":
-        try:
-            arr = np.fromiter(map(BOOL_CODES.__getitem__, values), np.int8, n)
-        except KeyError:
-            pass
-    elif kind == "float" and _plain_numbers(values, _FLOAT_DELETE):
-        try:
-            if "" in values:
-                u = np.array(values, dtype=object)
-                given = u != ""
-                floats = np.fromiter(map(float, u[given].tolist()), np.float64)
-                arr = np.full(n, np.nan)
-                arr[given] = floats
-            else:
-                arr = np.fromiter(map(float, values), np.float64, n)
-        except ValueError:  # e.g. "1e" or "+-1": found below
-            pass
-    elif kind == "int" and "" not in values and _plain_numbers(values, _INT_DELETE):
-        try:
-            arr = np.fromiter(map(int, values), np.int64, n)
-        except (ValueError, OverflowError):
-            pass
-    if arr is None:  # the careful way: every cell, each problem with its line
+    try:
+        if kind == "float" and not _plain_numbers(values, _FLOAT_DELETE):
+            raise ValueError("not plain numbers")  # 'inf', spaces, ...: parse_cell decides
+        arr, empty, _ = converted(texts_column(values, kind), kind, interned)
+    except ValueError:
         arr = _parse_each(missing_column(kind, n), kind, values, bad, lines, file, col, problems)
-    if kind == "float":  # an empty field is NaN, and so is the text "nan"
-        empty = np.isnan(arr)
-        empty[empty] = [values[i] == "" for i in np.flatnonzero(empty).tolist()]
-    elif kind == "int":
-        empty = np.zeros(n, bool)  # an empty int is a bad value already
-    else:
-        empty = arr == ("" if kind == "str" else MISSING_BOOL)
+        if kind == "float":  # an empty field is NaN, and so is the text "nan"
+            empty = np.isnan(arr)
+            empty[empty] = [values[i] == "" for i in np.flatnonzero(empty).tolist()]
+        elif kind == "int":
+            empty = np.zeros(n, bool)  # an empty int is a bad value already
+        else:
+            empty = arr == ("" if kind == "str" else MISSING_BOOL)
     not_finite, required_empty = refused(arr, kind, name, col, empty)
     for i in np.flatnonzero(not_finite & ~bad).tolist():
         problems.add(file, lines[i], col, f"must be a finite number, found {show(values[i])}")

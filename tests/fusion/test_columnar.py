@@ -58,7 +58,7 @@ EDITS = {
     "nan written out": (b",0.5,", b",nan,"),
     "inf written out": (b",0.5,", b",inf,"),
     "overflow to inf": (b",0.5,", b",1e400,"),
-    "plus sign on an integer": (b"\np00,0,", b"\np00,+0,"),
+    "a hexadecimal integer": (b"\np00,0,", b"\np00,0x0,"),  # pyarrow's int64 would read 0
     "carriage returns": (b"\n", b"\r\n", -1),
     "a blank line": (b"\np00,1,", b"\n\np00,1,"),
     "a field too many": (b"\np00,1,", b"\np00,1,,"),
@@ -86,6 +86,17 @@ def test_fast_path_declines_and_the_careful_verdict_stands(tmp_path, monkeypatch
     assert (got is None) == (want is None)
     if got is not None:
         assert got.equals(want)
+
+
+def test_an_integer_is_converted_by_the_careful_rule_on_both_paths(tmp_path):
+    # the fast path converts each distinct integer text by parse_cell: "+0" is 0 there too
+    ds = random_dataset(np.random.default_rng(5), participants=2, objects=4, requests=2, rows_per_request=30,
+                        tricky_text=False)
+    folder = write_dataset(ds, tmp_path / "ds")
+    _edit(folder, b"\np00,0,", b"\np00,+0,")
+    assert columnar.parse_fast(folder / "datapoints.csv", "datapoints") is not None
+    got, careful = inspect_dataset(folder)[0], inspect_dataset(folder, fast=False)[0]
+    assert got.equals(careful) and got.equals(ds)
 
 
 def test_missing_required_column_and_duplicate_column_are_declined(tmp_path, monkeypatch):
