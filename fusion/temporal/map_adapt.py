@@ -1,46 +1,13 @@
 """MAP adaptation of a temporal-prior GMM to one participant (Reynolds, Quatieri & Dunn
-2000, "Speaker verification using adapted Gaussian mixture models", Bayesian adaptation).
+2000, Bayesian adaptation), with missing entries (NaN).
 
-The adapter keeps SUFFICIENT STATISTICS of every sample accumulated so far, with the
-responsibilities gamma_ti always computed against the PRIOR (population) model, as
-Reynolds does; ``adapted()`` re-adapts the prior from all statistics at once, so
-adapting after requests A then B equals adapting on A+B (no chaining of adapted models).
-
-Complete data (Reynolds' eqs. 7-14, with relevance factor r):
-
-    n_i = sum_t gamma_ti,  E_i[x] = sum_t gamma_ti x_t / n_i,  E_i[x x^T] likewise,
-    alpha_i = n_i / (n_i + r),
-    w_i'     = [alpha_i n_i / T + (1 - alpha_i) w_i] * g     (g renormalises to sum 1)
-    mu_i'    = alpha_i E_i[x] + (1 - alpha_i) mu_i
-    Sigma_i' = alpha_i E_i[x x^T] + (1 - alpha_i)(Sigma_i + mu_i mu_i^T) - mu_i' mu_i'^T
-
-Missing entries (NaN), the choice made here:
-
-* gamma_ti comes from the marginal density of sample t's observed sub-vector under the
-  prior; samples with nothing observed are ignored (they carry no information) and do
-  not count in T.
-* Per-dimension statistics for the means: n_id = sum_t gamma_ti [d observed in t],
-  E_id[x] over those samples only, alpha_id = n_id / (n_id + r).  A dimension never
-  observed keeps the prior's mean.
-* Per-pair statistics for the covariances: n_ide counts samples observing both d and e,
-  E_ide[.] averages over those, alpha_ide = n_ide / (n_ide + r).
-* Weights use n_i (every sample observing anything), as in the complete case.
-* The covariance is written as a blend of second moments about the mean m_i the adapted
-  model will have (mu_i' if the means are adapted, else mu_i):
-
-      Sigma_ide' = alpha_ide E_ide[(x_d - m_id)(x_e - m_ie)]
-                   + (1 - alpha_ide) [Sigma_ide + (mu_id - m_id)(mu_ie - m_ie)].
-
-  With complete data and m_i = mu_i' (same alpha) this expands to Reynolds' formula
-  above exactly; with m_i = mu_i (covariances adapted, means kept) it is the scatter
-  about the kept mean blended with the prior (Reynolds' formula with mu_i' there would
-  describe spread about a mean the model does not have); and the centred form avoids
-  cancellation between E[x x^T] and mu mu^T.  It needs the per-pair first moments
-  E_ide[x_d].  With differing per-pair alphas the result need not be positive definite,
-  so it is symmetrised and eigenvalues below ``covariance_floor`` are raised to it (a
-  matrix already above the floor is left untouched).
-
-With nothing missing every n_id and n_ide equals n_i: exactly Reynolds.
+``MapAdapter(prior).accumulate(X)`` adds samples to sufficient statistics whose
+responsibilities are always the PRIOR's; ``adapted()`` re-adapts the prior from all of
+them at once, so adapting after requests A then B equals adapting on A+B (no chaining).
+:func:`adapted_parameters` and :func:`grouped_statistics` do the same for many
+statistics and relevances at once.  The formulas, and how missing entries are handled
+(per-dimension and per-pair statistics, the centred covariance, the eigenvalue floor),
+are in docs/model.md, "Online adaptation".
 """
 from __future__ import annotations
 
