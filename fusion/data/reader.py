@@ -27,7 +27,7 @@ from fusion.data import schema
 from fusion.data.columnar import converted, parse_fast, texts_column
 # parse_row and RowError are this module's public API too (live rows check with them)
 from fusion.data.columns import RowError, parse_row  # noqa: F401
-from fusion.data.columns import BOOL_CODES, header_columns, missing_column, parse_cell, refused, show
+from fusion.data.columns import header_columns, missing_column, parse_cell, refused, show
 from fusion.data.dataset import Dataset, Table
 from fusion.data.parquet import PARQUET_FILES, read_parquet
 from fusion.data.parquet import SUFFIX as PARQUET_SUFFIX
@@ -35,9 +35,9 @@ from fusion.data.parsed import ParsedTable, Problems
 from fusion.data.schema import COLUMNS, MISSING_BOOL, SCHEMA, DatasetError
 from fusion.data.validate import check_tables
 
-CHUNK_ROWS = 65536  # rows parsed at a time: bounds memory, keeps numpy batches large
+CHUNK_ROWS = 65536  # rows parsed at a time: bounds memory, keeps conversions large
 
-# Characters of plain decimal numbers; a column made of only these goes straight to numpy.
+# Characters of plain decimal numbers; a float column made of only these is converted whole.
 _FLOAT_DELETE = b"0123456789+-.eE,"
 _UNQUOTED = re.compile(r"[^,\r\n]*")
 _ALL_COLUMNS = frozenset(col for decl in COLUMNS.values() for col, _, _ in decl)
@@ -288,7 +288,7 @@ def _parse_csv(path: Path, name: str, problems: Problems) -> ParsedTable | None:
 
 
 def _plain_numbers(values: list, allowed: bytes) -> bool:
-    """All values use only ``allowed`` ASCII characters (so float()/int() accept
+    """All values use only ``allowed`` ASCII characters (so pyarrow and float() accept
     exactly the plain decimal syntax: no spaces, underscores, 'inf' or non-ASCII digits)."""
     try:
         joined = ",".join(values).encode("ascii")
