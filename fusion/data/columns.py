@@ -75,6 +75,19 @@ def refused(arr: np.ndarray, kind: str, name: str, col: str, empty: np.ndarray) 
     return not_finite, required
 
 
+def report_refused(arr: np.ndarray, kind: str, name: str, col: str, empty: np.ndarray, bad: np.ndarray,
+                   shown, file: str, lines: np.ndarray, problems) -> np.ndarray:
+    """Reports each value :func:`refused` refuses and ``bad`` does not hold already, as
+    ``file``, its line in ``lines``, ``col`` and a message quoting ``shown(i)``; returns
+    ``bad`` with them."""
+    not_finite, required_empty = refused(arr, kind, name, col, empty)
+    for i in np.flatnonzero(not_finite & ~bad).tolist():
+        problems.add(file, lines[i], col, f"must be a finite number, found {shown(i)}")
+    for i in np.flatnonzero(required_empty & ~bad).tolist():
+        problems.add(file, lines[i], col, "required value is empty")
+    return bad | not_finite | required_empty
+
+
 def shared_strings(words: list, indices: np.ndarray, interned: dict) -> np.ndarray:
     """The object array ``words[indices]`` with one str object per distinct value
     (``interned``, shared across a file's columns): a dictionary-encoded column's

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fusion.data.columns import header_columns, missing_column, refused, shared_strings, show
+from fusion.data.columns import header_columns, missing_column, report_refused, shared_strings, show
 from fusion.data.dataset import Table
 from fusion.data.parsed import ParsedTable, Problems
 from fusion.data.schema import COLUMNS, MISSING_BOOL
@@ -106,12 +106,7 @@ def _convert(values, kind, name, col, lines, file, problems, interned):
             return None, None
         arr = _strings(values.fill_null(""), interned)
         null = arr == ""
-    not_finite, required_empty = refused(arr, kind, name, col, null)
-    for i in np.flatnonzero(not_finite & ~bad).tolist():
-        problems.add(file, lines[i], col, f"must be a finite number, found {show(float(arr[i]))}")
-    for i in np.flatnonzero(required_empty & ~bad).tolist():
-        problems.add(file, lines[i], col, "required value is empty")
-    return arr, bad | not_finite | required_empty
+    return arr, report_refused(arr, kind, name, col, null, bad, lambda i: show(float(arr[i])), file, lines, problems)
 
 
 def _strings(values, interned: dict) -> np.ndarray:

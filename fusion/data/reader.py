@@ -27,7 +27,7 @@ from fusion.data import schema
 from fusion.data.columnar import converted, parse_fast, texts_column
 # parse_row and RowError are this module's public API too (live rows check with them)
 from fusion.data.columns import RowError, parse_row  # noqa: F401
-from fusion.data.columns import header_columns, missing_column, parse_cell, refused, show
+from fusion.data.columns import header_columns, missing_column, parse_cell, report_refused, show
 from fusion.data.dataset import Dataset, Table
 from fusion.data.parquet import PARQUET_FILES, read_parquet
 from fusion.data.parquet import SUFFIX as PARQUET_SUFFIX
@@ -330,12 +330,7 @@ def _convert(values: list, kind: str, name: str, col: str, lines: np.ndarray, fi
             empty = np.zeros(n, bool)  # an empty int is a bad value already
         else:
             empty = arr == ("" if kind == "str" else MISSING_BOOL)
-    not_finite, required_empty = refused(arr, kind, name, col, empty)
-    for i in np.flatnonzero(not_finite & ~bad).tolist():
-        problems.add(file, lines[i], col, f"must be a finite number, found {show(values[i])}")
-    for i in np.flatnonzero(required_empty & ~bad).tolist():
-        problems.add(file, lines[i], col, "required value is empty")
-    return arr, bad | not_finite | required_empty
+    return arr, report_refused(arr, kind, name, col, empty, bad, lambda i: show(values[i]), file, lines, problems)
 
 
 def read_meta(folder: Path, problems: Problems) -> dict | None:
