@@ -1,64 +1,30 @@
 """MAP adaptation of a temporal-prior GMM to one participant (Reynolds, Quatieri & Dunn
-2000, "Speaker verification using adapted Gaussian mixture models", Bayesian adaptation).
+2000, Bayesian adaptation), with missing entries (NaN).
 
-The adapter keeps SUFFICIENT STATISTICS of every sample accumulated so far, with the
-responsibilities gamma_ti always computed against the PRIOR (population) model, as
-Reynolds does; ``adapted()`` re-adapts the prior from all statistics at once, so
-adapting after requests A then B equals adapting on A+B (no chaining of adapted models).
-
-Complete data (Reynolds' eqs. 7-14, with relevance factor r):
-
-    n_i = sum_t gamma_ti,  E_i[x] = sum_t gamma_ti x_t / n_i,  E_i[x x^T] likewise,
-    alpha_i = n_i / (n_i + r),
-    w_i'     = [alpha_i n_i / T + (1 - alpha_i) w_i] * g     (g renormalises to sum 1)
-    mu_i'    = alpha_i E_i[x] + (1 - alpha_i) mu_i
-    Sigma_i' = alpha_i E_i[x x^T] + (1 - alpha_i)(Sigma_i + mu_i mu_i^T) - mu_i' mu_i'^T
-
-Missing entries (NaN), the choice made here:
-
-* gamma_ti comes from the marginal density of sample t's observed sub-vector under the
-  prior; samples with nothing observed are ignored (they carry no information) and do
-  not count in T.
-* Per-dimension statistics for the means: n_id = sum_t gamma_ti [d observed in t],
-  E_id[x] over those samples only, alpha_id = n_id / (n_id + r).  A dimension never
-  observed keeps the prior's mean.
-* Per-pair statistics for the covariances: n_ide counts samples observing both d and e,
-  E_ide[.] averages over those, alpha_ide = n_ide / (n_ide + r).
-* Weights use n_i (every sample observing anything), as in the complete case.
-* The covariance is written as a blend of second moments about the mean m_i the adapted
-  model will have (mu_i' if the means are adapted, else mu_i):
-
-      Sigma_ide' = alpha_ide E_ide[(x_d - m_id)(x_e - m_ie)]
-                   + (1 - alpha_ide) [Sigma_ide + (mu_id - m_id)(mu_ie - m_ie)].
-
-  With complete data and m_i = mu_i' (same alpha) this expands to Reynolds' formula
-  above exactly; with m_i = mu_i (covariances adapted, means kept) it is the scatter
-  about the kept mean blended with the prior (Reynolds' formula with mu_i' there would
-  describe spread about a mean the model does not have); and the centred form avoids
-  cancellation between E[x x^T] and mu mu^T.  It needs the per-pair first moments
-  E_ide[x_d].  With differing per-pair alphas the result need not be positive definite,
-  so it is symmetrised and eigenvalues below ``covariance_floor`` are raised to it (a
-  matrix already above the floor is left untouched).
-
-With nothing missing every n_id and n_ide equals n_i: exactly Reynolds.
+``MapAdapter(prior).accumulate(X)`` adds samples to sufficient statistics whose
+responsibilities are always the PRIOR's; ``adapted()`` re-adapts the prior from all of
+them at once, so adapting after requests A then B equals adapting on A+B (no chaining).
+:func:`adapted_parameters` and :func:`grouped_statistics` do the same for many
+statistics and relevances at once.  The formulas, and how missing entries are handled
+(per-dimension and per-pair statistics, the centred covariance, the eigenvalue floor),
+are in docs/model.md, "Online adaptation".
 """
 from __future__ import annotations
 
 import math
 import numbers
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 from scipy.special import logsumexp
 
 from fusion.config import ADAPTED_GMM_PARAMETERS
-from fusion.temporal.gmm import TemporalGMM, check_format, check_samples, missingness_groups
+from fusion.temporal.gmm import TemporalGMM, missingness_groups
+from fusion.temporal.missing_em import check_samples
 
 ADAPTABLE_PARAMETERS = ADAPTED_GMM_PARAMETERS
 
-FORMAT = "mrfetch.map_adapter"
-FORMAT_VERSION = 1
 LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -264,16 +230,13 @@ class MapAdapter:
         self._pair_first = np.zeros((k, d, d))
         self._second = np.zeros((k, d, d))
         self.n_samples_ = 0
-        self.n_rows_ignored_ = 0
         return self
 
     def accumulate(self, X) -> "MapAdapter":
         """Add samples X (n, d), NaN = missing; responsibilities against the prior."""
         X = check_samples(X, "MapAdapter.accumulate", self.prior.n_features_in_)
         observed = ~np.isnan(X)
-        keep = observed.any(axis=1)
-        self.n_rows_ignored_ += int((~keep).sum())
-        X = X[keep]
+        X = X[observed.any(axis=1)]
         if X.shape[0] == 0:
             return self
         s = grouped_statistics(self.prior, X, np.zeros(len(X), np.intp), 1)
@@ -304,42 +267,3 @@ class MapAdapter:
         w, mu, sigma = adapted_parameters(prior.weights_, prior.means_, prior.covariances_, self.statistics(),
                                           self.relevance, self.adapt, self.covariance_floor)
         return TemporalGMM.from_params(w, mu, sigma, **r_params)
-
-    # ------------------------------------------------------------------- JSON
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "format": FORMAT,
-            "version": FORMAT_VERSION,
-            "relevance": self.relevance if math.isfinite(self.relevance) else "inf",
-            "adapt": list(self.adapt),
-            "covariance_floor": self.covariance_floor,
-            "prior": self.prior.to_dict(),
-            "n_samples": self.n_samples_,
-            "n_rows_ignored": self.n_rows_ignored_,
-            "statistics": {
-                "zeroth": self._zeroth.tolist(),
-                "pair_counts": self._pairs.tolist(),
-                "pair_first": self._pair_first.tolist(),
-                "second": self._second.tolist(),
-            },
-        }
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> "MapAdapter":
-        check_format(data, FORMAT, FORMAT_VERSION, "MapAdapter.from_dict")
-        relevance = math.inf if data["relevance"] == "inf" else float(data["relevance"])
-        adapter = cls(
-            TemporalGMM.from_dict(data["prior"]),
-            relevance=relevance,
-            adapt=tuple(data["adapt"]),
-            covariance_floor=float(data["covariance_floor"]),
-        )
-        stats = data["statistics"]
-        adapter._zeroth = np.asarray(stats["zeroth"], dtype=float)
-        adapter._pairs = np.asarray(stats["pair_counts"], dtype=float)
-        adapter._pair_first = np.asarray(stats["pair_first"], dtype=float)
-        adapter._second = np.asarray(stats["second"], dtype=float)
-        adapter.n_samples_ = int(data["n_samples"])
-        adapter.n_rows_ignored_ = int(data["n_rows_ignored"])
-        return adapter
