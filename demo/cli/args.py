@@ -7,7 +7,7 @@ import sys
 
 from demo.default_data import default_dataset
 from demo.participants.protocol import load_factory
-from fusion.config import check_models
+from fusion.config import check_models, check_threshold
 from fusion.data import Dataset
 from fusion.data.reader import inspect_dataset
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary, VocabularyError
@@ -18,14 +18,11 @@ VOCABULARY_HELP = ("a vocabulary file extending the default synonym table: one '
 
 
 def threshold_arg(text: str) -> float:
-    """A decision threshold in (0, 1]."""
+    """A decision threshold in (0, 1] (fusion.config.check_threshold)."""
     try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
-    if not 0.0 < v <= 1.0:
-        raise argparse.ArgumentTypeError(f"the threshold must be in (0, 1], got {text!r}")
-    return v
+        return check_threshold(text, "the threshold")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _int_at_least(text: str, minimum: int, expected: str, too_small: str) -> int:

@@ -38,7 +38,7 @@ from demo.cli.args import (
     size_arg,
     threshold_arg,
 )
-from fusion.config import DEFAULT_THRESHOLD
+from fusion.config import DEFAULT_THRESHOLD, check_threshold
 from fusion.data.head_pose import head_pose_from_row
 from fusion.evaluation.first_decision import filter_first_decision, wizard_first_decision
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
@@ -323,6 +323,13 @@ def _count(v):
     return v if isinstance(v, int) and not isinstance(v, bool) and v >= 0 else None
 
 
+def _threshold(v):
+    try:
+        return check_threshold(v)
+    except ValueError:
+        return None
+
+
 def _positive(v):
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < math.inf else None
 
@@ -347,7 +354,7 @@ MANIFEST_FIELDS = {
     "size": (_size, "'WxH', such as '320x240'"),
     "renderer": (lambda v: v if v in pv.RENDERERS else None, f"one of {', '.join(pv.RENDERERS)}"),
     "decision": (_text, "a decision source (DECISIONS)"),
-    "threshold": (lambda v: float(v) if _positive(v) and v <= 1 else None, "a number in (0, 1]"),
+    "threshold": (_threshold, "a number in (0, 1]"),
     "seed": (_count, "an integer >= 0"),
     "guess": (_text, "an object id"),
     "target": (_text, "an object id"),

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 from demo.participants.simulation_config import SimulationConfig
-from fusion.config import DEFAULT_THRESHOLD
+from fusion.config import DEFAULT_THRESHOLD, check_threshold
 from fusion.data.schema import row_flag
 
 # The robot's forced-decision rule waits this long after the person's last sound:
@@ -70,9 +70,7 @@ class ThresholdPolicy:
     name = "threshold"
 
     def __init__(self, threshold: float = DEFAULT_THRESHOLD):
-        if not 0.0 < threshold <= 1.0:
-            raise ValueError(f"threshold must be in (0, 1], got {threshold!r}")
-        self.threshold = float(threshold)
+        self.threshold = check_threshold(threshold, "ThresholdPolicy.threshold")
 
     def commit(self, top: int, belief: float, silent_s: float, busy_s: float, rejected: int = 0) -> bool:
         return belief >= self.threshold

@@ -35,7 +35,8 @@ from planner.preview.markers import (
     guess_cylinder_height,
 )
 from planner.preview.mirror import SceneMirror
-from planner.preview.overlay import check_threshold, draw_overlays
+from fusion.config import check_threshold
+from planner.preview.overlay import draw_overlays
 from planner.preview.renderer import connect, disconnect
 from planner.preview.style import DEFAULT_STYLE, Style
 

@@ -5,7 +5,6 @@ width (laid out for 640 px).
 """
 from __future__ import annotations
 
-import math
 import textwrap
 from collections.abc import Mapping
 
@@ -17,14 +16,6 @@ from planner.preview.style import Style
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 OTHER_BAR_RGB = (170, 170, 170)  # a belief bar neither marked as the target nor as the guess
 BAR_BACKGROUND_RGB = (60, 60, 60)
-
-
-def check_threshold(threshold: float) -> float:
-    """The decision threshold as a float in (0, 1]; ValueError otherwise."""
-    t = float(threshold)
-    if not (math.isfinite(t) and 0.0 < t <= 1.0):
-        raise ValueError(f"threshold must be in (0, 1] (the decision's belief threshold), got {threshold!r}")
-    return t
 
 
 def draw_text(img, s: str, org, scale: float, rgb=(255, 255, 255), thick: int = 1) -> None:

@@ -8,7 +8,7 @@ import numpy as np
 from fusion.config import DEFAULT_THRESHOLD
 from planner.preview.camera import DEFAULT_SIZE, is_first_person, make_camera
 from planner.preview.compose import Content, compose, scene_image, virtual_layer
-from planner.preview.overlay import check_threshold
+from fusion.config import check_threshold
 from planner.preview.plan_sampling import configurations_along, path_fractions, plan_arrays, plan_ee_path
 from planner.preview.stage import PreviewStage
 from planner.preview.style import DEFAULT_STYLE, Style
