@@ -218,7 +218,9 @@ class WizardConfig:
 
 
 @dataclass(frozen=True)
-class CalibrationConfig:
+class CalibrationRoutineConfig:
+    """The calibration routine the simulated people perform (calibration.csv): the points
+    they look and point at, for how long."""
     # 14 known table points (x, y): rows of 5, 4 and 5 across the workspace
     points: tuple[tuple[float, float], ...] = (
         (-0.22, -0.30), (-0.22, -0.15), (-0.22, 0.0), (-0.22, 0.15), (-0.22, 0.30),
@@ -258,7 +260,7 @@ class SimulationConfig:
     speech: SpeechConfig = field(default_factory=SpeechConfig)
     reaction: ReactionConfig = field(default_factory=ReactionConfig)
     wizard: WizardConfig = field(default_factory=WizardConfig)
-    calib: CalibrationConfig = field(default_factory=CalibrationConfig)
+    calib: CalibrationRoutineConfig = field(default_factory=CalibrationRoutineConfig)
     output: SamplingConfig = field(default_factory=SamplingConfig)
 
     def __post_init__(self):
