@@ -22,7 +22,8 @@ from fusion.filter.prepare import ParticipantRequests, participant_datasets, pre
 from fusion.filter.replay import replay_thresholds
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from fusion.temporal.features import TimingFeatures, timing_features
-from fusion.temporal.tp_model import TimingStatistics, TPModel
+from fusion.temporal.timing_statistics import TimingStatistics
+from fusion.temporal.tp_model import TPModel
 
 
 @dataclass

@@ -18,15 +18,14 @@ from fusion.filter.bf_model import BFModel, scored_points
 from fusion.filter.keywords import UnigramModel
 from fusion.filter.spatial import MODALITIES
 from fusion.temporal.features import EVENT_TYPES, recognition_delay
-from fusion.temporal.tp_model import (
-    TemporalPriorWarning,
+from fusion.temporal.timing_statistics import (
     TimingStatistics,
-    TPModel,
     capped_rows,
     learn_pairing_delays,
     participant_ranks,
     training_samples,
 )
+from fusion.temporal.tp_model import TemporalPriorWarning, TPModel
 
 
 @pytest.fixture(scope="module")
