@@ -1,48 +1,17 @@
-"""A cost-aware commit (``mrfetch interact --policy cost``; docs/interactive.md).
+"""A cost-aware commit (``mrfetch interact --policy cost``; docs/interactive.md section 5,
+where the rule and how it is learned are derived).
 
-At every row the robot weighs committing now to the top candidate against
-waiting.  Committing is wrong with probability 1 - q(p) (q: the calibrated
-probability that the top candidate, of belief p, is the target), and a wrong
-guess costs
+At every row the robot weighs committing now to the top candidate, of belief p,
+against waiting::
 
-    loss = max(busy, L_answer) + C
+    commit when (1 - q(p)) * loss <= W(state),   loss = max(busy, L_answer) + C
 
-the candidate's planning and preview (``busy``) or, if longer, the time until
-the person's answer is heard (``L_answer``), then the expected time from the
-rejection to a right commit (``C``).  Waiting costs ``W(state)``, the value of
-listening on, learned per state: whether the request is still in its first
-round or in a clarification (a preview was rejected), and whether the person
-has been silent for ``SILENT_S``.  The rule::
-
-    commit when (1 - q(p)) * loss <= W(state)
-
-Everything is learned from the training data only (the dataset the models are
-fitted on), by replaying its recordings through the fitted filter without
-decisions, on the parts of them the robot's own rule would face:
-
-- the first round: the rows from the speech onset (the loop decides nothing
-  before it) to the recording's first wizard guess (the wizard's guess stands
-  for the robot's forced decision: it comes about as long after the person's
-  last word);
-- clarifications: the rows from the answer to a wrong wizard guess (heard as
-  the live loop hears it, :class:`demo.loop.answer.AnswerListener`) to the
-  next guess, with the wrong guesses excluded from the belief.
-
-``q`` is an isotonic regression of "the top candidate is the target" on its
-belief over those rows; ``L_answer`` the median latency of the answers.  For a
-rule "commit when q >= theta[silent]" replayed over the clarifications, a
-clarification takes A (mean time to the commit, or to the forced guess at the
-segment's end) and is wrong with probability B, so C = (A + B L_answer) / (1 -
-B); the thetas minimising C are kept, and the first round's thetas minimise its
-mean time to a commit plus B (L_answer + C).  ``W`` is what those thetas mean
-in cost, W = (1 - theta) (L_answer + C), so that a candidate whose motion takes
-longer than the answer raises its own bar.
-
-The beliefs are the fitted model's on its own training people (in-sample for the
-model, so q is slightly optimistic); the people it serves are never among them
-(:func:`fit_cost_policies_out_of_sample`).  Not priced: the person's patience (the simulated people
-give up after 8 wrong previews; the recorded wizard never got that far).  The fit
-is cached on disk like the models.
+``q`` is the calibrated probability that the top candidate is the target, ``busy`` the
+candidate's planning and preview, ``L_answer`` the time until the answer is heard, ``C``
+the expected time from a rejection to a right commit and ``W`` the value of listening on
+in the request's state (first round or clarification, silent or not).  Everything is
+learned from the training recordings only (:func:`fit_cost_policies_out_of_sample`: the
+people served are never among them), and cached on disk like the models.
 """
 from __future__ import annotations
 

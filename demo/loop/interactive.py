@@ -1,53 +1,19 @@
-"""The live loop: the robot is the one the person talks to (docs/interactive.md).
-
-A person is anything that implements the participant protocol
-(:mod:`demo.participants.protocol`).  Per request::
+"""The robot's one request loop (docs/interactive.md section 3; docs/architecture.md,
+"The one loop"): ``mrfetch demo``, ``interact`` and ``live`` all run :func:`run_request`
+with a participant (:mod:`demo.participants.protocol`), a filter, a robot and a commit
+policy.  Per request::
 
     person.start(request_id, target)
     row -> checked (the reader's rules) -> fused by the filter -> commit? ->
     plan the pick -> person.show(guess, start, end) -> rows keep coming and are
-    fused, no new decision -> the person's answer is heard -> wrong: the guess is
-    excluded, listening goes on ... -> the person is done (next_row is None):
-    the handover of a confirmed guess, or the person gave up.
+    fused, no new decision -> the person's answer is heard (demo/loop/answer.py) ->
+    wrong: the guess is excluded, listening goes on ... -> the person is done
+    (next_row is None): the handover of a confirmed guess, or the person gave up.
 
-The robot's time.  At a commit at row time t the robot plans (the pick's
-planning time) and plays the preview over [t + planning, t + planning +
-duration]; the person sees it from its start.  While it plans and previews,
-rows keep coming and are fused, with no new decision (voluntary or forced)
-before the person's answer has been heard and the preview is over, as
-demo/loop/session.py does in the replay.
-
-The answer (demo/loop/answer.py, one rule for every loop).  The robot learns
-whether a guess was right from the person only: their explicit ``answer()``
-where the participant has one, else their words after a speech onset at or
-after the preview's start, read with the vocabulary's answer phrases ("no", "the
-other one" ... "yes", "correct" ...).  A "no" excludes the guess; after a "yes"
-the robot waits for the person to end the request and hands the block over.  No
-answer by ``answer_grace_s`` after the preview's end: the robot notes it
-(``Preview.no_answer_t``) and waits until the person says more (or the forced
-decision is due); a late answer is still taken.  The request ends when
-``next_row`` returns None: the block the person said yes to is handed over;
-without a yes the robot hands nothing over (outcome "gave_up": the person gave
-up, or the robot missed their yes).  ``target_id`` only scores the guesses
-(``Preview.correct``) and the outcome.
-
-Decisions never read ``target_id`` or ``wizard_guess_id`` from the rows (they
-are checked like every field, and otherwise ignored).
-
-The forced decision: :class:`~demo.loop.commit_policy.SilenceClock` (the person
-has said something and been silent for ``forced_after_s``).  No decision comes
-before the person's speech onset (``InteractConfig.after_onset``): the robot
-answers a request.
-
-Online adaptation (BF+TP+OA) learns, after each request, from the block the
-person confirmed (``LiveTemporalScorer.resolve``); from a request the person gave
-up on it learns nothing: the robot does not know which block they wanted, and
-learning from a wrong one would teach it the wrong timing.
-
-The handover's time: the request's end (the last row's t, or the end of the
-confirmed preview if later) plus the execution of the pick, :func:`planner.execution_time_s`
-(see demo/loop/interactive_robot.py) or, with a physical robot (``mrfetch demo
---interactive``), :func:`planner.execute`'s simulated time.
+Decisions read the rows and the person's answers only; ``target_id`` only scores the
+guesses (``Preview.correct``) and the outcome.  :class:`InteractConfig` holds the loop's
+settings: the forced decision (after a silence, or once at the end of a recording), the
+first decision's earliest time, the planner seed and planning time.
 """
 from __future__ import annotations
 
