@@ -26,8 +26,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from demo.live import lsl
-from demo.loop.interactive_robot import PREVIEWS_ONLY, Robot, ScenePicks
-from demo.loop.robot_cost import PickCost
+from demo.loop.interactive_robot import PREVIEWS_ONLY, Robot
+from demo.loop.robot_cost import PickCost, ScenePicks
 from fusion.data.live_streams import BELIEF_MAX_HZ, BELIEF_TOP, ROBOT
 
 

@@ -30,7 +30,8 @@ from demo.loop.interactive import (
     run_request,
 )
 from demo.loop.fitting import PerPerson, Served, live_filter
-from demo.loop.interactive_robot import RenderConfig, Robot, RobotFactory, ScenePicks
+from demo.loop.interactive_robot import RenderConfig, Robot, RobotFactory
+from demo.loop.robot_cost import ScenePicks
 from demo.loop.session import SessionResult
 from demo.participants.protocol import load_factory
 from demo.participants.protocol_checks import ParticipantError, make_person, person_objects

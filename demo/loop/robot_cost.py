@@ -25,14 +25,19 @@ and the total robot time per request, for both.
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from joblib import Parallel, delayed
 
+import planner
+import robot_assets
+from demo.cache import entry, read_json, source_hash, write_json
 from fusion.config import PAPER_MODELS, FilterConfig, check_models
 from fusion.data import atomic
 from fusion.evaluation.metrics import mean_se
@@ -87,28 +92,141 @@ class PickCost:
 
 
 # ----------------------------------------------------------------------------- pick costs
+#
+# Every commit plans the pick from the home configuration (previews are virtual, and
+# after a handover the arm returns home), and plan_pick from home is deterministic for
+# a seed, so a pick is planned once per (scene, object, seed) and its cost reused by
+# every request, model and threshold.  ScenePicks keeps the costs in the mrfetch cache
+# (demo/cache.py, "pick-costs"), keyed on the scene, the seed and the planner's source,
+# so a second run plans nothing and replays the same planning times (the one measured
+# when the pick was first planned, unless planning_time_s fixes it).  A handover is
+# costed with planner.execution_time_s: planner.execute's simulated time, computed
+# from the same trajectories without stepping physics (tested equal to a physical run).
 
-def scene_costs(objects, config: RobotCostConfig = RobotCostConfig(), execution_of=None) -> dict[str, PickCost]:
-    """PickCost of every object of one scene (objects.csv rows), each planned from home.
-    ``execution_of``: the object ids whose execution time is computed (default: all;
-    the others get NaN, e.g. objects that are never a target)."""
-    out = {}
-    with World(list(objects)) as world:
-        for oid in world.object_ids:
+CACHE_FOLDER = "pick-costs"
+
+
+def _yaw(obj) -> float:
+    yaw = obj.get("yaw")
+    return 0.0 if yaw is None or yaw == "" or yaw != yaw else round(float(yaw), 9)
+
+
+def scene_key(objects, seed: int) -> str:
+    """What a scene's pick costs depend on: the blocks (ids, poses, kinds), the
+    planner seed and the planner's and the assets' source."""
+    blocks = sorted((str(o["object_id"]), *(round(float(o[k]), 9) for k in ("x", "y", "z")), _yaw(o),
+                     str(o["colour"]), str(o["shape"]), str(o["size"])) for o in objects)
+    # Named as before demo/cache.py (its own JSON, 20 digits), so that the pick costs and
+    # planning times measured then stay valid and the figures made with them reproduce.
+    text = json.dumps({"blocks": blocks, "seed": int(seed), "code": source_hash(planner, robot_assets)})
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+class ScenePicks:
+    """Pick costs of one scene's blocks (:class:`~demo.loop.robot_cost.PickCost`),
+    each planned from home on first use; the execution time of a block only once it
+    is handed over.  ``cache``: keep them on disk (see the module docstring).
+    Use as a context manager (or call :meth:`close`): the world is made only when
+    something must be planned, and the costs are written back on close."""
+
+    def __init__(self, objects, seed: int = 0, planning_time_s: float | None = None, cache: bool = True):
+        self.objects = list(objects)
+        self.seed = int(seed)
+        self.planning_time_s = planning_time_s
+        self.path = entry(CACHE_FOLDER, f"{scene_key(self.objects, seed)}.json") if cache else None
+        self._costs: dict[str, PickCost] = self._read()
+        self._dirty = False
+        self._world: World | None = None
+        self._plans: dict = {}
+        self.planned_ = 0  # picks planned by this object (not found in the cache)
+
+    def _read(self) -> dict[str, PickCost]:
+        try:
+            return {k: PickCost(**v) for k, v in (read_json(self.path) or {}).items()}
+        except TypeError:  # a damaged file: plan again (and overwrite it)
+            return {}
+
+    def _world_(self) -> World:
+        if self._world is None:
+            self._world = World(self.objects)
+        return self._world
+
+    def _plan(self, oid: str):
+        if oid not in self._plans:
             t0 = time.perf_counter()
             try:
-                plan = plan_pick(world, oid, seed=config.seed)
+                self._plans[oid] = (plan_pick(self._world_(), oid, seed=self.seed), "", 0.0)
             except PlanningError as exc:
-                measured = time.perf_counter() - t0
-                pt = measured if config.planning_time_s is None else config.planning_time_s
-                out[oid] = PickCost(oid, pt, 0.0, 0.0, 0.0, math.nan, str(exc) or exc.reason)
-                continue
-            pt = plan.planning_time_s if config.planning_time_s is None else config.planning_time_s
-            ex = math.nan
-            if config.execution and (execution_of is None or oid in execution_of):
-                ex = execution_time_s(world, plan, seed=config.seed)
-            out[oid] = PickCost(oid, float(pt), float(plan.duration_s), float(plan.joint_path_length_rad),
-                                float(plan.ee_path_length_m), float(ex))
+                self._plans[oid] = (None, str(exc) or exc.reason, time.perf_counter() - t0)
+            self.planned_ += 1
+        return self._plans[oid]
+
+    def cost(self, oid: str) -> PickCost:
+        """The cost of committing to ``oid``: planning + preview motion (execution NaN until handed over)."""
+        c = self._costs.get(oid)
+        if c is None:
+            plan, reason, failed_after = self._plan(oid)
+            if plan is None:
+                c = PickCost(oid, failed_after, 0.0, 0.0, 0.0, math.nan, reason)
+            else:
+                c = PickCost(oid, float(plan.planning_time_s), float(plan.duration_s),
+                             float(plan.joint_path_length_rad), float(plan.ee_path_length_m), math.nan)
+            self._costs[oid] = c
+            self._dirty = True
+        if self.planning_time_s is not None:
+            c = replace(c, planning_time_s=float(self.planning_time_s))
+        return c
+
+    def plan(self, oid: str):
+        """The planned pick of ``oid`` (a PickPlan: its joint waypoints for a headset to
+        draw), planned in this process on first use; None when it cannot be planned."""
+        return self._plan(oid)[0]
+
+    def execution_s(self, oid: str) -> float:
+        """The simulated time of the handover of ``oid`` (NaN when it cannot be picked)."""
+        c = self.cost(oid)
+        if not c.planned:
+            return math.nan
+        stored = self._costs[oid]
+        if math.isnan(stored.execution_s):
+            plan, _, _ = self._plan(oid)
+            ex = execution_time_s(self._world_(), plan, seed=self.seed)
+            if math.isnan(ex):  # no carry to the handover zone: remembered as not pickable
+                self._costs[oid] = replace(stored, execution_s=math.inf)
+            else:
+                self._costs[oid] = replace(stored, execution_s=float(ex))
+            self._dirty = True
+        ex = self._costs[oid].execution_s
+        return ex if math.isfinite(ex) else math.nan
+
+    def close(self) -> None:
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+        if self._dirty and self.path is not None:
+            write_json(self.path, {k: asdict(v) for k, v in self._costs.items()})
+            self._dirty = False
+
+    def __enter__(self) -> ScenePicks:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def scene_costs(objects, config: RobotCostConfig = RobotCostConfig(), execution_of=None) -> dict[str, PickCost]:
+    """PickCost of every object of one scene (objects.csv rows), each planned from home
+    now (:class:`ScenePicks` without its disk cache).  ``execution_of``: the object ids
+    whose execution time is computed (default: all; the others get NaN, e.g. objects
+    that are never a target)."""
+    out = {}
+    with ScenePicks(objects, config.seed, config.planning_time_s, cache=False) as picks:
+        for o in picks.objects:
+            oid = str(o["object_id"])
+            c = picks.cost(oid)
+            if c.planned and config.execution and (execution_of is None or oid in execution_of):
+                c = replace(c, execution_s=picks.execution_s(oid))
+            out[oid] = c
     return out
 
 

@@ -24,7 +24,8 @@ import numpy as np
 
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig, RequestOutcome, run_request
-from demo.loop.interactive_robot import RenderConfig, Robot, ScenePicks
+from demo.loop.interactive_robot import RenderConfig, Robot
+from demo.loop.robot_cost import ScenePicks
 from demo.participants.replay import ReplayParticipant
 
 # The paper's protocol in the one loop: decisions from the first row, none forced by

@@ -29,7 +29,8 @@ import numpy as np
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.fitting import fit_filter
 from demo.loop.interactive import run_request
-from demo.loop.interactive_robot import Robot, ScenePicks
+from demo.loop.interactive_robot import Robot
+from demo.loop.robot_cost import ScenePicks
 from demo.loop.session import REPLAYED, select_requests
 from demo.participants.replay import ReplayParticipant
 from demo.loop.session_report import SUMMARY_JSON

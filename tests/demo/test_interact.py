@@ -11,7 +11,8 @@ import pytest
 
 from demo.loop.commit_policy import FORCED_AFTER_S, SilenceClock, ThresholdPolicy
 from demo.loop.interactive import InteractConfig, ParticipantError, run_request
-from demo.loop.interactive_robot import Robot, ScenePicks
+from demo.loop.interactive_robot import Robot
+from demo.loop.robot_cost import ScenePicks
 from demo.loop.interactive_session import make_person, run_person
 from demo.loop.fitting import fit_interactive
 from demo.loop.fitting import live_filter

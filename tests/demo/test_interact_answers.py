@@ -18,7 +18,8 @@ from demo.cli.main import main
 from demo.loop.answer import AnswerListener, explicit_answer
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig, ParticipantError, run_request
-from demo.loop.interactive_robot import Robot, ScenePicks
+from demo.loop.interactive_robot import Robot
+from demo.loop.robot_cost import ScenePicks
 from demo.loop.interactive_session import run_person
 from demo.loop.fitting import fit_interactive
 from demo.loop.fitting import live_filter

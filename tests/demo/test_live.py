@@ -28,7 +28,8 @@ from demo.live.session import connect, run_session  # noqa: E402
 from demo.loop.answer import EXPLICIT  # noqa: E402
 from demo.loop.commit_policy import ThresholdPolicy  # noqa: E402
 from demo.loop.interactive import InteractConfig, person_calibration, run_request  # noqa: E402
-from demo.loop.interactive_robot import Robot, ScenePicks  # noqa: E402
+from demo.loop.interactive_robot import Robot  # noqa: E402
+from demo.loop.robot_cost import ScenePicks  # noqa: E402
 from demo.loop.fitting import fit_interactive  # noqa: E402
 from demo.loop.fitting import live_filter  # noqa: E402
 from demo.participants.protocol_checks import person_objects  # noqa: E402

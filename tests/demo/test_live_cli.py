@@ -28,8 +28,9 @@ from demo.live.headset import Headset  # noqa: E402
 from demo.loop.commit_policy import ThresholdPolicy  # noqa: E402
 from demo.loop.cost_policy import fit_cost_policies  # noqa: E402
 from demo.loop.interactive import InteractConfig, person_calibration, run_request  # noqa: E402
-from demo.loop.interactive_robot import CostedRobot, ScenePicks  # noqa: E402
-from demo.loop.session import fit_models, live_filter  # noqa: E402
+from demo.loop.interactive_robot import Robot  # noqa: E402
+from demo.loop.robot_cost import ScenePicks  # noqa: E402
+from demo.loop.fitting import fit_models, live_filter  # noqa: E402
 from demo.participants.simulate import simulate  # noqa: E402
 from demo.participants.simulation_config import SimulationConfig  # noqa: E402
 from fusion.config import FilterConfig  # noqa: E402
@@ -216,7 +217,7 @@ def test_live_policy_cost_commits_as_interact_s_loop_with_the_same_cost_policy(e
     config = InteractConfig(planning_time_s=float(PLANNING), forced_after_s=float(FORCED_AFTER))
     with ScenePicks(person.objects, 0, float(PLANNING), cache=False) as picks:
         filt = live_filter(person.objects, fitted, person_calibration(person), "bf")
-        ref = run_request(person, filt, CostedRobot(picks), policy, request_id=0, target_id=target, config=config)
+        ref = run_request(person, filt, Robot(picks), policy, request_id=0, target_id=target, config=config)
     assert (live["outcome"], live["attempts"], live["handed_over_id"]) == \
         (ref.outcome, len(ref.previews), ref.handed_over_id)
     assert live["time_to_handover"] == pytest.approx(ref.time_to_handover_s, abs=0.3)
