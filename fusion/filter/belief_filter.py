@@ -75,7 +75,9 @@ class BeliefFilter:
     live temporal-prior scorer with ``observe(t, row, points) -> (N,) log-lik``.
     ``vocabulary`` classifies the words (the one the model's data were prepared with).
     With ``language`` the hypotheses' spatial phrases are scored too (BF+TP+SL:
-    the model's ``language_``, fusion.filter.spatial_language).
+    the model's ``language_``, fusion.filter.spatial_language), and its speech
+    model reads the target's own words only (``own_unigram_``: a landmark's words,
+    "next to the blue one", describe the landmark).
     """
 
     def __init__(self, objects, model: BFModel, calibration: Calibration, config: FilterConfig | None = None,
@@ -100,7 +102,9 @@ class BeliefFilter:
         self.attributes_ = {k: np.array([o[k] for o in objs], dtype=object) for k in ATTRIBUTE_KINDS}
         self.classifier_ = KeywordClassifier.for_scene(*(self.attributes_[k] for k in ATTRIBUTE_KINDS),
                                                        vocabulary=self.vocabulary)
-        self.tables_ = {k: self.model.unigram_.table(k, self.attributes_[k]) for k in ATTRIBUTE_KINDS}
+        # BF+TP+SL's speech model scores the target's own words (a landmark's left out)
+        unigram = self.model.own_unigram_ if self.language else self.model.unigram_
+        self.tables_ = {k: unigram.table(k, self.attributes_[k]) for k in ATTRIBUTE_KINDS}
         n = len(objs)
         self.active_ = np.ones(n, bool)
         self.rate_ = bayes.switch_rate(self.config.stay_prob, n, self.config.stay_period_s)
@@ -197,9 +201,9 @@ class BeliefFilter:
         if text == self._text:
             return np.zeros(len(self.object_ids_))
         self._text = text
-        now = self.classifier_.attribute_tokens(text)
+        now = self.classifier_.own_tokens(text) if self.language else self.classifier_.attribute_tokens(text)
         disc = self.model.word_loglik(self.tables_, self.attributes_, now - self._scored, self._scored - now,
-                                      self.config.speech_weight)
+                                      self.config.speech_weight, own=self.language)
         self._scored = now
         if self.language:  # the new hypothesis's relations minus the previous one's, as the batched replay
             prev = None if self.previous_target_ is None else self.object_ids_.index(self.previous_target_)

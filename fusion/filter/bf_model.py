@@ -4,6 +4,8 @@ feeds the filter.
 Learned (scikit-learn conventions, attributes end in ``_``):
   precision_  modality -> diagonal precision (2,) of the spatial likelihood
   unigram_    the speech unigram model
+  own_unigram_  the same fitted on the target's own words only, a landmark's
+              ("next to the blue one") left out: BF+TP+SL's speech model
   language_   the spatial-language model (used by BF+TP+SL: :meth:`BFModel.language_evidence`)
 The temporal prior adds its own evidence on top (fusion.temporal.tp_model).
 """
@@ -56,6 +58,43 @@ def said_counts(part: ParticipantRequests) -> tuple[np.ndarray, np.ndarray]:
 
 
 @dataclass(frozen=True)
+class WordStatistics:
+    """The unigram counts of each participant's requests (:func:`unigram_counts`,
+    integers) and their totals, so that a leave-one-participant-out fold's are the
+    study's total minus the held-out participant's."""
+
+    counts: list[dict[str, Counter]]  # per participant
+    vocabulary: list[dict[str, set]]
+    n_requests: list[int]
+    total_counts: dict[str, Counter]
+    vocabulary_counts: dict[str, Counter]  # per kind: word -> participants that have it
+
+    @classmethod
+    def of(cls, parts: list[ParticipantRequests], own: bool = False) -> "WordStatistics":
+        """Of each request's last hypothesis: its attribute tokens (``own``: the
+        target's own ones, ParticipantRequests.final_own_tokens), scored at its target."""
+        counts, vocabulary, n_requests = [], [], []
+        for p in parts:
+            final = p.final_own_tokens if own else p.final_tokens
+            c, v, n = unigram_counts((final[r], p.target_attributes(r)) for r in range(len(p.target)))
+            counts.append(c)
+            vocabulary.append(v)
+            n_requests.append(n)
+        total = {k: sum((c[k] for c in counts), Counter()) for k in ATTRIBUTE_KINDS}
+        vocab_counts = {k: Counter(w for v in vocabulary for w in v[k]) for k in ATTRIBUTE_KINDS}
+        return cls(counts, vocabulary, n_requests, total, vocab_counts)
+
+    def fold(self, held: int | None = None) -> tuple[dict[str, Counter], dict[str, set], int]:
+        """:func:`unigram_counts` of every participant's requests but ``held``'s."""
+        if held is None:
+            return self.total_counts, {k: set(self.vocabulary_counts[k]) for k in ATTRIBUTE_KINDS}, sum(self.n_requests)
+        counts = {k: self.total_counts[k] - self.counts[held][k] for k in ATTRIBUTE_KINDS}
+        vocab = {k: {w for w, n in (self.vocabulary_counts[k] - Counter(self.vocabulary[held][k])).items() if n > 0}
+                 for k in ATTRIBUTE_KINDS}
+        return counts, vocab, sum(self.n_requests) - self.n_requests[held]
+
+
+@dataclass(frozen=True)
 class BFStatistics:
     """What :meth:`BFModel.fit` reads from each participant, gathered once for a
     study, so that a leave-one-participant-out fold does not revisit the others.
@@ -64,18 +103,16 @@ class BFStatistics:
     position, rows with both coordinates finite, participants in order
     (``owner[m]``: the participant of each row).  A fold takes the training rows
     by a mask: the same values in the same order as concatenating the training
-    participants, so the precisions are bit-identical.  The unigram counts are
-    integers: a fold's are the study's total minus the held-out participant's.
+    participants, so the precisions are bit-identical.  ``words``: the unigram
+    counts of every attribute word; ``own_words``: of the target's own words only
+    (a landmark's left out: BF+TP+SL's speech model).
     """
 
     participants: list[str]
     residuals: dict[str, np.ndarray]
     owner: dict[str, np.ndarray]
-    counts: list[dict[str, Counter]]  # per participant, unigram_counts
-    vocabulary: list[dict[str, set]]
-    n_requests: list[int]
-    total_counts: dict[str, Counter]
-    vocabulary_counts: dict[str, Counter]  # per kind: word -> participants that have it
+    words: WordStatistics
+    own_words: WordStatistics
     relation_counts: list[tuple[np.ndarray, np.ndarray]] = ()  # per participant, spatial_language.relation_counts
 
     @classmethod
@@ -91,16 +128,8 @@ class BFStatistics:
                 own.append(np.full(len(r), i))
             residuals[m] = np.concatenate(res) if res else np.zeros((0, 2))
             owner[m] = np.concatenate(own) if own else np.zeros(0, int)
-        counts, vocabulary, n_requests = [], [], []
-        for p in parts:
-            c, v, n = unigram_counts((p.final_tokens[r], p.target_attributes(r)) for r in range(len(p.target)))
-            counts.append(c)
-            vocabulary.append(v)
-            n_requests.append(n)
-        total = {k: sum((c[k] for c in counts), Counter()) for k in ATTRIBUTE_KINDS}
-        vocab_counts = {k: Counter(w for v in vocabulary for w in v[k]) for k in ATTRIBUTE_KINDS}
-        return cls([p.participant_id for p in parts], residuals, owner, counts, vocabulary, n_requests, total,
-                   vocab_counts, [said_counts(p) for p in parts])
+        return cls([p.participant_id for p in parts], residuals, owner, WordStatistics.of(parts),
+                   WordStatistics.of(parts, own=True), [said_counts(p) for p in parts])
 
     def language_counts(self, held: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """:func:`relation_counts` of every participant's requests but ``held``'s."""
@@ -114,14 +143,11 @@ class BFStatistics:
         r = self.residuals[modality]
         return r if held is None else r[training_rows(self.owner[modality], held)]
 
-    def unigram_counts(self, held: int | None = None) -> tuple[dict[str, Counter], dict[str, set], int]:
-        """:func:`unigram_counts` of every participant's requests but ``held``'s."""
-        if held is None:
-            return self.total_counts, {k: set(self.vocabulary_counts[k]) for k in ATTRIBUTE_KINDS}, sum(self.n_requests)
-        counts = {k: self.total_counts[k] - self.counts[held][k] for k in ATTRIBUTE_KINDS}
-        vocab = {k: {w for w, n in (self.vocabulary_counts[k] - Counter(self.vocabulary[held][k])).items() if n > 0}
-                 for k in ATTRIBUTE_KINDS}
-        return counts, vocab, sum(self.n_requests) - self.n_requests[held]
+    def unigram_counts(self, held: int | None = None, own: bool = False
+                       ) -> tuple[dict[str, Counter], dict[str, set], int]:
+        """:func:`unigram_counts` of every participant's requests but ``held``'s
+        (``own``: of the target's own words)."""
+        return (self.own_words if own else self.words).fold(held)
 
 
 class BFModel:
@@ -144,6 +170,7 @@ class BFModel:
             raise ValueError("BFModel.fit needs at least one training participant")
         self.precision_ = {m: fit_precision(stats.residuals_of(m, held), cfg.min_sigma_m) for m in MODALITIES}
         self.unigram_ = UnigramModel(cfg.unigram_smoothing).fit_counts(*stats.unigram_counts(held))
+        self.own_unigram_ = UnigramModel(cfg.unigram_smoothing).fit_counts(*stats.unigram_counts(held, own=True))
         self.language_ = SpatialLanguageModel.of_config(cfg).fit_counts(*stats.language_counts(held))
         self.train_participants_ = [stats.participants[i] for i in keep]
         return self
@@ -162,41 +189,57 @@ class BFModel:
         cont[1:] = ll[:-1] * w[1:, None]  # dt is 0 at request starts, so nothing leaks across
         return cont
 
-    def word_loglik(self, tables: dict, attributes: dict, added, removed, weight: float) -> np.ndarray:
+    def word_loglik(self, tables: dict, attributes: dict, added, removed, weight: float,
+                    own: bool = False) -> np.ndarray:
         """(N,) evidence of one hypothesis change: sum of log p(w | x) over the
         attribute tokens added, minus those a revision retracted (``tables``: the
-        scene's :meth:`UnigramModel.table` per kind)."""
+        scene's :meth:`UnigramModel.table` per kind, of ``own_unigram_`` with ``own``)."""
+        unigram = self.own_unigram_ if own else self.unigram_
         out = np.zeros(len(next(iter(attributes.values()))))
         for sign, tokens in ((1.0, added), (-1.0, removed)):
             for (kind, word), count in tokens.items():
                 lp = tables[kind].get(word)
                 if lp is None:
-                    lp = self.unigram_.log_prob(kind, word, attributes[kind])
+                    lp = unigram.log_prob(kind, word, attributes[kind])
                 out += sign * count * weight * lp
         # A retraction of a word that had probability 0 would be -(-inf): treat the
         # pair as never having happened (the object stays excluded by the add).
         out[np.isnan(out)] = -np.inf
         return out
 
-    def speech_evidence(self, part: ParticipantRequests) -> np.ndarray:
-        """disc[k]: :meth:`word_loglik` of the hypothesis change at row k."""
+    def speech_evidence(self, part: ParticipantRequests, own: bool = False) -> np.ndarray:
+        """disc[k]: :meth:`word_loglik` of the hypothesis change at row k (``own``:
+        of the target's own words, scored by ``own_unigram_``: BF+TP+SL's)."""
         disc = np.zeros((len(part.t), part.n_objects))
-        tables = {k: self.unigram_.table(k, part.attributes[k]) for k in part.attributes}
+        unigram = self.own_unigram_ if own else self.unigram_
+        tables = {k: unigram.table(k, part.attributes[k]) for k in part.attributes}
         w = self.config.speech_weight
-        for k in np.unique(part.change_row).tolist():  # the rows where the hypothesis changed
-            added, removed = part.changes(k)
-            disc[k] = self.word_loglik(tables, part.attributes, added, removed, w)
+        for k in np.unique(part.own_change_row if own else part.change_row).tolist():  # rows the words changed
+            added, removed = part.changes(k, own=own)
+            disc[k] = self.word_loglik(tables, part.attributes, added, removed, w, own=own)
         return disc
 
-    def language_evidence(self, part: ParticipantRequests) -> np.ndarray:
+    def relation_evidence(self, part: ParticipantRequests) -> np.ndarray:
         """disc[k]: the spatial-language log-likelihood of row k's hypothesis minus
         that of the previous row's (0 where the hypothesis's relations and their
-        candidates' bins did not change): BF+TP+SL's extra discrete evidence."""
+        candidates' bins did not change)."""
         disc = np.zeros((len(part.t), part.n_objects))
         if part.phrase_row is not None and len(part.phrase_row):
             ll = self.language_.log_ratio_[part.phrase_relation[:, None], part.phrase_bins]
             np.add.at(disc, part.phrase_row, part.phrase_sign[:, None] * ll)
         return disc
+
+    def language_evidence(self, part: ParticipantRequests) -> np.ndarray:
+        """disc[k]: BF+TP+SL's extra discrete evidence at row k, added to BF's
+        (:meth:`speech_evidence`): :meth:`relation_evidence`, and its speech model in
+        place of BF's, the target's own words scored by ``own_unigram_`` minus every
+        word scored by ``unigram_`` (a landmark's words describe the landmark, which
+        the relation scores, not the target).  Where BF's speech excludes an object
+        (log p = -inf, only with unigram_smoothing 0) it stays excluded."""
+        every = self.speech_evidence(part)
+        own = self.speech_evidence(part, own=True)
+        with np.errstate(invalid="ignore"):
+            return self.relation_evidence(part) + np.where(np.isfinite(every), own - every, 0.0)
 
     def batch(self, parts: list[ParticipantRequests], extra_disc: list[np.ndarray] | None = None) -> ReplayBatch:
         """A ReplayBatch of all requests of ``parts`` (objects padded to the largest scene)."""

@@ -6,6 +6,11 @@ or a word of a synonym group holding one: :mod:`fusion.filter.vocabulary`),
 Only attribute words carry identity evidence: the unigram model scores each of
 them by p(w | x), where x enters through its value of that word's attribute kind
 (docs/model.md).  Deictic words and speech onset matter to the temporal prior.
+
+BF+TP+SL reads a hypothesis's spatial phrases too, and with them the words that
+describe a landmark ("next to the *blue* one"): those describe another object, so
+its speech model scores only the target's *own* attribute words
+(:meth:`KeywordClassifier.own_tokens`, ``fusion.filter.spatial_language.own_words``).
 """
 from __future__ import annotations
 
@@ -14,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fusion.filter.spatial_language import own_words, phrase_table
 from fusion.filter.vocabulary import ATTRIBUTE_KINDS, DEFAULT_VOCABULARY, Vocabulary
 
 CLASSES = ("attribute", "deictic", "other")
@@ -52,6 +58,7 @@ class KeywordClassifier:
             return cached
         self._table = self.vocabulary.lookup(self.objects_attributes)
         self._deictic = frozenset(self.vocabulary.deictic)
+        self._phrases = phrase_table(self.vocabulary.spatial)
         return self._table
 
     def lookup_table(self) -> dict[str, tuple[str, str]]:
@@ -72,19 +79,28 @@ class KeywordClassifier:
         table = self._lookup()
         return Counter(table[w][::-1] for w in text.split() if w in table)
 
+    def own_tokens(self, text: str) -> Counter:
+        """:meth:`attribute_tokens` of the words that may describe the target: a
+        landmark's words ("next to the blue one", "between the red and the green
+        one") left out (``fusion.filter.spatial_language.own_words``)."""
+        table = self._lookup()
+        return Counter(table[w][::-1] for w in own_words(text.split(), self._phrases) if w in table)
+
     def deictic_count(self, text: str) -> int:
         self._lookup()
         return sum(1 for w in text.split() if w in self._deictic)
 
 
-def hypothesis_changes(texts, classifier: KeywordClassifier):
+def hypothesis_changes(texts, classifier: KeywordClassifier, own: bool = False):
     """Per row of a request, the attribute tokens added and removed relative to
-    everything already scored.
+    everything already scored (``own``: the target's own tokens only,
+    :meth:`KeywordClassifier.own_tokens`).
 
     Each word is scored once although hypotheses repeat it; a revision that drops
     or replaces an earlier word retracts that word's evidence ("score what
     changed").  Returns two lists of Counters (added, removed), one per row.
     """
+    tokens_of = classifier.own_tokens if own else classifier.attribute_tokens
     scored: Counter = Counter()
     added, removed = [], []
     previous = None
@@ -94,7 +110,7 @@ def hypothesis_changes(texts, classifier: KeywordClassifier):
             removed.append(Counter())
             continue
         previous = text
-        now = classifier.attribute_tokens(text)
+        now = tokens_of(text)
         added.append(now - scored)
         removed.append(scored - now)
         scored = now

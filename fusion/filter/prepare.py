@@ -74,6 +74,13 @@ class ParticipantRequests:
     final_request: np.ndarray = None  # (f,) int64
     final_relation: np.ndarray = None  # (f,) int64
     final_bins: np.ndarray = None  # (f, N) int64
+    # BF+TP+SL's speech: the changes and final tokens of the target's own words only,
+    # a landmark's words ("next to the blue one") left out
+    # (fusion.filter.keywords.KeywordClassifier.own_tokens); as change_* and final_tokens.
+    own_change_row: np.ndarray = None  # (m',) int64
+    own_change_token: np.ndarray = None  # (m',) int64 index into tokens
+    own_change_count: np.ndarray = None  # (m',) int64
+    final_own_tokens: list = None
 
     @property
     def n_objects(self) -> int:
@@ -90,11 +97,14 @@ class ParticipantRequests:
         return np.bincount(self.change_row, weights=np.maximum(self.change_count, 0),
                            minlength=len(self.t)).astype(np.int64)
 
-    def changes(self, k: int) -> tuple[Counter, Counter]:
-        """(added, removed) Counters of row ``k``, as hypothesis_changes gives them."""
-        a, b = np.searchsorted(self.change_row, [k, k + 1])
+    def changes(self, k: int, own: bool = False) -> tuple[Counter, Counter]:
+        """(added, removed) Counters of row ``k``, as hypothesis_changes gives them
+        (``own``: of the target's own words, as ``hypothesis_changes(..., own=True)``)."""
+        row, token, count = ((self.own_change_row, self.own_change_token, self.own_change_count) if own else
+                             (self.change_row, self.change_token, self.change_count))
+        a, b = np.searchsorted(row, [k, k + 1])
         added, removed = Counter(), Counter()
-        for tok, c in zip(self.change_token[a:b].tolist(), self.change_count[a:b].tolist()):
+        for tok, c in zip(token[a:b].tolist(), count[a:b].tolist()):
             if c > 0:
                 added[self.tokens[tok]] = c
             else:
@@ -119,10 +129,11 @@ class ParticipantRequests:
 def speech_changes(texts: np.ndarray, offsets: np.ndarray, classifier: KeywordClassifier):
     """The speech arrays of :class:`ParticipantRequests` from each row's hypothesis:
     (tokens, change_row, change_token, change_count, deictic_new, final_tokens,
-    distinct texts, text_code).  Only the rows where the hypothesis changes are
+    distinct texts, text_code, own_change_row, own_change_token, own_change_count,
+    final_own_tokens).  Only the rows where the hypothesis changes are
     classified (at sensor rate most rows repeat the previous one); the changes are
     :func:`fusion.filter.keywords.hypothesis_changes`' of those rows, which the
-    repeats between them would not change."""
+    repeats between them would not change; the own_* ones of the target's own words."""
     n = len(texts)
     new = np.ones(n, bool)
     if n:
@@ -136,8 +147,9 @@ def speech_changes(texts: np.ndarray, offsets: np.ndarray, classifier: KeywordCl
     text_code = np.repeat(code_of_run, np.diff(np.append(runs, n))) if n else np.zeros(0, np.int32)
     token_id: dict[tuple, int] = {}
     rows, toks, counts = [], [], []
+    own_rows, own_toks, own_counts = [], [], []
     deictic_new = np.zeros(n, dtype=np.int64)
-    final_tokens = []
+    final_tokens, final_own = [], []
     for r in range(len(offsets) - 1):
         a, b = offsets[r], offsets[r + 1]
         lo, hi = np.searchsorted(runs, [a, b])
@@ -155,10 +167,19 @@ def speech_changes(texts: np.ndarray, offsets: np.ndarray, classifier: KeywordCl
             deictic_new[k] = max(0, d - seen)
             seen = max(seen, d)
         final_tokens.append(classifier.attribute_tokens(texts[b - 1]) if b > a else Counter())
+        # the target's own words (a landmark's left out), every token of which is among the above
+        for k, ad, rm in zip(starts.tolist(), *hypothesis_changes(run_texts, classifier, own=True)):
+            for sign, counter in ((1, ad), (-1, rm)):
+                for tok, c in counter.items():
+                    own_rows.append(k)
+                    own_toks.append(token_id.setdefault(tok, len(token_id)))
+                    own_counts.append(sign * c)
+        final_own.append(classifier.own_tokens(texts[b - 1]) if b > a else Counter())
     tokens = np.empty(len(token_id), dtype=object)
     tokens[:] = list(token_id)
     return (tokens, np.asarray(rows, np.int64), np.asarray(toks, np.int64), np.asarray(counts, np.int64),
-            deictic_new, final_tokens, distinct, text_code.astype(np.int32))
+            deictic_new, final_tokens, distinct, text_code.astype(np.int32), np.asarray(own_rows, np.int64),
+            np.asarray(own_toks, np.int64), np.asarray(own_counts, np.int64), final_own)
 
 
 def previous_targets(target: np.ndarray) -> list:
@@ -298,7 +319,8 @@ def prepare_participant(
     onset = speech_onsets(speaking, t, offsets)
 
     classifier = KeywordClassifier.for_scene(*(attributes[k] for k in ATTRIBUTE_KINDS), vocabulary=vocabulary)
-    tokens, change_row, change_token, change_count, deictic_new, final_tokens, texts, text_code = speech_changes(
+    (tokens, change_row, change_token, change_count, deictic_new, final_tokens, texts, text_code, own_change_row,
+     own_change_token, own_change_count, final_own_tokens) = speech_changes(
         np.asarray(rows["speech_text"], dtype=object), offsets, classifier)
     language = language_changes(np.asarray(rows["speech_text"], dtype=object), offsets, target, vocabulary,
                                 classifier.lookup_table(), xy, attributes)
@@ -326,6 +348,10 @@ def prepare_participant(
         texts=texts,
         text_code=text_code,
         calibration_fallback=dict(calib.fallback_),
+        own_change_row=own_change_row,
+        own_change_token=own_change_token,
+        own_change_count=own_change_count,
+        final_own_tokens=final_own_tokens,
         **dict(zip(("phrase_row", "phrase_relation", "phrase_bins", "phrase_sign", "final_request", "final_relation",
                     "final_bins"), language)),
     )

@@ -52,11 +52,15 @@ assert set(RELATION_FAMILY) == set(RELATIONS)
 PRIOR_DIRECTION: dict[str, int] = {
     "left": 1, "right": -1, "near": -1, "far": 1, "middle": 1, "corner": 1, "next": 1, "same": 1,
 }
-# Relations whose phrase names another object ("next to the blue one"): the
-# attribute words right after the phrase describe that object, not the target.
+# Relations whose phrase names another object, a *landmark* ("next to the blue
+# one"): the attribute words right after the phrase describe the landmark, not the
+# target.  A two-landmark phrase ("between the red and the green one") describes
+# two, joined by "and".
 REFERRING = ("next",)
-REFERENCE_SPAN = 4  # words after a referring phrase that may describe its object
+TWO_LANDMARKS = frozenset({("between",)})
+REFERENCE_SPAN = 4  # words after a referring phrase (or its "and") that may describe its landmark
 ENDS_REFERENCE = frozenset({"one", "block", "piece", "and", "no", "yes"})
+JOINS_LANDMARKS = "and"
 
 N_POSITION = 3  # thirds of the scene along the axis
 N_RANK = 3  # 0 the least, 1 in between, 2 the most along the axis, among the allowed objects
@@ -96,6 +100,44 @@ def find_relations(words: list[str], phrases: dict[tuple[str, ...], str]) -> tup
         found.setdefault(rel, j)
         covered.update(range(i, j))
     return found, covered
+
+
+def landmark_words(words: list[str], phrases: dict[tuple[str, ...], str]) -> dict[str, list[int]]:
+    """{referring relation: indices of the words that describe its landmark} in a
+    hypothesis (``words``), for the first phrase of each referring relation
+    (REFERRING): the up to REFERENCE_SPAN words after the phrase, up to a word of
+    ENDS_REFERENCE or another phrase; after a two-landmark phrase ("between") one
+    "and" goes on to a second landmark's up to REFERENCE_SPAN words.  These words
+    name the landmark: the target's speech model does not score them
+    (:func:`own_words`), the relation's landmark is the objects they match."""
+    spans = phrase_spans(words, phrases)
+    covered = {j for _, i, k in spans for j in range(i, k)}
+    out: dict[str, list[int]] = {}
+    for rel, i, k in spans:
+        if rel not in REFERRING or rel in out:
+            continue
+        landmarks = 2 if tuple(words[i:k]) in TWO_LANDMARKS else 1
+        span: list[int] = []
+        j, taken = k, 0
+        while j < len(words) and j not in covered:
+            if words[j] == JOINS_LANDMARKS and landmarks > 1 and span:
+                landmarks, taken = landmarks - 1, 0
+            elif words[j] in ENDS_REFERENCE or taken == REFERENCE_SPAN:
+                break
+            else:
+                span.append(j)
+                taken += 1
+            j += 1
+        out[rel] = span
+    return out
+
+
+def own_words(words: list[str], phrases: dict[tuple[str, ...], str]) -> list[str]:
+    """The words of a hypothesis that may describe the target itself: all but those
+    that describe a landmark (:func:`landmark_words`).  BF+TP+SL's speech model
+    scores the attribute words among these only."""
+    named = {j for span in landmark_words(words, phrases).values() for j in span}
+    return [w for j, w in enumerate(words) if j not in named]
 
 
 def _axis_values(family: str, xy: np.ndarray, reference: np.ndarray | None, previous: int | None) -> np.ndarray | None:
@@ -160,19 +202,12 @@ def phrase_bins(text: str, phrases: dict, lookup: dict, xy: np.ndarray, attribut
     found, covered = find_relations(words, phrases)
     if not found:
         return []
-    reference_words: set[int] = set()
+    landmarks = landmark_words(words, phrases)
+    reference_words = {j for span in landmarks.values() for j in span}
     reference = None
     for rel in REFERRING:
         if rel in found:
-            start = found[rel]
-            span = []
-            for j in range(start, min(start + REFERENCE_SPAN, len(words))):
-                if words[j] in ENDS_REFERENCE or j in covered:
-                    break
-                span.append(j)
-            reference_words.update(span)
-            named = _matching([words[j] for j in span], lookup, attributes)
-            reference = named if named is not None else None
+            reference = _matching([words[j] for j in landmarks[rel]], lookup, attributes)
     own = [w for j, w in enumerate(words) if j not in covered and j not in reference_words]
     allowed = _matching(own, lookup, attributes)
     n = len(xy)

@@ -94,7 +94,7 @@ DEFAULT_SPATIAL: tuple[tuple[str, tuple[str, ...]], ...] = (
              "farther away", "far away", "furthest", "farthest", "at the back", "back", "behind")),
     ("middle", ("middle", "centre", "center", "central")),
     ("corner", ("corner",)),
-    ("next", ("next to", "beside", "besides", "by the")),
+    ("next", ("next to", "beside", "besides", "by the", "between")),
     ("same", ("same", "again", "previous", "as before")),
 )
 SPATIAL = "spatial"

@@ -3,7 +3,9 @@ data rather than a fixed rule, and the batched (numba and numpy), live and
 reference paths agreeing on simulated requests with true spatial phrases."""
 from __future__ import annotations
 
+import re
 import warnings
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -18,6 +20,7 @@ from fusion.filter import replay_kernel
 from fusion.filter.belief_filter import BeliefFilter
 from fusion.filter.bf_model import BFModel
 from fusion.filter.calibration import Calibration, CalibrationConfig
+from fusion.filter.keywords import KeywordClassifier, UnigramModel
 from fusion.filter.reference import reference_replay
 from fusion.filter.replay import replay
 from fusion.filter.spatial_language import RELATIONS, SpatialLanguageModel, phrase_bins, phrase_table
@@ -179,3 +182,48 @@ def test_the_live_filter_builder_scores_spatial_language_for_bf_tp_sl_only(spati
     cal = Calibration(CalibrationConfig()).fit(ds.calibration_of(pid), pid)
     assert live_filter(objs, tp, cal, "bf+tp+sl").language
     assert not live_filter(objs, tp, cal, "bf+tp").language
+
+
+def test_a_landmarks_words_are_not_the_targets():
+    scene = {"colour": ["red", "green", "blue"], "shape": ["cube"], "size": ["small"]}
+    words = KeywordClassifier(scene)
+    assert words.attribute_tokens("the green one next to the blue one") == Counter({("colour", "green"): 1,
+                                                                                   ("colour", "blue"): 1})
+    assert words.own_tokens("the green one next to the blue one") == Counter({("colour", "green"): 1})
+    assert words.own_tokens("the small one between the red and the green one") == Counter({("size", "small"): 1})
+    assert words.own_tokens("the blue cube on the left") == words.attribute_tokens("the blue cube on the left")
+    # the landmark's words still name the landmark: nearest to the blue one, not to the red
+    xy, att, lookup = _scene([[0.0, 0.2], [0.0, -0.2], [0.0, 0.05], [0.0, -0.35]], ["green", "green", "blue", "red"])
+    said = dict(phrase_bins("the green one next to the blue one", PHRASES, lookup, xy, att, None))
+    assert said["next"][0] % 3 == 2 and said["next"][1] % 3 == 0
+
+
+# The simulated people's landmark phrase, also while it is being said ("next to the red", then "... one").
+LANDMARK = re.compile(r"\bnext to the \w+( one\b|$)")
+
+
+def test_bf_tp_sl_does_not_score_the_landmarks_colour_for_the_target(spatial_study):
+    # The reference: every word but "next to the X one" scored by the unigram fitted
+    # on the targets' words with those phrases cut out of the texts (a regex of the
+    # simulator's wording, independent of spatial_language's span rule).
+    ds, prep = spatial_study
+    bf = BFModel(FilterConfig()).fit_statistics(prep.bf_statistics(FilterConfig()), 0)
+    part = prep.parts[0]
+    texts = part.speech_text
+    assert any(LANDMARK.search(t) for t in texts), "the study must have a landmark phrase"
+    words = KeywordClassifier({k: list(v) for k, v in part.attributes.items()})
+    train = [(words.attribute_tokens(LANDMARK.sub(" ", p.speech_text[b - 1])), p.target_attributes(r))
+             for p in prep.parts[1:] for r, b in enumerate(p.offsets[1:])]
+    own = UnigramModel(FilterConfig().unigram_smoothing).fit(train)
+    expected = np.zeros((len(texts), part.n_objects))
+    for r in range(len(part.target)):
+        before = Counter()
+        for k in range(part.offsets[r], part.offsets[r + 1]):
+            now = words.attribute_tokens(LANDMARK.sub(" ", texts[k]))
+            for (kind, word), n in ((now - before) + Counter({t: -c for t, c in (before - now).items()})).items():
+                expected[k] += n * own.log_prob(kind, word, part.attributes[kind])
+            before = now
+    got = bf.speech_evidence(part) + bf.language_evidence(part) - bf.relation_evidence(part)
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+    # BF's (the paper's) speech model still scores every word
+    assert np.abs(bf.speech_evidence(part) - expected).max() > 0.1
