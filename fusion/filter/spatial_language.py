@@ -59,7 +59,8 @@ PRIOR_DIRECTION: dict[str, int] = {
 REFERRING = ("next",)
 TWO_LANDMARKS = frozenset({("between",)})
 REFERENCE_SPAN = 4  # words after a referring phrase (or its "and") that may describe its landmark
-ENDS_REFERENCE = frozenset({"one", "block", "piece", "and", "no", "yes"})
+LANDMARK_NOUNS = frozenset({"one", "block", "piece"})
+ENDS_REFERENCE = LANDMARK_NOUNS | {"and", "no", "yes"}
 JOINS_LANDMARKS = "and"
 
 N_POSITION = 3  # thirds of the scene along the axis
@@ -107,7 +108,7 @@ def landmark_words(words: list[str], phrases: dict[tuple[str, ...], str]) -> dic
     hypothesis (``words``), for the first phrase of each referring relation
     (REFERRING): the up to REFERENCE_SPAN words after the phrase, up to a word of
     ENDS_REFERENCE or another phrase; after a two-landmark phrase ("between") one
-    "and" goes on to a second landmark's up to REFERENCE_SPAN words.  These words
+    "and" (or "one and") goes on to a second landmark's up to REFERENCE_SPAN words.  These words
     name the landmark: the target's speech model does not score them
     (:func:`own_words`), the relation's landmark is the objects they match."""
     spans = phrase_spans(words, phrases)
@@ -120,13 +121,16 @@ def landmark_words(words: list[str], phrases: dict[tuple[str, ...], str]) -> dic
         span: list[int] = []
         j, taken = k, 0
         while j < len(words) and j not in covered:
-            if words[j] == JOINS_LANDMARKS and landmarks > 1 and span:
+            w = words[j]
+            joined = w == JOINS_LANDMARKS or (w in LANDMARK_NOUNS and words[j + 1 : j + 2] == [JOINS_LANDMARKS])
+            if landmarks > 1 and span and joined:  # "the red (one) and the green one": the second landmark
                 landmarks, taken = landmarks - 1, 0
-            elif words[j] in ENDS_REFERENCE or taken == REFERENCE_SPAN:
+                j += 1 if w == JOINS_LANDMARKS else 2
+                continue
+            if w in ENDS_REFERENCE or taken == REFERENCE_SPAN:
                 break
-            else:
-                span.append(j)
-                taken += 1
+            span.append(j)
+            taken += 1
             j += 1
         out[rel] = span
     return out

@@ -191,6 +191,8 @@ def test_a_landmarks_words_are_not_the_targets():
                                                                                    ("colour", "blue"): 1})
     assert words.own_tokens("the green one next to the blue one") == Counter({("colour", "green"): 1})
     assert words.own_tokens("the small one between the red and the green one") == Counter({("size", "small"): 1})
+    assert words.own_tokens("the small one between the red one and the green one") == Counter({("size", "small"): 1})
+    assert words.own_tokens("the one next to the red one and the green") == Counter({("colour", "green"): 1})
     assert words.own_tokens("the blue cube on the left") == words.attribute_tokens("the blue cube on the left")
     # the landmark's words still name the landmark: nearest to the blue one, not to the red
     xy, att, lookup = _scene([[0.0, 0.2], [0.0, -0.2], [0.0, 0.05], [0.0, -0.35]], ["green", "green", "blue", "red"])
