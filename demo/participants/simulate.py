@@ -23,7 +23,7 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from demo.participants import sampling as smp
-from demo.participants.behaviour import untie
+from demo.participants.null_check import untie
 from demo.participants.reactive import (
     NOISE_STREAM,
     NULL_STREAM,

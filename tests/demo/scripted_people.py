@@ -136,7 +136,7 @@ class UntimedPerson:
     not, keeps its block, count and duration but falls outside the temporal prior's
     window around the word it was timed to (3 s before to 1 s after).  Speech and
     the reactions to previews are the person's own.  (The simulator removes the
-    timing link only from finished recordings, ``behaviour.untie``; a live person
+    timing link only from finished recordings, ``null_check.untie``; a live person
     cannot, so this wraps one.)"""
 
     DELAY_S = (4.0, 10.0)
