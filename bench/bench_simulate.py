@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from demo.participants import sampling as smp
-from demo.participants.reactive import WIZARD_STREAM, ReactivePerson, child_seed
+from demo.participants.reactive import ReactivePerson
+from demo.participants.seeds import WIZARD_STREAM, child_seed
 from demo.participants.sensors import request_signals
 from demo.participants.simulate import TRUTH_FILE, simulate, truth_json
 from demo.participants.simulation_config import SimulationConfig

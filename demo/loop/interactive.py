@@ -34,7 +34,7 @@ from demo.participants.protocol_checks import (
     show_preview,
     where,
 )
-from demo.participants.reactive import target_order
+from demo.participants.seeds import target_order
 from fusion.data.rows import RowStream
 from fusion.data.schema import row_flag
 from fusion.filter.calibration import Calibration, CalibrationConfig, CalibrationFallbackWarning

@@ -9,7 +9,7 @@ they pointed at the target).  This one reads what a dataset holds: the rows.
 Per person (``factory(index, seed)``, checked as ``mrfetch interact`` checks
 it) and request:
 
-- the target: :func:`~demo.participants.reactive.study_targets`, the simulated
+- the target: :func:`~demo.participants.seeds.study_targets`, the simulated
   study's rule (shuffled passes over the table, never the same block twice in a
   row) on the person's objects list, seeded by (seed, index): the project's
   simulated people get the targets of the default study;
@@ -58,7 +58,7 @@ from demo.participants.protocol_checks import (
     where,
     words_after,
 )
-from demo.participants.reactive import WIZARD_STREAM, child_seed, request_seed, study_targets
+from demo.participants.seeds import WIZARD_STREAM, child_seed, request_seed, study_targets
 from demo.participants.simulation_config import SAMPLING_EVENT, WizardConfig
 from demo.participants.wizard import wizard_guess
 from fusion.data.dataset import Dataset, Table

@@ -58,6 +58,21 @@ from demo.participants.behaviour import (
 from demo.participants.person import sample_person
 from demo.participants.sampling import live_times, row_value
 from demo.participants.scene import make_scene
+from demo.participants.seeds import (
+    CALIBRATION_STREAM,
+    FIRST_PHASE_STREAM,
+    NOISE_STREAM,
+    PERSON_STREAM,
+    REQUEST_LEVEL_STREAM,
+    SCENE_STREAM,
+    TRACKING_STREAM,
+    child_seed,
+    participant_id,
+    participant_seed,
+    PhaseStreams,
+    request_seed,
+    study_targets,
+)
 from demo.participants.sensors import calibration_columns, datapoint_columns
 from demo.participants.simulation_config import LIVE_REACTION, SimulationConfig, SpeechConfig
 from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS
@@ -65,55 +80,6 @@ from fusion.data.schema import CALIBRATION_COLUMNS, DATAPOINT_COLUMNS
 SPOKEN = ("request", "repeat", "clarification")  # utterances that ask for the block
 ENDING = ("confirmation", "give_up")
 OUTCOMES = ("confirmed", "gave_up")
-PHASE_STREAMS = ("speech", "recogniser", "intent", "head", "hands")  # a phase's random streams
-# children of a participant's seed (the order simulate has always used) and of a request's
-_PERSON, _SCENE, _TARGETS, _CALIBRATION, _FIRST_REQUEST = 0, 1, 2, 3, 5
-_REQUEST_LEVEL, _TRACKING, WIZARD_STREAM, NOISE_STREAM, NULL_STREAM, _FIRST_PHASE = 0, 1, 2, 3, 4, 10
-
-
-def participant_id(index: int) -> str:
-    return f"p{index + 1:02d}"
-
-
-def child_seed(seq: np.random.SeedSequence, *key: int) -> np.random.SeedSequence:
-    """The child ``key`` of ``seq``, as ``seq.spawn`` would number it, without spawning."""
-    return np.random.SeedSequence(seq.entropy, spawn_key=tuple(seq.spawn_key) + tuple(key))
-
-
-def participant_seed(seed: int, index: int) -> np.random.SeedSequence:
-    """Participant ``index``'s seed: ``SeedSequence(seed).spawn(n)[index]`` for any n."""
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    if not isinstance(index, (int, np.integer)) or index < 0:
-        raise ValueError(f"participant index must be a non-negative integer (0 is p01), got {index!r}")
-    return np.random.SeedSequence(int(seed), spawn_key=(int(index),))
-
-
-def request_seed(seed: int, index: int, request_id: int) -> np.random.SeedSequence:
-    return child_seed(participant_seed(seed, index), _FIRST_REQUEST + int(request_id))
-
-
-def target_order(rng: np.random.Generator, ids: list[str], n: int) -> list[str]:
-    """Targets in performed order: shuffled passes over the scene, never the
-    same block twice in a row."""
-    out: list[str] = []
-    while len(out) < n:
-        perm = [ids[i] for i in rng.permutation(len(ids))]
-        if out and perm[0] == out[-1]:
-            perm[0], perm[1] = perm[1], perm[0]
-        out += perm
-    return out[:n]
-
-
-def study_targets(object_ids, n: int, seed: int, index: int) -> list[str]:
-    """The first ``n`` targets the simulated study (seed ``seed``) asks participant
-    ``index`` for, at a table of ``object_ids`` (in objects.csv order):
-    :func:`target_order` drawn from that participant's targets stream.  Needs only
-    the table, so it serves any participant (``simulate --person-model``)."""
-    rng = np.random.default_rng(child_seed(participant_seed(seed, index), _TARGETS))
-    return target_order(rng, list(object_ids), n)
-
-
 def make_participant(index: int, seed: int) -> ReactivePerson:
     """Participant ``index`` (0-based) of ``mrfetch simulate --seed SEED`` with the
     default simulator parameters (the protocol's factory): the same person, table,
@@ -137,18 +103,6 @@ def make_spatial_participant(index: int, seed: int) -> ReactivePerson:
 def targets(index: int, seed: int, n: int, config: SimulationConfig | None = None) -> list[str]:
     """The first ``n`` targets the simulated study asks participant ``index`` for."""
     return ReactivePerson(index, seed, config).targets(n)
-
-
-class _Streams(dict):
-    """A phase's random generators (PHASE_STREAMS), each made on first use."""
-
-    def __init__(self, seq: np.random.SeedSequence):
-        super().__init__()
-        self.seq = seq
-
-    def __missing__(self, name: str) -> np.random.Generator:
-        rng = self[name] = np.random.default_rng(child_seed(self.seq, PHASE_STREAMS.index(name)))
-        return rng
 
 
 @dataclass
@@ -212,9 +166,9 @@ class ReactivePerson:
         self.participant_id = participant_id(self.index)
         ps = participant_seed(seed, index)
         self._participant_seed = ps
-        self.person = sample_person(np.random.default_rng(child_seed(ps, _PERSON)), self.participant_id,
+        self.person = sample_person(np.random.default_rng(child_seed(ps, PERSON_STREAM)), self.participant_id,
                                     cfg.person, cfg.patterns)
-        self.objects = make_scene(np.random.default_rng(child_seed(ps, _SCENE)), self.participant_id,
+        self.objects = make_scene(np.random.default_rng(child_seed(ps, SCENE_STREAM)), self.participant_id,
                                   cfg.scene.n_objects, cfg.scene.copies)
         self.scene = Scene(self.objects)
         self._calibration_columns = None
@@ -232,7 +186,7 @@ class ReactivePerson:
     def calibration_columns(self) -> dict:
         """This person's calibration.csv as columns (arrays), as simulate writes them."""
         if self._calibration_columns is None:
-            rng = np.random.default_rng(child_seed(self._participant_seed, _CALIBRATION))
+            rng = np.random.default_rng(child_seed(self._participant_seed, CALIBRATION_STREAM))
             self._calibration_columns = calibration_columns(rng, self.person, self.config)
         return self._calibration_columns
 
@@ -253,12 +207,12 @@ class ReactivePerson:
                              f"({', '.join(self.scene.ids)})")
         cfg = self.config
         rs = request_seed(self.seed, self.index, request_id)
-        rng = np.random.default_rng(child_seed(rs, _REQUEST_LEVEL))
+        rng = np.random.default_rng(child_seed(rs, REQUEST_LEVEL_STREAM))
         pc = cfg.person
         onset = max(pc.onset_min, float(self.person.onset_delay * np.exp(rng.normal(0.0, pc.onset_jitter_sigma))))
         drift = head_drift(rng, cfg)
         rest = {s: rest_pose(rng, s, cfg) for s in ("left", "right")}
-        rt = np.random.default_rng(child_seed(rs, _TRACKING))
+        rt = np.random.default_rng(child_seed(rs, TRACKING_STREAM))
         tc = cfg.tracking
         horizon = cfg.reaction.give_up_after + 60.0  # no request lasts longer
         losses = {"head": loss_intervals(rt, horizon, tc.head_loss_rate, tc.head_loss_median, tc.loss_sigma)}
@@ -415,8 +369,8 @@ class ReactivePerson:
             raise RuntimeError(f"{self.participant_id}: call start(request_id, target_id) first")
         return self._req
 
-    def _phase_rngs(self, p: int) -> _Streams:
-        return _Streams(child_seed(self._req.seed, _FIRST_PHASE + p))
+    def _phase_rngs(self, p: int) -> PhaseStreams:
+        return PhaseStreams(child_seed(self._req.seed, FIRST_PHASE_STREAM + p))
 
     def _rounds(self, req: _Request) -> list[dict]:
         rounds = []

@@ -24,14 +24,8 @@ from joblib import Parallel, delayed
 
 from demo.participants import sampling as smp
 from demo.participants.null_check import untie
-from demo.participants.reactive import (
-    NOISE_STREAM,
-    NULL_STREAM,
-    WIZARD_STREAM,
-    ReactivePerson,
-    child_seed,
-    participant_id,
-)
+from demo.participants.reactive import ReactivePerson
+from demo.participants.seeds import NOISE_STREAM, NULL_STREAM, WIZARD_STREAM, child_seed, participant_id
 from demo.participants.sensors import datapoint_columns
 from demo.participants.simulation_config import SAMPLING_EVENT, SimulationConfig
 from demo.participants.wizard import SimulatedWizard, record_request

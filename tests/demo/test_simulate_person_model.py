@@ -12,7 +12,7 @@ import pytest
 from demo.cli.main import main
 from demo.participants.behaviour import Scene
 from demo.participants.protocol_wizard import ProtocolWizard, attribute_words, record_request, scene_words
-from demo.participants.reactive import WIZARD_STREAM, child_seed, request_seed, study_targets
+from demo.participants.seeds import WIZARD_STREAM, child_seed, request_seed, study_targets
 from demo.participants.simulate import read_truth, simulate_to
 from demo.participants.simulation_config import SimulationConfig, WizardConfig
 from fusion.data.reader import read_dataset

@@ -11,15 +11,8 @@ import pytest
 
 from demo.loop.commit_policy import SilenceClock
 from demo.participants.protocol import Participant, load_factory
-from demo.participants.reactive import (
-    WIZARD_STREAM,
-    ReactivePerson,
-    child_seed,
-    make_participant,
-    participant_seed,
-    request_seed,
-    targets,
-)
+from demo.participants.reactive import ReactivePerson, make_participant, targets
+from demo.participants.seeds import WIZARD_STREAM, child_seed, participant_seed, request_seed
 from demo.participants.simulate import simulate
 from demo.participants.simulation_config import SimulationConfig
 from demo.participants.utterances import CONFIRMATIONS, GIVE_UPS, REJECTIONS
