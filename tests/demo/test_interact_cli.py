@@ -87,11 +87,13 @@ def test_interact_sweep_and_the_cost_policy(folder, tmp_path, capsys, monkeypatc
     """--policy cost --sweep: the sweep's PNG and JSON, the learned constants, and the
     comparison with the best fixed threshold with its paired tests."""
     monkeypatch.setenv(REPLAY_ENV, str(folder))
+    # a cache of this test's own instead of --no-cache: the cost run and the sweep's five
+    # runs plan each person's picks once (the planning time is fixed)
+    monkeypatch.setenv("MRFETCH_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "i.json"
     code = main(["interact", str(folder), "--participants", "3", "--requests", "2", "--quiet", "--planning-time",
                  "0.05", "--person-model", "tests.demo.scripted_people:replayed", "--models", "bf,bf+tp",
-                 "--policy", "cost", "--sweep", "--sweep-step", "0.25", "--out", str(tmp_path), "--json", str(out),
-                 "--no-cache"])
+                 "--policy", "cost", "--sweep", "--sweep-step", "0.25", "--out", str(tmp_path), "--json", str(out)])
     assert code == 0
     doc = json.loads(out.read_text())
     assert doc["policy"] == "cost" and set(doc["cost_policy"]) == {"p01", "p02", "p03"}  # a policy per fold

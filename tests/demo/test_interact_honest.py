@@ -40,11 +40,13 @@ def test_nobody_is_served_by_models_fitted_on_them(small):
         for m in MODELS:
             assert pid not in trained_on(served.fitted[pid][m])
         assert served.training[pid] == trained_on(served.fitted[pid]["bf+tp"]) == [q for q in everyone if q != pid]
-        ref = fit_models(small, "tp", exclude=pid if pid in everyone else None)
+        # the spatial spreads and the speech model (what is compared) of a BF-only fit: the
+        # same part of a TPModel, at a seventh of the cost of a "tp" fit
+        ref = fit_models(small, "bf", exclude=pid if pid in everyone else None)
         got = served.fitted[pid]["bf+tp"]
         for mod in ("head", "left", "right"):
-            np.testing.assert_allclose(got.bf_.precision_[mod], ref.bf_.precision_[mod], rtol=1e-9)
-        assert got.bf_.unigram_.counts_ == ref.bf_.unigram_.counts_
+            np.testing.assert_allclose(got.bf_.precision_[mod], ref.precision_[mod], rtol=1e-9)
+        assert got.bf_.unigram_.counts_ == ref.unigram_.counts_
 
 
 class _Accounting(ReactivePerson):
@@ -85,6 +87,16 @@ N_PEOPLE, REQUESTS, PEOPLE_SEED = 2, 4, 9  # people of another seed than the dat
 
 
 @pytest.fixture(scope="module")
+def pick_cache(tmp_path_factory):
+    """The pick-cost cache in a folder of this module's own: the three policies' runs
+    serve the same people's tables, so the later runs reuse the earlier runs' plans
+    (the planning time is fixed, so a cached pick gives what a planned one would)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MRFETCH_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
+@pytest.fixture(scope="module")
 def served(small):
     served = fit_out_of_sample(small, MODELS, [f"p{i + 1:02d}" for i in range(N_PEOPLE)], cache=False)
     served.cost = fit_cost_policies_out_of_sample(small, served, cache=False)
@@ -92,7 +104,7 @@ def served(small):
 
 
 @pytest.mark.parametrize("policy", ["threshold 0.3", "threshold 0.85", "cost"])
-def test_every_recorded_outcome_is_the_persons_own_account(served, policy):
+def test_every_recorded_outcome_is_the_persons_own_account(served, pick_cache, policy):
     """handed_over exactly when the person confirmed, and of the block they confirmed;
     gave_up when they gave up; no yes is ever heard for a block the person did not
     confirm (out-of-sample models; people with a poor recogniser and late answers)."""
@@ -101,7 +113,7 @@ def test_every_recorded_outcome_is_the_persons_own_account(served, policy):
         policies = PerPerson(served.cost)
     else:
         policies = {m: ThresholdPolicy(float(policy.split()[1])) for m in MODELS}
-    runs = run_people(_factory(policy), n, seed, served, requests, policies, cache=False,
+    runs = run_people(_factory(policy), n, seed, served, requests, policies, cache=True,
                       config=InteractConfig(planning_time_s=0.05))
     accounts = _Accounting.accounts[policy]
     checked = 0
