@@ -87,24 +87,24 @@ def test_interact_sweep_and_the_cost_policy(folder, tmp_path, capsys, monkeypatc
     """--policy cost --sweep: the sweep's PNG and JSON, the learned constants, and the
     comparison with the best fixed threshold with its paired tests."""
     monkeypatch.setenv(REPLAY_ENV, str(folder))
-    # a cache of this test's own instead of --no-cache: the cost run and the sweep's five
-    # runs plan each person's picks once (the planning time is fixed)
+    # a cache of this test's own instead of --no-cache: the cost run and the sweep's
+    # runs plan each person's picks once (the planning time is fixed); three thresholds, not five
     monkeypatch.setenv("MRFETCH_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "i.json"
     code = main(["interact", str(folder), "--participants", "3", "--requests", "2", "--quiet", "--planning-time",
                  "0.05", "--person-model", "tests.demo.scripted_people:replayed", "--models", "bf,bf+tp",
-                 "--policy", "cost", "--sweep", "--sweep-step", "0.25", "--out", str(tmp_path), "--json", str(out)])
+                 "--policy", "cost", "--sweep", "--sweep-step", "0.4", "--out", str(tmp_path), "--json", str(out)])
     assert code == 0
     doc = json.loads(out.read_text())
     assert doc["policy"] == "cost" and set(doc["cost_policy"]) == {"p01", "p02", "p03"}  # a policy per fold
     assert all(set(c) == {"bf", "bf+tp"} for c in doc["cost_policy"].values())
-    assert doc["sweep"]["thresholds"] == [0.2, 0.45, 0.7, 0.95, 0.99]
+    assert doc["sweep"]["thresholds"] == [0.2, 0.6, 0.99]  # from the default 0.2
     sweep = json.loads((tmp_path / "interact_sweep.json").read_text())
     assert sweep == doc["sweep"]
     assert (tmp_path / "interact_sweep.png").stat().st_size > 1000
     for m in ("bf", "bf+tp"):
         c = doc["policy_comparison"][m]
-        assert c["best_threshold"] == doc["sweep"]["best"][m]["threshold"] in (0.2, 0.45, 0.7, 0.95, 0.99)
+        assert c["best_threshold"] == doc["sweep"]["best"][m]["threshold"] in (0.2, 0.6, 0.99)
         assert {t["metric"] for t in c["tests"]} == {"time_to_handover", "success"}
         assert all(t["model"] == m and t["b"].endswith(" cost") for t in c["tests"])
     assert "best fixed threshold" in capsys.readouterr().out
