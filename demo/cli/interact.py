@@ -33,6 +33,7 @@ from demo.loop.cost_policy import fit_cost_policies_out_of_sample
 from demo.loop.interactive import InteractConfig, ParticipantError
 from demo.loop.interactive_robot import RenderingRobotFactory
 from demo.loop.interactive_session import DEFAULT_PERSON_MODEL, fit_out_of_sample, person_ids, run_people
+from demo.loop.session_record import SessionRecorderFactory
 from demo.loop.interactive_sweep import compare_policies, plot_sweep, sweep_table
 from demo.participants.protocol import load_factory
 from fusion.config import DEFAULT_THRESHOLD, MODELS, PAPER_MODELS, FilterConfig
@@ -74,7 +75,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT", type=Path, help="also write the results as JSON to OUT")
     parser.add_argument("--markdown", metavar="OUT", type=Path, help="also write the tables as Markdown to OUT")
     parser.add_argument("--renders", metavar="DIR", type=Path,
-                        help="render every preview (first-person PNG) into DIR (slow: planning and rendering per "
+                        help="render every preview (first-person PNG) into DIR/MODEL and record each person's "
+                             "session for mrfetch view in DIR/MODEL/PARTICIPANT (slow: planning and rendering per "
                              "commit); without it only planning and motion timing")
     parser.add_argument("--sweep", action="store_true",
                         help=f"also run the threshold policy at thresholds {SWEEP_FROM:g}..0.99 and plot success rate and time "
@@ -137,8 +139,13 @@ def run(args: argparse.Namespace) -> int:
     else:
         policies = {m: ThresholdPolicy(args.threshold) for m in args.models}
     robot_for = RenderingRobotFactory(args.renders, threshold=args.threshold, seed=args.seed) if args.renders else None
+    # what mrfetch view replays: each person's rows, beliefs and attempts (demo/loop/session_record.py)
+    record_for = (SessionRecorderFactory(args.renders, args.threshold, robot_for.config,
+                                         {"interactive": {"person_model": person_model, "seed": args.seed,
+                                                          "forced_after_s": args.forced_after}})
+                  if args.renders else None)
     common = dict(jobs=args.jobs, progress=progress, config=config, filter_config=fconfig,
-                  cache=not args.no_cache, robot_for=robot_for, vocabulary=args.vocabulary)
+                  cache=not args.no_cache, robot_for=robot_for, vocabulary=args.vocabulary, record_for=record_for)
     try:
         runs = run_people(person_model, args.participants, args.seed, served, args.requests, policies, **common)
     except ParticipantError as exc:
@@ -157,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     doc = rep.report(runs, args.models, seed=args.seed, policy=setting, threshold=args.threshold, extra=extra)
 
     if args.sweep:
-        sweep_common = {**common, "robot_for": None}
+        sweep_common = {**common, "robot_for": None, "record_for": None}
         sweep_runs = {}
         for th in thresholds:
             if th == args.threshold and args.policy == "threshold":
@@ -188,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
     if args.sweep:
         print(f"sweep: {args.out / SWEEP_PNG}, {args.out / SWEEP_JSON}")
     if args.renders:
-        print(f"previews: {args.renders}/")
+        print(f"previews: {args.renders}/; sessions for mrfetch view: {args.renders}/MODEL/PARTICIPANT")
     for path, text in ((args.markdown, rep.markdown_report(doc)), (args.json, rep.json_text(doc))):
         if path is not None:
             atomic.write_text(path, text)

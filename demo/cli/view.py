@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from demo.cli.args import add_vocabulary_argument, port_arg, seed_arg, threshold_arg
+from demo.view.sources import SourceError, dataset_timeline, demo_timeline, interact_session, interact_sessions
 from fusion.config import MODELS
 
 try:  # the 'view' extra (viser, yourdfpy): without it the command says what to install
@@ -29,12 +30,12 @@ try:  # the 'view' extra (viser, yourdfpy): without it the command says what to 
 
     from demo.view.export import export_html
     from demo.view.scene import ViewerPage
-    from demo.view.sources import SourceError, dataset_timeline, demo_timeline
 except ImportError as exc:
     VIEW_MISSING: str | None = str(exc)
 else:
     VIEW_MISSING = None
 
+DATASET_MODEL = "bf+tp+oa"
 DEFAULT_PORT = 8080
 DEFAULT_HOST = "127.0.0.1"
 PROG = "mrfetch view"
@@ -42,14 +43,16 @@ PROG = "mrfetch view"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("session", metavar="SESSION", type=Path,
-                        help="a mrfetch demo folder (summary.json), or a dataset folder (meta.json) with "
+                        help="a mrfetch demo folder (summary.json), a mrfetch interact --renders folder "
+                             "(with --model and --participant), or a dataset folder (meta.json) with "
                              "--participant and --request")
     parser.add_argument("--participant", metavar="ID",
-                        help="dataset: the participant (default: the first)")
+                        help="dataset or interact --renders folder: the participant (default: the first)")
     parser.add_argument("--request", metavar="R", type=seed_arg,
                         help="the request id (default: the session's or the participant's first)")
-    parser.add_argument("--model", choices=MODELS, default="bf+tp+oa",
-                        help="dataset: the fusion model whose belief is shown (default bf+tp+oa)")
+    parser.add_argument("--model", choices=MODELS, default=None,
+                        help=f"dataset: the fusion model whose belief is shown (default {DATASET_MODEL}); interact "
+                             "--renders folder: the model whose session is shown (default: the first recorded)")
     parser.add_argument("--seed", type=seed_arg, default=0, help="dataset: seed of the planner and the fit (0)")
     parser.add_argument("--threshold", type=threshold_arg, default=None,
                         help="dataset: voluntary decision threshold (default: the filter's, 0.85)")
@@ -93,19 +96,22 @@ def port_problem(host: str, port: int) -> str | None:
 
 
 def session_kind(folder: Path) -> str | None:
-    """"demo" (summary.json), "dataset" (meta.json), or None."""
+    """"demo" (summary.json), "dataset" (meta.json), "interact" (recorded sessions in
+    MODEL/PARTICIPANT/summary.json, demo/loop/session_record.py), or None."""
     if (folder / "summary.json").is_file():
         return "demo"
     if (folder / "meta.json").is_file():
         return "dataset"
+    if interact_sessions(folder):
+        return "interact"
     return None
 
 
 def _not_a_session(folder: Path) -> str:
     if any((folder / m).is_dir() and any((folder / m).glob("*_first_person.png")) for m in MODELS):
-        return (f"{folder} holds preview images only (mrfetch interact --renders): interact records no rows, "
-                "so there is nothing to replay; view a mrfetch demo folder or a dataset "
-                "(mrfetch live --record) instead")
+        return (f"{folder} holds preview images only, without the recorded sessions that mrfetch interact "
+                "--renders now writes (DIR/MODEL/PARTICIPANT): interact records no rows here, so there is nothing "
+                "to replay; run mrfetch interact --renders again, or view a mrfetch demo folder or a dataset")
     return f"{folder} is neither a mrfetch demo folder (summary.json) nor a dataset folder (meta.json)"
 
 
@@ -127,8 +133,9 @@ def _run(args: argparse.Namespace) -> int:
     kind = session_kind(folder)
     if kind is None:
         return _error(_not_a_session(folder))
-    if kind == "demo" and (args.participant is not None):
-        return _error("--participant is for a dataset folder; a mrfetch demo folder has its participant")
+    if kind == "demo" and (args.participant is not None or args.model is not None):
+        return _error("--participant and --model are for a dataset or interact folder; a mrfetch demo folder has "
+                      "its participant and model")
     if not args.fps > 0:
         return _error(f"--fps must be > 0, got {args.fps}")
     if args.export is None:
@@ -141,13 +148,18 @@ def _run(args: argparse.Namespace) -> int:
     if VIEW_MISSING is not None:
         return _error(f"the browser view needs the 'view' extra: pip install \".[view]\" ({VIEW_MISSING})")
     say = lambda s: print(f"  {s}", flush=True)  # noqa: E731
-    print(f"{PROG}: {folder} ({'mrfetch demo folder' if kind == 'demo' else 'dataset'})", flush=True)
+    what = {"demo": "mrfetch demo folder", "interact": "mrfetch interact --renders folder", "dataset": "dataset"}
+    print(f"{PROG}: {folder} ({what[kind]})", flush=True)
     try:
         if kind == "demo":
             timeline = demo_timeline(folder, args.request, progress=say, vocabulary=args.vocabulary)
+        elif kind == "interact":
+            timeline = demo_timeline(interact_session(folder, args.model, args.participant), args.request,
+                                     progress=say, vocabulary=args.vocabulary)
         else:
-            timeline = dataset_timeline(folder, args.participant, args.request, model=args.model, seed=args.seed,
-                                        threshold=args.threshold, progress=say, vocabulary=args.vocabulary)
+            timeline = dataset_timeline(folder, args.participant, args.request, model=args.model or DATASET_MODEL,
+                                        seed=args.seed, threshold=args.threshold, progress=say,
+                                        vocabulary=args.vocabulary)
     except (SourceError, ValueError) as exc:  # SourceError: the session; ValueError: the fit (too few people, ...)
         return _error(str(exc))
     at = args.at if args.at is not None else (timeline.guesses[0].t if timeline.guesses else timeline.start_t)

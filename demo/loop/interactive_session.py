@@ -139,13 +139,15 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
                config: InteractConfig = InteractConfig(), filter_config: FilterConfig = FilterConfig(),
                calibration_config: CalibrationConfig = CalibrationConfig(), cache: bool = True,
                robot_for: Callable | None = None, vocabulary: Vocabulary = DEFAULT_VOCABULARY,
-               expect_id: str | None = None) -> PersonRun:
+               expect_id: str | None = None, record_for: Callable | None = None) -> PersonRun:
     """Person ``index`` of ``person_model`` (a factory or its ``MODULE:FUNCTION``) makes
     ``requests`` requests under each model of ``fitted`` ({model: fitted models}),
     deciding with ``policies[model]``; ``expect_id``: the participant_id the models were
     chosen for (:func:`run_people` with a :class:`Served`).  ``robot_for(picks, model)`` makes the robot
     (default: :class:`CostedRobot`, no renders); ``vocabulary`` the one the models
-    were fitted with."""
+    were fitted with.  ``record_for(person, objects, model)``, where given, makes the
+    observer of the person's requests under a model, told the outcomes at the end
+    (``finish(outcomes)``): demo.loop.session_record's recorder (``interact --renders``)."""
     t0, c0 = time.perf_counter(), time.process_time()
     factory, spec = _factory(person_model)
     first = make_person(factory, index, seed, spec)
@@ -164,14 +166,18 @@ def run_person(person_model, index: int, seed: int, fitted: Mapping, requests: i
                                        f"{first.participant_id!r}: a factory must make the same person every time")
             robot = robot_for(picks, model) if robot_for is not None else CostedRobot(picks)
             filt = live_filter(objects, fitted[model], calibration, model, filter_config, vocabulary=vocabulary)
+            recorder = record_for(person, objects, model) if record_for is not None else None
+            out = []
             try:
-                out = []
                 for r, target in enumerate(targets):
                     out.append(run_request(person, filt, robot, policies[model], request_id=r, target_id=target,
-                                           config=config, previous_target=out[-1].handed_over_id if out else None))
+                                           config=config, previous_target=out[-1].handed_over_id if out else None,
+                                           observer=recorder))
             finally:
                 if hasattr(robot, "close"):
                     robot.close()
+                if recorder is not None:
+                    recorder.finish(out)  # the requests completed, also after a failure
             results[model] = out
             rows[model] = sum(o.n_rows for o in out)
         planned = picks.planned_

@@ -7,6 +7,10 @@
   requests in their order so that the online adaptation is in the same state, with
   each wrong guess excluded at its commit row as the session did.  The recomputed
   belief at each commit is checked against the one the summary recorded.
+- the same for a recorded live-loop session (``interact --renders``' DIR/MODEL/PARTICIPANT,
+  demo/loop/session_record.py, :func:`interact_session` finds it): a demo-shaped
+  summary whose rows and beliefs were recorded as the person and the robot had them;
+  the answers are the ones the robot heard, a "no" excludes at the answer.
 - :func:`dataset_timeline`: one request of a dataset folder (also what ``mrfetch live
   --record`` writes): the filter fitted on the other participants, the decisions of
   ``mrfetch demo`` (:func:`demo.loop.session.run_request`) with the picks planned but
@@ -27,9 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from demo.loop.session import SessionConfig, fit_filter, run_request, select_requests
+from demo.loop.session_record import belief_key
 from demo.loop.session_report import SUMMARY_JSON
 from demo.view.timeline import Guess, RequestTimeline
-from fusion.config import FilterConfig
+from fusion.config import MODELS, FilterConfig
 from fusion.data.reader import inspect_dataset
 from fusion.filter.vocabulary import DEFAULT_VOCABULARY, Vocabulary
 from planner import PlanningError, World, plan_pick
@@ -43,7 +48,9 @@ class SourceError(ValueError):
 
 @dataclass(frozen=True)
 class SessionSummary:
-    """What the view reads from a ``mrfetch demo`` folder's summary.json."""
+    """What the view reads from a ``mrfetch demo`` folder's summary.json.  ``recorded``:
+    the names of the recorded dataset and beliefs inside the folder (a live-loop session,
+    demo/loop/session_record.py), or {} (a replayed demo: its belief is recomputed)."""
 
     folder: Path
     dataset: Path
@@ -52,6 +59,7 @@ class SessionSummary:
     seed: int
     threshold: float
     requests: list[dict]
+    recorded: dict
 
     @property
     def request_ids(self) -> list[int]:
@@ -70,14 +78,20 @@ def read_summary(folder) -> SessionSummary:
         raise SourceError(f"{path}: not readable JSON ({exc})") from None
     try:
         s, requests = doc["session"], doc["requests"]
-        summary = SessionSummary(folder, Path(s["dataset"]), str(s["participant_id"]), str(s["model"]),
-                                 int(s.get("seed", 0)), float(s.get("threshold", math.nan)), list(requests))
+        recorded = dict(s.get("recorded") or {})
+        for key in ("dataset", "beliefs") if recorded else ():
+            if not isinstance(recorded[key], str) or Path(recorded[key]).name != recorded[key]:
+                raise ValueError(f"'recorded.{key}' must name a file inside the folder, got {recorded[key]!r}")
+        threshold = s.get("threshold", math.nan)
+        summary = SessionSummary(folder, folder / recorded["dataset"] if recorded else Path(s["dataset"]),
+                                 str(s["participant_id"]), str(s["model"]), int(s.get("seed", 0)),
+                                 math.nan if threshold is None else float(threshold), list(requests), recorded)
         for r in summary.requests:
             for key in ("request_id", "target_id", "attempts"):
                 r[key]  # noqa: B018 (presence check)
     except (KeyError, TypeError, ValueError) as exc:
         raise SourceError(f"{path}: missing or malformed key {exc}") from None
-    if any(a.get("said") for r in summary.requests for a in r["attempts"]):
+    if not recorded and any(a.get("said") for r in summary.requests for a in r["attempts"]):
         raise SourceError(f"{path}: a live session (mrfetch demo --interactive): the simulated person's rows "
                           "were not recorded, so there is nothing to replay")
     return summary
@@ -114,15 +128,45 @@ def replay_beliefs(filt, rows: list[dict], wrong_at: dict[int, list[str]], targe
     return out
 
 
+def _number(x) -> float:
+    return math.nan if x is None else float(x)
+
+
+HEARD = {"yes": True, "no": False}  # a live-loop attempt's answer as the robot heard it
+
+
+def attempt_guess(attempt: dict, plan: dict) -> tuple[Guess, float | None]:
+    """An attempt of a summary as the page shows it, and the time its object was
+    excluded (None: never).  A replayed demo's attempt (no "heard") is answered
+    right or wrong at ``answer_t`` and, when wrong, excluded at its commit (as the
+    replay does, docs/demo.md).  A live-loop attempt ("heard": "yes", "no" or "")
+    is answered as the robot heard it, at ``answer_t``, and excluded there after a
+    "no"; an attempt nobody answered has no answer."""
+    a = attempt
+    t = float(a["t"])
+    if "heard" in a:
+        correct = HEARD.get(str(a["heard"] or ""))
+        answer_t = _number(a.get("answer_t")) if correct is not None else math.nan
+        excluded = answer_t if correct is False else None
+    else:
+        correct, answer_t = bool(a["correct"]), _number(a["answer_t"])
+        excluded = None if correct else t
+    guess = Guess(str(a["object_id"]), t, belief=float(a["belief"]), voluntary=bool(a["voluntary"]),
+                  motion_start_t=float(a["robot_start_t"]) + float(a["planning_time_s"]), correct=correct,
+                  answer_t=answer_t, **plan)
+    return guess, excluded
+
+
 def _timeline(objects, rows, beliefs, guesses, *, participant_id, request_id, target, threshold, title):
+    """``guesses``: (Guess, the exclusion's time or None) in commit order."""
     tl = RequestTimeline(objects, participant_id=participant_id, request_id=request_id, target_id=target,
                          title=title, threshold=threshold)
     for row, b in zip(rows, beliefs):
         tl.add_row(row, b)
-    for g in guesses:
+    for g, excluded in guesses:
         tl.add_guess(g)
-        if g.correct is False:
-            tl.exclude(g.object_id, g.t)  # at the commit, as the session (docs/demo.md)
+        if excluded is not None:
+            tl.exclude(g.object_id, excluded)
     return tl
 
 
@@ -133,10 +177,35 @@ def _read_dataset(folder: Path):
     return dataset
 
 
+def recorded_beliefs(summary: SessionSummary, request_id: int, object_ids: list[str], n_rows: int) -> list[np.ndarray]:
+    """A recorded session's belief after each of the request's ``n_rows`` rows, over
+    ``object_ids`` (the scene's order); SourceError naming the file otherwise."""
+    path = summary.folder / summary.recorded["beliefs"]
+    key = belief_key(request_id)
+    try:
+        with np.load(path) as npz:
+            ids, b = [str(x) for x in npz["object_ids"]], np.array(npz[key], dtype=float)
+    except FileNotFoundError:
+        raise SourceError(f"{path}: the recorded beliefs are missing") from None
+    except KeyError as exc:
+        raise SourceError(f"{path}: no array {exc}") from None
+    except (OSError, ValueError) as exc:
+        raise SourceError(f"{path}: not a readable .npz ({exc})") from None
+    if sorted(ids) != sorted(object_ids):
+        raise SourceError(f"{path}: object_ids {ids} are not the scene's {object_ids}")
+    if b.shape != (n_rows, len(ids)):
+        raise SourceError(f"{path}: {key} has shape {b.shape}, expected ({n_rows}, {len(ids)}): one belief per "
+                          "row of the recorded request")
+    return list(b[:, [ids.index(o) for o in object_ids]])
+
+
 def demo_timeline(folder, request_id: int | None = None, *, progress=None,
                   vocabulary: Vocabulary = DEFAULT_VOCABULARY) -> RequestTimeline:
     """The timeline of one request of a ``mrfetch demo`` folder (default: its first);
-    ``vocabulary``: the one the session was run with (the summary does not record it)."""
+    ``vocabulary``: the one the session was run with (the summary does not record it).
+    A folder that recorded its session (``interact --renders``' DIR/MODEL/PARTICIPANT,
+    demo/loop/session_record.py) gives its rows and beliefs as recorded; a replayed
+    demo's belief is recomputed."""
     summary = read_summary(folder)
     ids = summary.request_ids
     if not ids:
@@ -151,10 +220,42 @@ def demo_timeline(folder, request_id: int | None = None, *, progress=None,
     pid = summary.participant_id
     if pid not in dataset.participants:
         raise SourceError(f"{summary.dataset}: no participant {pid!r}")
+    objects = dataset.objects_of(pid).rows()
+    object_ids = [str(o["object_id"]) for o in objects]
+    if summary.recorded:
+        try:
+            (k,) = select_requests(dataset, pid, [rid])
+        except ValueError as exc:
+            raise SourceError(f"{summary.dataset}: {exc}") from None
+        req = summary.requests[ids.index(rid)]
+        rows = dataset.request_rows(k).rows()
+        beliefs = recorded_beliefs(summary, rid, object_ids, len(rows))
+        threshold = summary.threshold
+    else:
+        beliefs, rows, req, threshold = _replayed(summary, dataset, rid, progress, vocabulary)
+    guesses = []
+    for a in req["attempts"]:
+        recorded, got = float(a["belief"]), float(beliefs[int(a["row"])][object_ids.index(a["object_id"])])
+        if abs(recorded - got) > BELIEF_TOLERANCE:
+            warnings.warn(f"{summary.folder}: request {rid}, attempt on {a['object_id']}: the belief "
+                          f"{'recorded' if summary.recorded else 'recomputed now'} ({got:.6f}) is not the "
+                          f"summary's ({recorded:.6f}); was the session run with another vocabulary or another "
+                          "version of the code?", stacklevel=2)
+        guesses.append(attempt_guess(a, _plan_of(summary.folder, a)))
+    return _timeline(objects, rows, beliefs, guesses, participant_id=pid, request_id=rid,
+                     target=str(req["target_id"]), threshold=threshold,
+                     title=(f"mrfetch interact: {pid} request {rid} ({summary.model})" if summary.recorded else
+                            f"mrfetch demo {summary.folder.name}: {pid} request {rid} ({summary.model})"))
+
+
+def _replayed(summary: SessionSummary, dataset, rid: int, progress, vocabulary):
+    """(beliefs, rows, the summary's request, threshold) of a replayed demo's request
+    ``rid``: the session's filter run again over its requests up to ``rid``."""
+    pid = summary.participant_id
     config = FilterConfig() if math.isnan(summary.threshold) else FilterConfig(threshold=summary.threshold)
     filt = fit_filter(dataset, pid, summary.model, config=config, seed=summary.seed, cache=True, progress=progress,
                       vocabulary=vocabulary)
-    ks = select_requests(dataset, pid, ids)
+    ks = select_requests(dataset, pid, summary.request_ids)
     for k, req in zip(ks, summary.requests):
         rows = dataset.request_rows(k).rows()
         wrong_at: dict[int, list[str]] = {}
@@ -164,21 +265,38 @@ def demo_timeline(folder, request_id: int | None = None, *, progress=None,
         beliefs = replay_beliefs(filt, rows, wrong_at, str(req["target_id"]))
         if int(req["request_id"]) == rid:
             break
-    ids_ = filt.object_ids_
-    guesses = []
-    for a in req["attempts"]:
-        recorded, got = float(a["belief"]), float(beliefs[int(a["row"])][ids_.index(a["object_id"])])
-        if abs(recorded - got) > BELIEF_TOLERANCE:
-            warnings.warn(f"{summary.folder}: request {rid}, attempt on {a['object_id']}: the belief recomputed "
-                          f"now ({got:.6f}) is not the session's ({recorded:.6f}); was the session run with "
-                          "another vocabulary or another version of the code?", stacklevel=2)
-        plan = _plan_of(summary.folder, a)
-        guesses.append(Guess(str(a["object_id"]), float(a["t"]), belief=recorded, voluntary=bool(a["voluntary"]),
-                             motion_start_t=float(a["robot_start_t"]) + float(a["planning_time_s"]),
-                             correct=bool(a["correct"]), answer_t=float(a["answer_t"]), **plan))
-    return _timeline(dataset.objects_of(pid).rows(), rows, beliefs, guesses, participant_id=pid, request_id=rid,
-                     target=str(req["target_id"]), threshold=filt.config.threshold,
-                     title=f"mrfetch demo {summary.folder.name}: {pid} request {rid} ({summary.model})")
+    return beliefs, rows, req, filt.config.threshold
+
+
+def interact_sessions(folder) -> dict[tuple[str, str], Path]:
+    """The recorded sessions of an ``interact --renders`` folder: {(model, participant):
+    DIR/MODEL/PARTICIPANT}; ``folder`` may be DIR or one DIR/MODEL."""
+    folder = Path(folder)
+    found = {}
+    for model in MODELS:
+        base = folder if folder.name == model else folder / model
+        if base.is_dir():
+            for sub in sorted(base.iterdir()):
+                if (sub / SUMMARY_JSON).is_file():
+                    found[(model, sub.name)] = sub
+    return found
+
+
+def interact_session(folder, model: str | None, participant_id: str | None) -> Path:
+    """The session folder of ``model`` (default: the first recorded, in MODELS' order)
+    and ``participant_id`` (default: the first) in an ``interact --renders`` folder."""
+    found = interact_sessions(folder)
+    if not found:
+        raise SourceError(f"{folder}: no recorded interact session (DIR/MODEL/PARTICIPANT/summary.json)")
+    models = list(dict.fromkeys(m for m, _ in found))
+    model = model or models[0]
+    if model not in models:
+        raise SourceError(f"{folder}: no session of model {model!r}; recorded: {', '.join(models)}")
+    people = [p for m, p in found if m == model]
+    pid = participant_id or people[0]
+    if pid not in people:
+        raise SourceError(f"{folder}: no participant {pid!r} under {model}; participants: {', '.join(people)}")
+    return found[(model, pid)]
 
 
 class PlanningRobot:
@@ -242,8 +360,8 @@ def dataset_timeline(folder, participant_id: str | None, request_id: int | None,
     for a, plan in zip(res.attempts, robot.plans):
         motion = ({"waypoints": plan.waypoints, "times": plan.times, "ee_path": plan.ee_path}
                   if plan is not None else {})
-        guesses.append(Guess(a.object_id, a.t, belief=a.belief, voluntary=a.voluntary,
-                             motion_start_t=a.robot_start_t + a.planning_time_s, correct=a.correct,
-                             answer_t=a.answer_t, **motion))
+        guesses.append((Guess(a.object_id, a.t, belief=a.belief, voluntary=a.voluntary,
+                              motion_start_t=a.robot_start_t + a.planning_time_s, correct=a.correct,
+                              answer_t=a.answer_t, **motion), None if a.correct else a.t))
     return _timeline(objects, rows, beliefs, guesses, participant_id=pid, request_id=rid, target=res.target_id,
                      threshold=filt.config.threshold, title=f"{folder.name}: {pid} request {rid} ({model})")

@@ -1,5 +1,7 @@
 """The browser view in a real headless browser: Debian's Chromium, driven by selenium
-through /usr/bin/chromedriver, software WebGL (SwiftShader).  The page of a synthetic
+through /usr/bin/chromedriver, software WebGL (SwiftShader).  ``mrfetch view`` of an ``interact --renders`` folder
+serves the recorded request (its guesses, the "no" and the exclusion on the slider).
+The page of a synthetic
 request (tests/demo/view_feed.py: four blocks of four colours, a wrong guess and a
 right one with real plans) loads; the screenshot's 3D canvas is not blank and shows
 every block's colour; the belief panel names the top object; moving the slider (its
@@ -10,7 +12,11 @@ Set MRFETCH_VIEW_SCREENSHOTS=DIR to keep the screenshots (docs/view.md's come fr
 """
 from __future__ import annotations
 
+import json
 import os
+import socket
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -37,11 +43,16 @@ if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
 from selenium.webdriver.chrome.service import Service  # noqa: E402
 from selenium.webdriver.common.action_chains import ActionChains  # noqa: E402
 
+from demo.cli.main import main  # noqa: E402
+from demo.participants.simulate import simulate_to  # noqa: E402
+from demo.participants.simulation_config import SimulationConfig  # noqa: E402
 from demo.view.export import export_html  # noqa: E402
 from demo.view.live import LiveView  # noqa: E402
 from demo.view.scene import ViewerPage  # noqa: E402
 from robot_assets import catalog  # noqa: E402
+from fusion.data.reader import read_dataset  # noqa: E402
 from tests.demo import view_feed  # noqa: E402
+from tests.demo.scripted_people import REPLAY_ENV  # noqa: E402
 
 # Headless, offline, no GPU: WebGL through SwiftShader (ANGLE), which Chromium only
 # allows for WebGL with --enable-unsafe-swiftshader.
@@ -122,11 +133,11 @@ def colour_pixels(img: np.ndarray, colour: str) -> int:
     return int(np.count_nonzero((dh <= 5) & (hsv[..., 1] > 110) & (hsv[..., 2] > 50)))
 
 
-def assert_scene_drawn(img: np.ndarray) -> None:
+def assert_scene_drawn(img: np.ndarray, objects=view_feed.OBJECTS) -> None:
     canvas = img[CANVAS]
     non_white = np.count_nonzero(np.any(canvas < 235, axis=-1))
     assert non_white > 0.05 * canvas.shape[0] * canvas.shape[1], "the 3D canvas is blank"
-    counts = {c: colour_pixels(img, c) for c in sorted({o["colour"] for o in view_feed.OBJECTS})}
+    counts = {c: colour_pixels(img, c) for c in sorted({o["colour"] for o in objects})}
     assert min(counts.values()) >= 20, f"a block colour is missing from the canvas: {counts}"
 
 
@@ -211,3 +222,54 @@ def test_the_static_export_opens_without_a_server(browser, plan_of, shots, tmp_p
     wait_for(browser, lambda: _drawn(screenshot(browser, shots / "view_export.png")), timeout=60,
              what="the exported scene to be drawn")
     assert_scene_drawn(screenshot(browser, shots / "view_export.png"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.filterwarnings("ignore::fusion.filter.calibration.CalibrationFallbackWarning")  # a scripted person
+def test_mrfetch_view_serves_an_interact_renders_folder(browser, shots, tmp_path):
+    """``mrfetch interact --renders DIR`` (a scripted person: a wrong guess, "no", then the
+    right one) and ``mrfetch view DIR`` as a person runs them: the page shows the
+    recorded request, its guesses and the exclusion at the "no" on the slider."""
+    folder = simulate_to(tmp_path / "ds", SimulationConfig(participants=3, requests=4), seed=1)
+    renders = tmp_path / "renders"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv(REPLAY_ENV, str(folder))
+        assert main(["interact", str(folder), "--participants", "1", "--requests", "1", "--quiet", "--models", "bf",
+                     "--person-model", "tests.demo.scripted_people:scripted", "--renders", str(renders),
+                     "--no-cache"]) == 0
+    summary = json.loads((renders / "bf" / "p01" / "summary.json").read_text())
+    attempts = summary["requests"][0]["attempts"]
+    assert [a["heard"] for a in attempts[:2]] == ["no", "yes"]  # the script: wrong, then right
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "demo.cli", "view", str(renders), "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        out = []
+        end = time.monotonic() + LOAD_TIMEOUT_S
+        while time.monotonic() < end:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            out.append(line)
+            if "serving http://" in line:
+                break
+        assert any("serving http://" in line for line in out), "".join(out)
+        browser.get(f"http://127.0.0.1:{port}")
+        rows = wait_for(browser, lambda: [r for r in belief_rows(browser) if r.startswith("1 ")],
+                        what="the belief panel")
+        assert rows[0].split()[1] == attempts[0]["object_id"]  # shown first: the first guess, its object on top
+        body = browser.find_element("tag name", "body").text
+        wrong = attempts[0]["object_id"]
+        assert f"1: {wrong} (forced)" in body or f"1: {wrong} (voluntary)" in body
+        assert f"no · {wrong} excluded" in body  # the exclusion at the "no" the robot heard
+        tab = read_dataset(folder).objects_of("p01")
+        assert_scene_drawn(settled(browser, shots / "view_interact.png"), [dict(tab.row(i)) for i in range(len(tab))])
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        proc.stdout.close()
