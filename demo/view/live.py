@@ -29,6 +29,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import queue
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 
@@ -59,6 +60,9 @@ class LiveView:
         self._queue = self._ctx.Queue()
         self._replies = self._ctx.Queue()
         self._process = None
+        self._reply_lock = threading.Lock()
+        self._served = threading.Event()  # the child's first reply came: the port, or an error
+        self.error = ""  # why the child could not serve
         self.applied = 0
         self.rejected = 0
 
@@ -89,45 +93,75 @@ class LiveView:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"http://{host}:{self.port}"
 
+    @property
+    def served(self) -> bool:
+        """The child serves the page (known once :meth:`wait_started` or :meth:`wait_idle` saw its port)."""
+        return self._served.is_set() and not self.error
+
     def start(self) -> "LiveView":
         """Starts the child process and waits until its page is served; returns self.
         RuntimeError with the child's reason when it cannot serve (a port in use, ...)."""
+        return self.launch().wait_started()
+
+    def launch(self) -> "LiveView":
+        """Starts the child process without waiting for it (see :meth:`wait_started`);
+        returns self.  What is fed meanwhile waits in the queue and is drawn once the
+        page is up: a caller that must not stall (the live session's observers) launches,
+        feeds, and learns the port or the reason later."""
         self._process = self._ctx.Process(
             target=serve_live, name="mrfetch-live-view", daemon=True,
             args=(self.objects, self.participant_id, self.host, self.port, self.title, self.max_fps,
                   self._queue, self._replies))
         self._process.start()
-        end = time.monotonic() + self.start_timeout_s
-        while True:
+        return self
+
+    def _take_reply(self, timeout: float):
+        """The child's next reply, or None after ``timeout``; the first ("port" or
+        "error") is kept: :attr:`port`, :attr:`error`.  One reader at a time."""
+        with self._reply_lock:
             try:
-                kind, value = self._replies.get(timeout=0.5)
-                break
+                kind, value = self._replies.get(timeout=max(0.0, timeout))
             except queue.Empty:
-                if not self._process.is_alive():
+                return None
+        if kind == "port":
+            self.port = int(value)
+            self._served.set()
+        elif kind == "error":
+            self.error = str(value)
+            self._served.set()
+        return kind, value
+
+    def wait_started(self, timeout: float | None = None) -> "LiveView":
+        """Waits until the launched child serves (``timeout``: ``start_timeout_s``); returns
+        self.  RuntimeError with the reason when it cannot serve, ended, or took too long."""
+        limit = self.start_timeout_s if timeout is None else timeout
+        end = time.monotonic() + limit
+        while not self._served.is_set():
+            if self._take_reply(0.5) is None:
+                if not self._process.is_alive() and not self._served.is_set():
                     raise RuntimeError(f"LiveView: the view's process ended (exit code "
-                                       f"{self._process.exitcode}) before serving; see its stderr") from None
-                if time.monotonic() > end:
+                                       f"{self._process.exitcode}) before serving; see its stderr")
+                if time.monotonic() > end and not self._served.is_set():
                     self._process.terminate()
-                    raise RuntimeError(f"LiveView: the view did not start within {self.start_timeout_s:.0f} s"
-                                       ) from None
-        if kind != "port":
+                    raise RuntimeError(f"LiveView: the view did not start within {limit:.0f} s")
+        if self.error:
             self._process.join(5)
-            raise RuntimeError(f"LiveView: {value}")
-        self.port = int(value)
+            raise RuntimeError(f"LiveView: {self.error}")
         return self
 
     def wait_idle(self, timeout: float = 30.0) -> dict | None:
         """Blocks until everything queued so far is drawn; returns the view's state then
         (``t``, ``end_t``, ``top``: the most believed object, ``applied``, ``rejected``),
-        or None on a timeout."""
+        or None on a timeout or when the view could not serve.  A view launched but not
+        yet serving is waited for within the same ``timeout``."""
         self._queue.put(("idle", None))
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            try:
-                kind, value = self._replies.get(timeout=max(0.0, end - time.monotonic()))
-            except queue.Empty:
+            reply = self._take_reply(min(0.5, end - time.monotonic()))
+            if self.error:
                 return None
-            if kind == "idle":
+            if reply is not None and reply[0] == "idle":
+                value = reply[1]
                 self.applied, self.rejected = value["applied"], value["rejected"]
                 return value
         return None
@@ -244,12 +278,40 @@ class SessionView(LiveObserver):
     def __init__(self, *, host: str = "127.0.0.1", port: int = 8080, waypoints=None, say=print):
         self.host, self.port, self.waypoints, self.say = host, port, waypoints, say
         self.view: LiveView | None = None
+        self._announcer: threading.Thread | None = None
         self._request = None
         self._answered_t = 0.0
 
     def session(self, participant_id: str, objects: list[dict]) -> None:
-        self.view = LiveView(objects, participant_id=participant_id, host=self.host, port=self.port).start()
-        self.say(f"view: {self.view.url}")
+        # Launched, not waited for: the child takes seconds to serve (tens on a loaded
+        # machine), and waiting here would hold up the observers' thread, so a short
+        # session could end (and its observers be closed) before the page had a row.
+        self.view = LiveView(objects, participant_id=participant_id, host=self.host, port=self.port).launch()
+        self._announcer = threading.Thread(target=self._announce, name="mrfetch-live-view-start", daemon=True)
+        self._announcer.start()
+
+    def _announce(self) -> None:
+        try:
+            self.view.wait_started()
+        except RuntimeError as exc:
+            self.say(f"view: not served: {exc}")
+        else:
+            self.say(f"view: {self.view.url}")
+
+    def wait_started(self, timeout: float = 120.0) -> "LiveView":
+        """The session's LiveView once it serves (RuntimeError: it could not, or no
+        session started within ``timeout``)."""
+        end = time.monotonic() + timeout
+        while self.view is None or self._announcer is None:
+            if time.monotonic() > end:
+                raise RuntimeError("SessionView: no session started")
+            time.sleep(0.05)
+        self._announcer.join(max(0.0, end - time.monotonic()))
+        if self.view.error:
+            raise RuntimeError(f"LiveView: {self.view.error}")
+        if not self.view.served:
+            raise RuntimeError(f"LiveView: the view did not start within {timeout:.0f} s")
+        return self.view
 
     def row(self, request_id: int, t: float, row: dict, ids: list, belief) -> None:
         if request_id != self._request:
