@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import trimesh
 import pybullet_data
 import viser
 import yourdfpy
@@ -51,15 +52,25 @@ def yaw_wxyz(yaw: float) -> tuple[float, float, float, float]:
     return math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)
 
 
-def load_panda_urdf() -> yourdfpy.URDF:
-    """pybullet_data's panda.urdf with its meshes (``package://`` resolved beside the file)."""
+def load_panda_urdf(textures: bool = False) -> yourdfpy.URDF:
+    """pybullet_data's panda.urdf with its meshes (``package://`` resolved beside the file),
+    their textures turned into vertex colours (``textures=True``: kept, as the files have
+    them; bench/bench_view_robot_meshes.py compares the two)."""
     root = URDF_DIR
 
     def handler(fname: str) -> str:
         return str(root / fname.removeprefix("package://"))
 
-    return yourdfpy.URDF.load(str(root / Path(panda.URDF).name), filename_handler=handler, load_meshes=True,
+    urdf = yourdfpy.URDF.load(str(root / Path(panda.URDF).name), filename_handler=handler, load_meshes=True,
                               build_scene_graph=True)
+    for mesh in () if textures else urdf.scene.geometry.values():
+        # Vertex colours sampled from the texture, instead of the texture: 39 of the 41
+        # meshes each carry a 1024x1024 texture atlas, which the browser decodes and
+        # mipmaps once per mesh (in software WebGL that dominated the first frame,
+        # docs/view.md); the atlas holds the Panda's flat white, grey and black.
+        if isinstance(mesh.visual, trimesh.visual.TextureVisuals):
+            mesh.visual = mesh.visual.to_color()
+    return urdf
 
 
 def _segments(pairs) -> np.ndarray:
@@ -77,23 +88,24 @@ def _markdown_belief(timeline: RequestTimeline, belief: np.ndarray, excluded) ->
 class ViewerPage:
     """The page of one request timeline on ``server`` (see the module docstring).
 
-    ``robot=False`` leaves the Panda out (the browser test shows a check failing so).
+    ``robot=False`` leaves the Panda out (the browser test shows a check failing so);
+    ``urdf`` shows that yourdfpy URDF as the Panda instead of :func:`load_panda_urdf`'s.
     """
 
     def __init__(self, server: viser.ViserServer, timeline: RequestTimeline, *, robot: bool = True,
-                 title: str | None = None):
+                 title: str | None = None, urdf: yourdfpy.URDF | None = None):
         self.server, self.timeline = server, timeline
         self._lock = threading.RLock()
         self._playing = threading.Event()
         self._player: threading.Thread | None = None
         self._closed = threading.Event()
         self.t = timeline.start_t
-        self._build_scene(robot)
+        self._build_scene(robot, urdf)
         self._build_panel(title or timeline.title)
         self.show(self.t)
 
     # -- building ------------------------------------------------------------------
-    def _build_scene(self, robot: bool) -> None:
+    def _build_scene(self, robot: bool, urdf: yourdfpy.URDF | None = None) -> None:
         s = self.server.scene
         self.server.initial_camera.position = (-0.95, -0.6, 0.62)
         self.server.initial_camera.look_at = (0.12, 0.0, 0.12)
@@ -127,7 +139,8 @@ class ViewerPage:
         self.robot = None
         if robot:
             s.add_frame("/robot", show_axes=False, position=(*catalog.ROBOT_BASE_XY, 0.0), wxyz=yaw_wxyz(math.pi))
-            self.robot = ViserUrdf(self.server, load_panda_urdf(), root_node_name="/robot")
+            urdf = urdf if urdf is not None else load_panda_urdf()
+            self.robot = ViserUrdf(self.server, urdf, root_node_name="/robot")
             self._joint_names = list(self.robot.get_actuated_joint_limits())
         hx, hy, hz = catalog.PARTICIPANT_HEAD
         self.head = s.add_icosphere("/person/head", radius=0.07, color=HEAD_RGB, position=(hx, hy, hz))
