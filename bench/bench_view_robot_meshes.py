@@ -8,7 +8,8 @@ alternately in one headless Chromium (SwiftShader WebGL), against viser's empty 
 
 Each figure is page load to the first frame (the belief panel there, the canvas drawn;
 bench/bench_view_first_frame.py's test).  The empty scene is loaded first, in the cold
-browser.  Prints every figure with the load average, then the medians and their ratios
+browser (its JavaScript compiled for the first time), then again: the second, warm, is
+the baseline.  Prints every figure with the load average, then the medians and their ratios
 to the empty scene.  Needs the 'view' extra, selenium and /usr/bin/chromium with
 /usr/bin/chromedriver.
 """
@@ -50,7 +51,7 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory() as profile:
         driver = _browser(profile)
         try:
-            for variant in ("empty", *VARIANTS * args.rounds):
+            for variant in ("empty", "empty", *VARIANTS * args.rounds):  # the first, cold, is not the baseline
                 server, page = _server(variant, timeline)
                 driver.get("about:blank")
                 t0 = time.perf_counter()
@@ -66,7 +67,7 @@ def main(argv=None) -> None:
                 server.stop()
         finally:
             driver.quit()
-    base = statistics.median(times["empty"])
+    base = times["empty"][-1]  # the empty scene in the warm browser
     for v in VARIANTS:
         m = statistics.median(times[v])
         print(f"{v}: median {m:.1f} s, ratio to the empty scene {m / base:.2f}x")
