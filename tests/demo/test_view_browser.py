@@ -41,6 +41,7 @@ if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
     pytest.skip(_WHY, allow_module_level=True)
 
 from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.common.exceptions import StaleElementReferenceException  # noqa: E402
 from selenium.webdriver.common.action_chains import ActionChains  # noqa: E402
 
 from demo.cli.main import main  # noqa: E402
@@ -120,7 +121,11 @@ def wait_for(driver, condition, timeout: float = LOAD_TIMEOUT_S, what: str = "")
 
 
 def belief_rows(driver) -> list[str]:
-    return [e.text for e in driver.find_elements("css selector", "tr")]
+    """The panel's table rows; [] while the page redraws them (wait_for asks again)."""
+    try:
+        return [e.text for e in driver.find_elements("css selector", "tr")]
+    except StaleElementReferenceException:  # a row replaced between finding and reading it
+        return []
 
 
 def colour_pixels(img: np.ndarray, colour: str) -> int:
