@@ -16,7 +16,8 @@ import pytest
 
 from demo.loop.commit_policy import ThresholdPolicy
 from demo.loop.interactive import InteractConfig
-from demo.loop.interactive_session import fit_interactive, run_person
+from demo.loop.fitting import fit_interactive
+from demo.loop.interactive_session import run_person
 from demo.loop.fitting import live_filter
 from demo.loop.session_record import RECORDED_BELIEFS, SessionRecorderFactory
 from demo.participants.simulate import simulate_to
