@@ -32,13 +32,16 @@ def cache_dir() -> Path:
     return Path(env).expanduser() if env else Path.home() / ".cache" / "mrfetch"
 
 
-def source_hash(*packages) -> str:
+def source_hash(*packages, skip: tuple[str, ...] = ()) -> str:
     """A fingerprint of the Python sources of ``packages`` (imported package
-    modules): what a cached result computed by that code is keyed on."""
+    modules): what a cached result computed by that code is keyed on.  ``skip``:
+    subfolders (relative to a package) whose code the result does not depend on."""
     h = hashlib.sha256()
     for package in packages:
         root = Path(package.__file__).parent
         for f in sorted(root.rglob("*.py")):
+            if f.relative_to(root).parts[0] in skip:
+                continue
             h.update(f"{package.__name__}/{f.relative_to(root)}".encode())
             h.update(f.read_bytes())
     return h.hexdigest()[:16]

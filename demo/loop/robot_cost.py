@@ -113,12 +113,13 @@ def _yaw(obj) -> float:
 
 def scene_key(objects, seed: int) -> str:
     """What a scene's pick costs depend on: the blocks (ids, poses, kinds), the
-    planner seed and the planner's and the assets' source."""
+    planner seed and the source of the planner (but its previews) and the assets."""
     blocks = sorted((str(o["object_id"]), *(round(float(o[k]), 9) for k in ("x", "y", "z")), _yaw(o),
                      str(o["colour"]), str(o["shape"]), str(o["size"])) for o in objects)
-    # Named as before demo/cache.py (its own JSON, 20 digits), so that the pick costs and
-    # planning times measured then stay valid and the figures made with them reproduce.
-    text = json.dumps({"blocks": blocks, "seed": int(seed), "code": source_hash(planner, robot_assets)})
+    # Named as before demo/cache.py (its own JSON, 20 digits).  The previews' code
+    # (planner/preview) does not change a plan, so it is not part of the key.
+    text = json.dumps({"blocks": blocks, "seed": int(seed),
+                       "code": source_hash(planner, robot_assets, skip=("preview",))})
     return hashlib.sha256(text.encode()).hexdigest()[:20]
 
 
