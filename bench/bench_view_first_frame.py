@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 import viser
 from selenium import webdriver
+from selenium.common.exceptions import StaleElementReferenceException
 from selenium.webdriver.chrome.service import Service
 
 from bench.measure import load
@@ -40,8 +41,18 @@ def _browser(profile: str):
     return webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
 
 
+def _panel_rows(driver) -> list[str]:
+    texts = []
+    for e in driver.find_elements("css selector", "tr"):
+        try:
+            texts.append(e.text)
+        except StaleElementReferenceException:  # the panel redrew the row while it was read
+            pass
+    return texts
+
+
 def _drawn(driver, need_panel: bool) -> bool:
-    if need_panel and not [e for e in driver.find_elements("css selector", "tr") if e.text.startswith("1 ")]:
+    if need_panel and not [t for t in _panel_rows(driver) if t.startswith("1 ")]:
         return False
     img = cv2.imdecode(np.frombuffer(driver.get_screenshot_as_png(), np.uint8), cv2.IMREAD_COLOR)
     canvas = img[160:660, 0:600]
