@@ -11,6 +11,7 @@ scene's picks are planned once).
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -33,6 +34,7 @@ from demo.loop.fitting import PerPerson, Served, live_filter
 from demo.loop.interactive_robot import RenderConfig, Robot, RobotFactory
 from demo.loop.robot_cost import ScenePicks
 from demo.loop.session import SessionResult
+from demo.loop.session_record import RECORDED_BELIEFS, RECORDED_DATASET, SessionRecorderFactory
 from demo.participants.protocol import load_factory
 from demo.participants.protocol_checks import ParticipantError, make_person, person_objects
 from fusion.config import FilterConfig
@@ -180,12 +182,15 @@ def run_demo_session(person_model, index: int, seed: int, fitted, model: str, re
     out.mkdir(parents=True, exist_ok=True)
     policy = policy or ThresholdPolicy()
     robot_for = RobotFactory(out, getattr(policy, "threshold", None), config=session_config, per_model=False)
+    # what mrfetch view OUT replays: the person's rows and the robot's beliefs (session_record)
+    record_for = SessionRecorderFactory(out, getattr(policy, "threshold", math.nan), session_config, seed=seed,
+                                        per_session=False)
     run = run_person(person_model, index, seed, {model: fitted}, requests, {model: policy},
                      config=config, filter_config=filter_config, cache=cache, robot_for=robot_for,
-                     vocabulary=vocabulary)
+                     vocabulary=vocabulary, record_for=record_for)
     reqs = run.results[model]
     meta = {**policy.describe(), "seed": seed, "wall_s": time.perf_counter() - t0, "config": asdict(session_config),
-            "loop": asdict(config),
+            "loop": asdict(config), "recorded": {"dataset": RECORDED_DATASET, "beliefs": RECORDED_BELIEFS},
             "interactive": {"person_model": person_model if isinstance(person_model, str) else "", "index": index,
                             "seed": seed, "forced_after_s": config.forced_after_s,
                             "outcomes": [o.outcome for o in run.results[model]]}}

@@ -118,12 +118,14 @@ class SessionRecorderFactory:
     ``out/MODEL/PARTICIPANT``; picklable, for joblib."""
 
     def __init__(self, out, threshold: float, config: RenderConfig = PREVIEWS_ONLY, meta: dict | None = None, *,
-                 seed: int = 0):
+                 seed: int = 0, per_session: bool = True):
         self.out, self.threshold, self.config, self.meta = Path(out), float(threshold), config, dict(meta or {})
-        self.seed = int(seed)
+        self.seed, self.per_session = int(seed), per_session
 
     def folder(self, model: str, participant_id: str) -> Path:
-        return self.out / model / participant_id
+        """``out/MODEL/PARTICIPANT``, or ``out`` itself without ``per_session`` (one
+        person under one model: ``mrfetch demo --interactive``)."""
+        return self.out / model / participant_id if self.per_session else self.out
 
     def __call__(self, person, objects, model: str) -> SessionRecorder:
         pid = person.participant_id

@@ -6,10 +6,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from demo.cli.main import main
 from demo.loop.session_report import SAID, SUMMARY_JSON
 from demo.participants.simulate import simulate_to
 from demo.participants.simulation_config import SimulationConfig
+from demo.view.sources import demo_timeline
 
 
 def test_mrfetch_demo_interactive(tmp_path, capsys):
@@ -36,3 +39,10 @@ def test_mrfetch_demo_interactive(tmp_path, capsys):
             assert r["attempts"][-1]["correct"] and r["execution"]["success"]
     handed = [r for r in reqs if r["outcome"] == "handed_over"]
     assert handed and Path(handed[0]["clip"]).is_file()  # the clip of the first right pick
+    # mrfetch view OUT: the session as the person and the robot had it (demo/loop/session_record.py)
+    assert doc["session"]["recorded"] == {"dataset": "dataset", "beliefs": "beliefs.npz"}
+    for r in reqs:
+        tl = demo_timeline(out, r["request_id"])
+        assert [g.object_id for g in tl.guesses] == [a["object_id"] for a in r["attempts"]]
+        for g, a in zip(tl.guesses, r["attempts"]):
+            assert g.belief == pytest.approx(a["belief"])
