@@ -1,6 +1,7 @@
 """Lines of product code (fusion, planner, demo) per package at git revisions, with the
 ratio against the first: issue 24's measure.  The capabilities added after the base
-(the live loop, the viewer, XDF, spatial language, the answer rule) are counted apart.
+(the live loop, the viewer and its session recording, XDF, spatial language, the answer
+rule) are counted apart.
 
     python bench/line_counts.py [BASE [REV ...]]     (default: 76a2125 HEAD)
 """
@@ -13,7 +14,7 @@ from collections import Counter
 PACKAGES = ("fusion", "planner", "demo")
 NEW_CAPABILITIES = ("demo/live/", "demo/view/", "fusion/data/live_streams.py", "fusion/data/xdf.py",
                     "fusion/filter/spatial_language.py", "demo/loop/answer.py", "demo/cli/live.py",
-                    "demo/cli/stream.py", "demo/cli/import_xdf.py", "demo/cli/view.py")
+                    "demo/cli/stream.py", "demo/cli/import_xdf.py", "demo/cli/view.py", "demo/loop/session_record.py")
 
 
 def git(*args: str) -> str:
