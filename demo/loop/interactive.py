@@ -298,8 +298,8 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
     text, speaking = "", False
     k = -1
 
-    def hear(t: float, row: dict) -> None:
-        """The answer to the last preview, if it comes at this row."""
+    def hear(t: float, row: dict) -> str | None:
+        """The answer to the last preview ("yes", "no"), if it comes at this row."""
         nonlocal confirmed
         heard = listener.observe(t, row, explicit_answer(person, request_id, t))
         shown = previews[-1]
@@ -314,6 +314,7 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
                 obs.exclude(request_id, shown.object_id)
         elif not math.isnan(listener.no_answer_t) and math.isnan(shown.no_answer_t):
             shown.no_answer_t = listener.no_answer_t  # the robot says so, and waits
+        return heard
 
     def commit(t: float, row: dict, top: int, belief: float, voluntary: bool, robot_start: float) -> bool:
         """Plans, renders and shows the guess ``ids[top]``; False if the person refused it."""
@@ -356,12 +357,12 @@ def run_request(person, filt, robot, policy, *, request_id: int, target_id: str,
         clock.observe(t, row)
         text, speaking = row["speech_text"], row_flag(row["speaking"])
         if listener is not None and listener.answer is None:
-            hear(t, row)
+            if hear(t, row) == "no":
+                b = filt.belief  # renormalised by the exclusion
             if listener.waiting and not (listener.overdue(t) and clock.due(t)):
                 continue  # no decision while the answer may still come (forced: only once overdue)
         if confirmed is not None or t < free_at or (config.after_onset and math.isnan(onset)):
             continue
-        b = filt.belief
         if not filt.active_.any():
             continue
         top = int(np.argmax(b))

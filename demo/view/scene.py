@@ -159,7 +159,6 @@ class ViewerPage:
 
     def _build_panel(self, title: str) -> None:
         g = self.server.gui
-        tl = self.timeline
         g.configure_theme(control_width="large")
         self.title_md = g.add_markdown(self._title_text(title))
         self._driving = False

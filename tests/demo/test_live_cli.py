@@ -15,7 +15,6 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 pytestmark = [pytest.mark.extras,
@@ -25,7 +24,6 @@ pytest.importorskip("pylsl")
 from demo.cli.main import main  # noqa: E402  (after the importorskip: these need pylsl)
 from demo.live import lsl  # noqa: E402
 from demo.live.headset import Headset  # noqa: E402
-from demo.loop.commit_policy import ThresholdPolicy  # noqa: E402
 from demo.loop.cost_policy import fit_cost_policies  # noqa: E402
 from demo.loop.interactive import InteractConfig, person_calibration, run_request  # noqa: E402
 from demo.loop.interactive_robot import Robot  # noqa: E402
