@@ -62,6 +62,9 @@ class LiveView:
         self._process = None
         self._reply_lock = threading.Lock()
         self._served = threading.Event()  # the child's first reply came: the port, or an error
+        # "idle" replies, whoever read them off the child's queue (wait_started may, in
+        # another thread, while wait_idle waits): wait_idle takes them from here
+        self._idle: queue.Queue = queue.Queue()
         self.error = ""  # why the child could not serve
         self.applied = 0
         self.rejected = 0
@@ -129,6 +132,8 @@ class LiveView:
         elif kind == "error":
             self.error = str(value)
             self._served.set()
+        elif kind == "idle":
+            self._idle.put(value)
         return kind, value
 
     def wait_started(self, timeout: float | None = None) -> "LiveView":
@@ -157,13 +162,15 @@ class LiveView:
         self._queue.put(("idle", None))
         end = time.monotonic() + timeout
         while time.monotonic() < end:
-            reply = self._take_reply(min(0.5, end - time.monotonic()))
-            if self.error:
-                return None
-            if reply is not None and reply[0] == "idle":
-                value = reply[1]
-                self.applied, self.rejected = value["applied"], value["rejected"]
-                return value
+            try:
+                value = self._idle.get_nowait()
+            except queue.Empty:
+                self._take_reply(min(0.5, end - time.monotonic()))  # an "idle" reply lands in _idle
+                if self.error:
+                    return None
+                continue
+            self.applied, self.rejected = value["applied"], value["rejected"]
+            return value
         return None
 
     def close(self) -> None:
